@@ -1,0 +1,362 @@
+"""The one robot-side API that simulation, replay and the ROS nodes all drive.
+
+A step of robot :math:`i` (paper, Section II):
+
+1. :meth:`Agent.predict` - prediction, marginalization of the past state and
+   conservative filtering (:mod:`.conservative`); channel filters are predicted too.
+2. :meth:`Agent.update` - local measurement factors.
+3. Fusion phase - :meth:`Agent.outgoing` gives the message for a neighbour, computed
+   from the state *before* any fusion of this step; :meth:`Agent.confirm` tells the
+   agent whether that message was delivered; :meth:`Agent.receive` fuses a
+   neighbour's message of the same step.
+4. :meth:`Agent.estimate` / :meth:`Agent.diagnostics` read the result.
+
+Message-handling rule (documented for the ROS layer): a message is fused only if it
+comes from a known neighbour, is addressed to this robot, was produced by the same
+rule, is for the agent's current step, was not already received this step, carries
+exactly the link's common variables with finite symmetric arrays of the right size,
+and leaves the joint information positive definite. Anything else raises
+:class:`~.errors.MessageError` with a reason (``stale``, ``future``, ``duplicate``,
+...), is counted per link, and changes nothing.
+"""
+import numpy as np
+
+from .conservative import ConservativeLayout, make_scheme
+from .errors import InputError, MessageError, PhaseError, UnknownVariableError
+from .fusion import ChannelFilter, FusionMessage, make_rule
+from .gaussian import schur_marginal
+from .graph import InformationFilter
+from .linalg import SYMMETRY_RTOL, is_positive_definite
+from .variables import Scope, Variable
+
+#: reasons a message can be rejected, in the order they are checked
+REJECT_REASONS = ("unknown_sender", "wrong_recipient", "wrong_rule", "stale", "future",
+                  "duplicate", "unknown_variable", "wrong_dims", "non_finite", "not_symmetric",
+                  "not_positive_definite")
+
+_MEASURE, _FUSION = "measure", "fusion"
+
+
+class Link:
+    """State of one link: common scope, channel filter, outbox and counters."""
+
+    def __init__(self, neighbour, common, scope):
+        self.neighbour = neighbour
+        self.common = common
+        self.block = scope.block(common)
+        self.rest = scope.indices(scope.difference(common))
+        self.channel = None
+        self.seq = 0
+        self.outbox = None
+        self.outbox_counted = False
+        self.confirmed = False
+        self.received_step = None
+        self.sent = 0
+        self.delivered = 0
+        self.received = 0
+        self.rejected = dict.fromkeys(REJECT_REASONS, 0)
+        self.omega = None
+        self.last_stamp = None
+
+    def snapshot(self):
+        """Counters as a plain dict."""
+        return {"neighbour": self.neighbour, "common": list(self.common.names),
+                "sent": self.sent, "delivered": self.delivered, "received": self.received,
+                "rejected": dict(self.rejected), "omega": self.omega,
+                "last_stamp": self.last_stamp}
+
+
+class Agent:
+    """One robot's filter and fusion state.
+
+    Parameters
+    ----------
+    name : str
+        Robot name (``"robot1"``).
+    prior : InfoGaussian
+        Prior over the robot's own variables :math:`\\chi^i`; its scope fixes the order.
+    dynamics : mapping Variable -> Dynamics
+        A model for every variable of the scope.
+    neighbours : mapping str -> iterable of Variable
+        For each neighbour, the common variables :math:`\\chi_C^{ij}` (a subset of the scope).
+    rule : str or FusionRule
+        ``hs_cf`` (default), ``hs_ci``, ``naive`` or ``isolated``.
+    conservative : str or ConservativeScheme
+        ``conditional`` (default), ``uniform`` (the paper's deflation) or ``none``.
+    holders : mapping Variable -> collection of str, optional
+        For each variable, the names of all robots that estimate it (from the
+        scenario). Default: this robot and the neighbours sharing it.
+    rule_options : dict, optional
+        Keyword options of the rule (``{"criterion": "trace"}`` for ``hs_ci``).
+    """
+
+    def __init__(self, name, prior, dynamics, neighbours=None, rule="hs_cf",
+                 conservative="conditional", holders=None, rule_options=None):
+        self.name = str(name)
+        self.rule = make_rule(rule, **(rule_options or {}))
+        self.scheme = make_scheme(conservative)
+        self.filter = InformationFilter(prior, dynamics, label=self.name)
+        self.scope = self.filter.scope
+        neighbours = dict(neighbours or {})
+        if not self.rule.communicates:
+            neighbours = {}
+        self.links = {}
+        for nb, common in neighbours.items():
+            if nb == self.name:
+                raise InputError("%s: a robot cannot be its own neighbour" % self.name)
+            common = Scope(v for v in self.scope if v in set(common))
+            missing = [v for v in neighbours[nb] if v not in self.scope]
+            if missing:
+                raise UnknownVariableError(missing[0], "%s scope (common with %s)" % (self.name, nb))
+            if not len(common):
+                raise InputError("%s: link to %s has no common variables" % (self.name, nb))
+            link = Link(nb, common, self.scope)
+            if self.rule.uses_channel_filter:
+                link.channel = ChannelFilter(InformationFilter(
+                    prior.marginal(common), {v: dynamics[v] for v in common},
+                    label="%s: channel filter to %s" % (self.name, nb)))
+            self.links[nb] = link
+        if holders is None:
+            holders = {v: {self.name} | {nb for nb, l in self.links.items() if v in l.common}
+                       for v in self.scope}
+        self.holders = {v: frozenset(holders.get(v, ())) | {self.name} for v in self.scope}
+        shared_dyn = [v for v in self.scope
+                      if not self.filter.dynamics[v].static and len(self.holders[v]) > 1
+                      and self.links]
+        multiplicity = len(frozenset().union(*[self.holders[v] for v in shared_dyn])) if shared_dyn else 1
+        self.layout = ConservativeLayout(self.scope, [l.common for l in self.links.values()],
+                                         shared_dyn, multiplicity)
+        self.lam = 1.0
+        self.phase = _MEASURE
+        self.rejected_unknown = dict.fromkeys(REJECT_REASONS, 0)
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def step(self):
+        """Current filter step (0 = prior)."""
+        return self.filter.step
+
+    def variable(self, name):
+        """The variable of this robot called exactly ``name``."""
+        return self.scope.by_name(name)
+
+    def _link(self, neighbour):
+        try:
+            return self.links[neighbour]
+        except KeyError:
+            raise InputError("%s has no link to %r (neighbours: %s)"
+                             % (self.name, neighbour, ", ".join(sorted(self.links)) or "none"))
+
+    # ------------------------------------------------------------------ filtering
+    def predict(self, to_step=None, controls=None):
+        """Predict to ``to_step`` (default: the next step), one step of the models at a time.
+
+        Each step marginalizes the past state, applies conservative filtering and
+        predicts the channel filters. Unconfirmed outgoing messages of the step
+        being left count as not delivered.
+
+        Parameters
+        ----------
+        to_step : int, optional
+            Step to predict to; must be later than :attr:`step`.
+        controls : mapping Variable -> array_like, optional
+            Control inputs, applied at every step predicted.
+        """
+        target = self.step + 1 if to_step is None else int(to_step)
+        if target <= self.step:
+            raise PhaseError("%s: cannot predict from step %d to step %d" % (self.name, self.step, target))
+        while self.step < target:
+            self._predict_once(controls)
+
+    def _predict_once(self, controls):
+        p = self.filter.propagate(controls)
+        res = self.scheme.apply(p, self.layout)
+        if res is None:
+            self.filter.commit(p)
+            lam = 1.0
+        else:
+            z, L, lam = res
+            self.filter.commit_information(z, L)
+        for link in self.links.values():
+            if link.channel is not None:
+                cc = None if not controls else {v: u for v, u in controls.items() if v in link.common}
+                link.channel.predict(cc)
+                if self.scheme.deflates_channel_filters:
+                    link.channel.deflate(lam)
+            link.outbox = None
+            link.outbox_counted = False
+            link.confirmed = False
+        self.lam = lam
+        self.phase = _MEASURE
+
+    def update(self, measurements):
+        """Add this step's measurement factors (before the fusion phase of the step)."""
+        if self.phase == _FUSION:
+            raise PhaseError("%s: measurements for step %d arrived after its fusion phase began"
+                             % (self.name, self.step))
+        self.filter.update(measurements)
+
+    # ------------------------------------------------------------------ fusion
+    def _open_fusion(self):
+        if self.phase == _FUSION:
+            return
+        z, L = self.filter.zeta, self.filter.Lambda
+        for link in self.links.values():
+            mz, mL = schur_marginal(z, L, link.block, link.rest,
+                                    "%s: information of the variables not common with %s"
+                                    % (self.name, link.neighbour))
+            pz, pL = self.rule.outgoing(link, mz, mL)
+            link.seq += 1
+            link.outbox = FusionMessage(self.name, link.neighbour, self.step, self.rule.name,
+                                        link.common.variables, pz, pL, seq=link.seq)
+        self.phase = _FUSION
+
+    def outgoing(self, neighbour, stamp=0.0):
+        """The message for ``neighbour`` at the current step (from the pre-fusion state).
+
+        Calling it again in the same step returns the same message.
+        """
+        link = self._link(neighbour)
+        self._open_fusion()
+        msg = link.outbox
+        msg.stamp = float(stamp)
+        if not link.outbox_counted:
+            link.sent += 1
+            link.outbox_counted = True
+        return msg
+
+    def outgoing_all(self, stamp=0.0):
+        """Messages for every neighbour, in neighbour order."""
+        return [self.outgoing(nb, stamp) for nb in self.links]
+
+    def confirm(self, message, delivered):
+        """Tell the agent whether its outgoing ``message`` was delivered.
+
+        Must be called in the step the message was produced in. ``hs_cf`` adds a
+        delivered message to the link's channel filter; a lost one leaves it as is.
+        """
+        link = self._link(message.recipient)
+        if link.outbox is None or message is not link.outbox:
+            raise PhaseError("%s: confirm() of a message that is not the current outgoing "
+                             "message to %s (step %d)" % (self.name, message.recipient, message.step))
+        if link.confirmed:
+            raise PhaseError("%s: message to %s at step %d confirmed twice"
+                             % (self.name, message.recipient, message.step))
+        link.confirmed = True
+        if delivered:
+            self.rule.delivered(link, message.zeta, message.Lambda)
+            link.delivered += 1
+
+    def reject(self, sender, reason):
+        """Count a rejection decided outside the engine (e.g. by a ROS decoder)."""
+        if reason not in REJECT_REASONS:
+            raise InputError("unknown rejection reason %r" % (reason,))
+        bucket = self.links[sender].rejected if sender in self.links else self.rejected_unknown
+        bucket[reason] += 1
+
+    def _reject(self, sender, reason, detail):
+        self.reject(sender, reason)
+        raise MessageError(reason, "%s <- %s: %s" % (self.name, sender, detail))
+
+    def check_message(self, msg):
+        """Validate a received message; raises :class:`MessageError` (counted) or returns its link."""
+        s = msg.sender
+        if s not in self.links:
+            self._reject(s, "unknown_sender", "%r is not a neighbour" % (s,))
+        link = self.links[s]
+        if msg.recipient != self.name:
+            self._reject(s, "wrong_recipient", "addressed to %r" % (msg.recipient,))
+        if msg.rule != self.rule.name:
+            self._reject(s, "wrong_rule", "rule %r, this robot runs %r" % (msg.rule, self.rule.name))
+        if msg.step < self.step:
+            self._reject(s, "stale", "message for step %d, robot at step %d" % (msg.step, self.step))
+        if msg.step > self.step:
+            self._reject(s, "future", "message for step %d, robot at step %d" % (msg.step, self.step))
+        if link.received_step == self.step:
+            self._reject(s, "duplicate", "a message for step %d was already fused" % msg.step)
+        if tuple(msg.variables) != link.common.variables:
+            self._reject(s, "unknown_variable", "variables (%s), link has (%s)"
+                         % (", ".join(getattr(v, "name", str(v)) for v in msg.variables),
+                            ", ".join(link.common.names)))
+        n = link.common.dim
+        z = np.asarray(msg.zeta, dtype=float)
+        L = np.asarray(msg.Lambda, dtype=float)
+        if z.shape != (n,) or L.shape != (n, n):
+            self._reject(s, "wrong_dims", "shapes %s and %s, expected (%d,) and (%d, %d)"
+                         % (z.shape, L.shape, n, n, n))
+        if not (np.isfinite(z).all() and np.isfinite(L).all()):
+            self._reject(s, "non_finite", "NaN or infinite values")
+        asym = np.abs(L - L.T).max() if n else 0.0
+        if asym > SYMMETRY_RTOL * max(1.0, np.abs(L).max()):
+            self._reject(s, "not_symmetric", "max |L - L^T| = %.3g" % asym)
+        return link, z, L
+
+    def receive(self, msg):
+        """Fuse a neighbour's message of the current step; returns the rule's info (e.g. omega).
+
+        Raises :class:`MessageError` (and counts it) if the message is rejected; the
+        state is then unchanged.
+        """
+        link, z_in, L_in = self.check_message(msg)
+        self._open_fusion()
+        Z, Lam = self.filter.zeta, self.filter.Lambda
+        b = link.block
+        info = {}
+        mz, mL = schur_marginal(Z, Lam, b, link.rest,
+                                "%s: information of the variables not common with %s"
+                                % (self.name, link.neighbour))
+        try:
+            dz, dL, info = self.rule.fuse(link, mz, mL, z_in, L_in)
+        except InputError as e:
+            self._reject(msg.sender, "not_positive_definite", str(e))
+        newL = Lam.copy()
+        newz = Z.copy()
+        if isinstance(b, slice):
+            newL[b, b] += dL
+            newz[b] += dz
+        else:
+            newL[np.ix_(b, b)] += dL
+            newz[b] += dz
+        if not is_positive_definite(newL):
+            self._reject(msg.sender, "not_positive_definite",
+                         "joint information not positive definite after fusion")
+        self.filter.set_information(newz, newL)
+        self.rule.received(link, z_in, L_in)
+        link.received_step = self.step
+        link.received += 1
+        link.last_stamp = msg.stamp
+        if "omega" in info:
+            link.omega = info["omega"]
+        return info
+
+    # ------------------------------------------------------------------ reading
+    def estimate(self, v):
+        """``(mean, cov)`` of one variable (a :class:`Variable` or its exact name)."""
+        if not isinstance(v, Variable):
+            v = self.variable(v)
+        return self.filter.estimate(v)
+
+    def estimates(self):
+        """``{name: (mean, cov)}`` for every variable of the robot."""
+        return {v.name: self.filter.estimate(v) for v in self.scope}
+
+    def moments(self):
+        """``(mean, cov)`` of the robot's whole joint (scope order)."""
+        mu, cov = self.filter.moments()
+        return mu.copy(), cov.copy()
+
+    def information(self):
+        """The robot's joint in information form (a copy)."""
+        return self.filter.information()
+
+    def diagnostics(self):
+        """Lambda, omega and counters as a plain dict."""
+        return {"robot": self.name, "step": self.step, "rule": self.rule.name,
+                "conservative": self.scheme.name, "lambda": self.lam,
+                "links": {nb: l.snapshot() for nb, l in self.links.items()},
+                "rejected_unknown_sender": dict(self.rejected_unknown)}
+
+
+def centralized(prior, dynamics, name="centralized"):
+    """The centralized reference: one agent over the global state, fed every measurement."""
+    return Agent(name, prior, dynamics, neighbours={}, rule="isolated", conservative="none")

@@ -1,0 +1,202 @@
+"""Conservative filtering for heterogeneous fusion in dynamic systems.
+
+Filtering (eliminating the past state) couples variables that the heterogeneous
+fusion rule needs conditionally independent given the common variables
+(Dagan & Ahmed, IROS 2022; theory notes 2.2): marginalizing a common dynamic
+variable :math:`x_k` links every robot's local variables that depended on it, a
+*hidden* dependency no single robot holds. Two remedies are offered, chosen by name:
+
+``uniform`` (the paper's method)
+    Approximate the exact filtered information :math:`\\Lambda` by a sparse
+    :math:`\\Lambda_s` in which each link's common variables and the local variables
+    are decoupled (block diagonal of the marginals), and deflate it by the smallest
+    generalized eigenvalue
+
+    .. math:: \\lambda = \\lambda_{\\min}(\\Lambda, \\Lambda_s),\\qquad
+              \\Lambda_{cons} = \\lambda\\Lambda_s \\preceq \\Lambda,\\qquad
+              \\zeta_{cons} = \\Lambda_{cons}\\mu
+
+    The channel filters are deflated by the same :math:`\\lambda`.
+
+``conditional`` (default; derived for this package, see ``docs/conservative.md``)
+    Keep the exact marginal of the shared dynamic variables :math:`D` and inflate
+    only the conditional of the other variables :math:`N` given them, by the part
+    that every holder of :math:`D` shares: with :math:`N_k = K D_k + n`,
+    :math:`D_k = G D_{k+1} + e`, :math:`e \\sim \\mathcal N(0, P_e)`,
+
+    .. math:: K = \\Sigma_{ND}\\Sigma_{DD}^{-1},\\qquad
+              P_e = \\Sigma_{DD} - \\Sigma_{DD}F_D^T(F_D\\Sigma_{DD}F_D^T+Q_D)^{-1}F_D\\Sigma_{DD}
+
+    .. math:: \\Sigma_{NN,k+1} \\mathrel{+}= (m-1)\\,F_N K P_e K^T F_N^T
+
+    where :math:`m` is the number of robots holding any variable of :math:`D`. Since a
+    PSD matrix :math:`M` with :math:`m\\times m` blocks satisfies
+    :math:`M \\preceq m\\,\\mathrm{blkdiag}(M_{ii})`, replacing the shared residual
+    :math:`e` by independent copies of covariance :math:`mP_e` bounds the hidden
+    dependency and restores conditional independence. The common marginal is
+    untouched, so channel filters need no deflation. The reported
+    :math:`\\lambda = \\lambda_{\\min}(\\Lambda_{cons}, \\Lambda)` is the deflation in the
+    worst direction.
+
+``none``
+    Exact local filtering; over-confident after fusion (measured in the note).
+"""
+import numpy as np
+import scipy.linalg
+
+from .errors import InputError
+from .linalg import chol_solve, cholesky, eye, spd_inverse, symmetrize
+
+
+class ConservativeLayout:
+    """Which parts of a robot's scope conservative filtering must treat.
+
+    Parameters
+    ----------
+    scope : Scope
+        The robot's scope.
+    link_commons : sequence of Scope
+        Common variables of each link (:math:`\\chi_C^{ij}`).
+    shared_dynamic : sequence of Variable
+        Dynamic (non-static) variables held by at least one other robot.
+    multiplicity : int
+        Number of robots (this one included) that hold any of ``shared_dynamic``.
+    """
+
+    def __init__(self, scope, link_commons, shared_dynamic, multiplicity):
+        self.scope = scope
+        self.D = scope.indices([v for v in scope if v in set(shared_dynamic)])
+        self.N = np.setdiff1d(np.arange(scope.dim), self.D)
+        self.multiplicity = int(multiplicity)
+        # groups for the uniform (paper) scheme: merge overlapping common sets, rest local
+        groups = []
+        for c in link_commons:
+            s = set(c)
+            merged = [g for g in groups if g & s]
+            for g in merged:
+                groups.remove(g)
+                s |= g
+            groups.append(s)
+        covered = set().union(*groups) if groups else set()
+        local = [v for v in scope if v not in covered]
+        blocks = [scope.indices([v for v in scope if v in g]) for g in groups]
+        if local:
+            blocks.append(scope.indices(local))
+        self.groups = blocks
+
+
+class ConservativeScheme:
+    """Interface: turn an exact :class:`~.graph.Prediction` into a conservative one."""
+
+    name = "abstract"
+    deflates_channel_filters = False
+
+    def apply(self, prediction, layout):
+        """Return ``(zeta, Lambda, lam)`` to commit, or ``None`` to commit ``prediction`` as is.
+
+        ``lam`` is the deflation constant reported in the diagnostics.
+        """
+        raise NotImplementedError
+
+
+class NoConservative(ConservativeScheme):
+    """Exact local filtering; no deflation (:math:`\\lambda = 1`)."""
+
+    name = "none"
+
+    def apply(self, prediction, layout):
+        return None
+
+
+class UniformDeflation(ConservativeScheme):
+    """The paper's deflation: :math:`\\Lambda_{cons}=\\lambda\\Lambda_s`, :math:`\\lambda=\\lambda_{\\min}(\\Lambda,\\Lambda_s)`."""
+
+    name = "uniform"
+    deflates_channel_filters = True
+
+    @staticmethod
+    def sparse_approximation(cov, groups):
+        """:math:`\\Lambda_s`: block diagonal of the marginal informations of ``groups``."""
+        n = cov.shape[0]
+        Ls = np.zeros((n, n))
+        for g in groups:
+            ix = np.ix_(g, g)
+            Ls[ix] = spd_inverse(cov[ix], "marginal covariance of a conservative-filtering group")
+        return Ls
+
+    @staticmethod
+    def deflation_constant(Lam, Ls):
+        """Smallest generalized eigenvalue of :math:`(\\Lambda, \\Lambda_s)` (``scipy.linalg.eigh``)."""
+        w = scipy.linalg.eigh(Lam, Ls, eigvals_only=True, check_finite=False,
+                              subset_by_index=[0, 0])
+        return float(w[0])
+
+    def apply(self, prediction, layout):
+        if len(layout.groups) < 2:
+            return None
+        cov = prediction.cov
+        Lam = spd_inverse(cov, "predicted covariance")
+        Ls = self.sparse_approximation(cov, layout.groups)
+        lam = self.deflation_constant(Lam, Ls)
+        if not 0.0 < lam <= 1.0 + 1e-9:
+            raise InputError("uniform deflation: lambda=%r outside (0, 1]" % lam)
+        lam = min(lam, 1.0)  # round-off above 1 only; lambda <= 1 holds exactly
+        L_cons = lam * Ls
+        return L_cons @ prediction.mean, L_cons, lam
+
+
+class ConditionalInflation(ConservativeScheme):
+    """Inflate only the conditional of the non-shared states given the shared dynamic ones."""
+
+    name = "conditional"
+
+    def apply(self, prediction, layout):
+        D, N = layout.D, layout.N
+        m = layout.multiplicity
+        if len(D) == 0 or len(N) == 0 or m < 2:
+            return None
+        S0 = prediction.cov_prior
+        F = prediction.F
+        S_dd = S0[np.ix_(D, D)]
+        S_nd = S0[np.ix_(N, D)]
+        F_d = F[np.ix_(D, D)]
+        F_n = F[np.ix_(N, N)]
+        c_dd = cholesky(S_dd, "covariance of the shared dynamic variables")
+        K = chol_solve(c_dd, S_nd.T).T                               # K = S_nd S_dd^-1
+        P_pred = F_d @ S_dd @ F_d.T + prediction.Q[np.ix_(D, D)]     # F_D S_DD F_D^T + Q_D
+        c_p = cholesky(P_pred, "predicted covariance of the shared dynamic variables")
+        X = F_d @ S_dd
+        P_e = symmetrize(S_dd - X.T @ chol_solve(c_p, X))             # backward residual
+        W = F_n @ K                                                  # N_{k+1} loads W e
+        dS = (m - 1) * symmetrize(W @ P_e @ W.T)
+        cov = prediction.cov.copy()
+        cov[np.ix_(N, N)] += dS
+        c = cholesky(cov, "inflated predicted covariance")
+        Lam = symmetrize(chol_solve(c, eye(cov.shape[0])))
+        lam = self._lambda(prediction.cov, Lam, N, W, P_e, m)
+        return Lam @ prediction.mean, Lam, lam
+
+    @staticmethod
+    def _lambda(cov_true, Lam_cons, N, W, P_e, m):
+        """:math:`\\lambda_{\\min}(\\Lambda_{cons}, \\Lambda) = 1/(1+t_{\\max})` with :math:`t_{\\max}` the
+        largest eigenvalue of :math:`(m-1) P_e W^T \\Lambda_{NN} W` (a rank-|D| update of the covariance)."""
+        c = cholesky(cov_true, "predicted covariance")
+        E = np.zeros((cov_true.shape[0], W.shape[1]))
+        E[N] = W
+        T = E.T @ chol_solve(c, E)                 # W^T (Lambda_true)_NN W
+        t = np.linalg.eigvals((m - 1) * (P_e @ T)).real.max()
+        return float(1.0 / (1.0 + t))
+
+
+SCHEMES = {s.name: s for s in (NoConservative, UniformDeflation, ConditionalInflation)}
+
+
+def make_scheme(name):
+    """The conservative-filtering scheme called ``name`` (``none``, ``uniform``, ``conditional``)."""
+    if isinstance(name, ConservativeScheme):
+        return name
+    try:
+        return SCHEMES[name]()
+    except KeyError:
+        raise InputError("unknown conservative filtering scheme %r (known: %s)"
+                         % (name, ", ".join(sorted(SCHEMES))))

@@ -1,0 +1,309 @@
+"""Heterogeneous fusion rules behind one interface, chosen by name.
+
+For a link :math:`ij` with common variables :math:`\\chi_C^{ij}`, robot :math:`i`
+sends information over :math:`\\chi_C^{ij}` only, and the receiver adds a fusion
+factor on its common block. By identity (A4) of the theory notes, adding
+:math:`(\\bar\\zeta_C^f-\\bar\\zeta_C, \\bar\\Lambda_C^f-\\bar\\Lambda_C)` to the common
+block replaces the common marginal by the fused one and keeps the conditional
+:math:`p^i(\\chi^{i\\setminus j}\\mid\\chi_C^{ij})` exactly: the heterogeneous rule
+(paper, eq. 1).
+
+``hs_cf``  channel filter per link (Grime & Durrant-Whyte 1994; paper eq. 2):
+           message :math:`\\delta^i = \\bar{\\mathcal N}^i_C / p_c^{ij}`, fused
+           :math:`\\bar\\Lambda_f = \\bar\\Lambda^i_C + \\bar\\Lambda^j_C - \\Lambda_c^{ij}`.
+           The channel filter is updated only with information that was actually
+           delivered (the sender's own message when confirmed, the peer's on receipt).
+``hs_ci``  covariance intersection on the common states only (paper eqs. 3-4):
+           :math:`\\bar\\Lambda_f = \\omega\\bar\\Lambda^i_C + (1-\\omega)\\bar\\Lambda^j_C`, with
+           :math:`\\omega\\in[0,1]` minimizing log det or trace of the fused covariance.
+``naive``  adds the peer's marginal without removing common information (a
+           counter-example: it double counts).
+``isolated`` no fusion.
+"""
+import numpy as np
+
+from .errors import InputError
+from .linalg import cholesky, symmetrize
+
+
+class FusionMessage:
+    """What robot ``sender`` tells ``recipient`` about their common variables at ``step``.
+
+    Attributes
+    ----------
+    sender, recipient : str
+    step : int
+        Filter step the information is valid at.
+    rule : str
+        Name of the fusion rule that produced it.
+    variables : tuple of Variable
+        The common variables, in the order of the arrays.
+    zeta : ndarray (n,)
+        Information vector (``hs_cf``: the difference to the channel filter;
+        ``hs_ci``/``naive``: the sender's marginal).
+    Lambda : ndarray (n, n)
+        Information matrix, same convention.
+    seq : int
+        Sender-side sequence number (per link).
+    stamp : float
+        Time of validity in seconds (ROS time), 0 if unknown.
+    """
+
+    __slots__ = ("sender", "recipient", "step", "rule", "variables", "zeta", "Lambda", "seq", "stamp")
+
+    def __init__(self, sender, recipient, step, rule, variables, zeta, Lambda, seq=0, stamp=0.0):
+        self.sender = sender
+        self.recipient = recipient
+        self.step = int(step)
+        self.rule = rule
+        self.variables = tuple(variables)
+        self.zeta = zeta
+        self.Lambda = Lambda
+        self.seq = int(seq)
+        self.stamp = float(stamp)
+
+    def __repr__(self):
+        return ("FusionMessage(%s->%s, step=%d, rule=%s, vars=%s)"
+                % (self.sender, self.recipient, self.step, self.rule,
+                   ",".join(v.name for v in self.variables)))
+
+    @property
+    def floats(self):
+        """Numbers on the wire using the symmetry of :math:`\\Lambda`: :math:`n(n+3)/2`."""
+        return message_floats(len(self.zeta))
+
+
+# ---------------------------------------------------------------------------
+# Covariance intersection weight
+# ---------------------------------------------------------------------------
+def ci_weight(La, Lb, criterion="logdet", tol=1e-10):
+    """The CI weight :math:`\\omega^* = \\arg\\min_{\\omega\\in[0,1]} J(\\omega)`.
+
+    .. math:: J(\\omega) = \\log\\det\\big((\\omega\\Lambda_a+(1-\\omega)\\Lambda_b)^{-1}\\big)
+              \\ \\text{or}\\ \\operatorname{tr}\\big((\\omega\\Lambda_a+(1-\\omega)\\Lambda_b)^{-1}\\big)
+
+    Both criteria are convex in :math:`\\omega` (theory notes 4.1). With
+    :math:`\\Lambda_b = C C^T` and the eigen-decomposition
+    :math:`C^{-1}\\Lambda_a C^{-T} = V\\operatorname{diag}(\\mu)V^T`,
+
+    .. math:: J_{\\log\\det}(\\omega) = -\\log\\det\\Lambda_b - \\sum_i\\log(1+\\omega(\\mu_i-1)),\\qquad
+              J_{tr}(\\omega) = \\sum_i \\frac{w_i}{1+\\omega(\\mu_i-1)},\\ w_i = \\|C^{-T}v_i\\|^2
+
+    so the bounded scalar problem is solved exactly on these scalars: endpoints when
+    the derivative does not change sign on [0, 1], else safeguarded Newton/bisection
+    on :math:`J'(\\omega)=0`.
+
+    Parameters
+    ----------
+    La, Lb : ndarray
+        Information matrices of the two estimates (positive definite).
+    criterion : {"logdet", "trace"}
+
+    Returns
+    -------
+    float
+        :math:`\\omega^*`, the weight of ``La``.
+    """
+    c = cholesky(Lb, "CI: information of the received estimate")
+    Ci = np.linalg.inv(c)                 # C^{-1}, triangular, small
+    M = symmetrize(Ci @ La @ Ci.T)
+    mu, V = np.linalg.eigh(M)
+    a = mu - 1.0
+    if criterion == "logdet":
+        def dJ(w):
+            return -np.sum(a / (1.0 + w * a))
+
+        def d2J(w):
+            d = 1.0 + w * a
+            return np.sum((a / d) ** 2)
+    elif criterion == "trace":
+        wts = np.sum((Ci.T @ V) ** 2, axis=0)
+
+        def dJ(w):
+            d = 1.0 + w * a
+            return -np.sum(wts * a / d ** 2)
+
+        def d2J(w):
+            d = 1.0 + w * a
+            return 2.0 * np.sum(wts * a * a / d ** 3)
+    else:
+        raise InputError("unknown CI criterion %r (known: logdet, trace)" % (criterion,))
+    g0 = dJ(0.0)
+    if g0 >= 0.0:
+        return 0.0
+    g1 = dJ(1.0)
+    if g1 <= 0.0:
+        return 1.0
+    lo, hi = 0.0, 1.0
+    w = 0.5
+    for _ in range(100):
+        g = dJ(w)
+        if g > 0:
+            hi = w
+        else:
+            lo = w
+        h = d2J(w)
+        step = w - g / h if h > 0 else 0.5 * (lo + hi)
+        w = step if lo < step < hi else 0.5 * (lo + hi)
+        if hi - lo < tol or abs(g) < 1e-14:
+            break
+    return float(w)
+
+
+def ci_objective(La, Lb, w, criterion="logdet"):
+    """:math:`J(\\omega)` evaluated directly (for tests and diagnostics)."""
+    L = w * La + (1.0 - w) * Lb
+    if criterion == "logdet":
+        return -np.linalg.slogdet(L)[1]
+    return float(np.trace(np.linalg.inv(L)))
+
+
+# ---------------------------------------------------------------------------
+# Rules
+# ---------------------------------------------------------------------------
+class FusionRule:
+    """Interface of a fusion rule.
+
+    A rule turns the robot's marginal over a link's common variables into an
+    outgoing payload, and a received payload into the fusion factor
+    :math:`(\\delta\\zeta, \\delta\\Lambda)` to add to the common block.
+    """
+
+    name = "abstract"
+    #: whether the rule keeps a channel filter on each link
+    uses_channel_filter = False
+    #: whether the rule exchanges messages at all
+    communicates = True
+
+    def outgoing(self, link, marg_z, marg_L):
+        """Payload ``(zeta, Lambda)`` to send on ``link`` given the own common marginal."""
+        raise NotImplementedError
+
+    def fuse(self, link, marg_z, marg_L, z_in, L_in):
+        """Fusion factor ``(dz, dL, info)`` from a received payload; ``info`` holds e.g. omega."""
+        raise NotImplementedError
+
+    def delivered(self, link, z_out, L_out):
+        """Book-keeping once the caller confirms an outgoing payload was delivered."""
+
+    def received(self, link, z_in, L_in):
+        """Book-keeping after a received payload was fused."""
+
+
+class HsCf(FusionRule):
+    """Heterogeneous-state channel filter (HS-CF)."""
+
+    name = "hs_cf"
+    uses_channel_filter = True
+
+    def outgoing(self, link, marg_z, marg_L):
+        cf = link.channel
+        return marg_z - cf.zeta, marg_L - cf.Lambda
+
+    def fuse(self, link, marg_z, marg_L, z_in, L_in):
+        return z_in, L_in, {}
+
+    def delivered(self, link, z_out, L_out):
+        link.channel.add(z_out, L_out)
+
+    def received(self, link, z_in, L_in):
+        link.channel.add(z_in, L_in)
+
+
+class HsCi(FusionRule):
+    """Heterogeneous-state covariance intersection (HS-CI) on the common states only.
+
+    Parameters
+    ----------
+    criterion : {"logdet", "trace"}
+        What :math:`\\omega` minimizes (default log det, as the paper).
+    """
+
+    name = "hs_ci"
+
+    def __init__(self, criterion="logdet"):
+        if criterion not in ("logdet", "trace"):
+            raise InputError("hs_ci: unknown criterion %r (known: logdet, trace)" % (criterion,))
+        self.criterion = criterion
+
+    def outgoing(self, link, marg_z, marg_L):
+        return marg_z, marg_L
+
+    def fuse(self, link, marg_z, marg_L, z_in, L_in):
+        w = ci_weight(marg_L, L_in, self.criterion)
+        # fused - own = (w - 1) own + (1 - w) in
+        return (1.0 - w) * (z_in - marg_z), (1.0 - w) * (L_in - marg_L), {"omega": w}
+
+
+class Naive(FusionRule):
+    """Adds the peer's marginal, ignoring common information (double counts)."""
+
+    name = "naive"
+
+    def outgoing(self, link, marg_z, marg_L):
+        return marg_z, marg_L
+
+    def fuse(self, link, marg_z, marg_L, z_in, L_in):
+        return z_in, L_in, {}
+
+
+class Isolated(FusionRule):
+    """No fusion: the robot never sends nor fuses."""
+
+    name = "isolated"
+    communicates = False
+
+    def outgoing(self, link, marg_z, marg_L):  # pragma: no cover - never called
+        raise InputError("the isolated rule sends no messages")
+
+    def fuse(self, link, marg_z, marg_L, z_in, L_in):  # pragma: no cover
+        raise InputError("the isolated rule fuses nothing")
+
+
+RULES = {r.name: r for r in (HsCf, HsCi, Naive, Isolated)}
+
+
+def make_rule(name, **options):
+    """The fusion rule called ``name`` (``hs_cf``, ``hs_ci``, ``naive``, ``isolated``)."""
+    if isinstance(name, FusionRule):
+        return name
+    try:
+        cls = RULES[name]
+    except KeyError:
+        raise InputError("unknown fusion rule %r (known: %s)" % (name, ", ".join(sorted(RULES))))
+    return cls(**options)
+
+
+class ChannelFilter:
+    """The common information :math:`p_c^{ij}(\\chi_C^{ij})` of one link, in information form.
+
+    It starts from the common prior, is predicted with the common variables' own
+    dynamics (which must not depend on local variables) and receives only what was
+    delivered on the link.
+    """
+
+    def __init__(self, filt):
+        self.filter = filt
+
+    @property
+    def zeta(self):
+        return self.filter.zeta
+
+    @property
+    def Lambda(self):
+        return self.filter.Lambda
+
+    def predict(self, controls=None):
+        self.filter.predict(controls)
+
+    def add(self, dz, dL):
+        self.filter.set_information(self.filter.zeta + dz, self.filter.Lambda + dL)
+
+    def deflate(self, lam):
+        """Multiply :math:`\\zeta_c, \\Lambda_c` by :math:`\\lambda` (the paper's ``updateGraph``)."""
+        self.filter.set_information(lam * self.filter.zeta, lam * self.filter.Lambda)
+
+
+def message_floats(n):
+    """:math:`n(n+3)/2`: numbers of a dense information-form Gaussian over n scalars."""
+    return n * (n + 3) // 2

@@ -1,0 +1,130 @@
+"""Small dense linear-algebra helpers: validation and Cholesky-based solves.
+
+The hot path calls LAPACK (``dpotrf``/``dpotrs``) directly: for the 4-20 state
+matrices of a robot these calls cost 1-3 microseconds, several times less than the
+``numpy.linalg`` wrappers. Nothing here repairs a bad matrix: a failed Cholesky is a
+:class:`~fgddf_ros.engine.errors.NotPositiveDefiniteError` naming the matrix.
+"""
+import numpy as np
+from scipy.linalg import lapack
+
+from .errors import NonFiniteError, NotPositiveDefiniteError, NotSymmetricError, ShapeError
+
+#: Relative tolerance of the symmetry check, scaled by the matrix's largest entry.
+SYMMETRY_RTOL = 1e-9
+
+_EYE = {}
+
+
+def eye(n):
+    """A cached, read-only identity of size ``n``."""
+    e = _EYE.get(n)
+    if e is None:
+        e = np.eye(n)
+        e.setflags(write=False)
+        _EYE[n] = e
+    return e
+
+
+def as_vector(x, n, what):
+    """``x`` as a finite float vector of length ``n``; raises naming ``what``."""
+    a = np.asarray(x, dtype=float)
+    if a.ndim == 0 and n == 1:
+        a = a.reshape(1)
+    if a.shape != (n,):
+        raise ShapeError(what, (n,), a.shape)
+    if not np.isfinite(a).all():
+        raise NonFiniteError(what)
+    return a
+
+
+def as_matrix(A, shape, what):
+    """``A`` as a finite float matrix of the given shape."""
+    a = np.asarray(A, dtype=float)
+    if a.ndim == 0 and shape == (1, 1):
+        a = a.reshape(1, 1)
+    if a.shape != tuple(shape):
+        raise ShapeError(what, shape, a.shape)
+    if not np.isfinite(a).all():
+        raise NonFiniteError(what)
+    return a
+
+
+def check_symmetric(A, what):
+    """Raise :class:`NotSymmetricError` if ``A`` is not symmetric up to round-off."""
+    if A.size == 0:
+        return
+    asym = np.abs(A - A.T).max()
+    if asym > SYMMETRY_RTOL * max(1.0, np.abs(A).max()):
+        raise NotSymmetricError(what, asym)
+
+
+def as_symmetric(A, n, what):
+    """A finite, symmetric ``n x n`` float matrix (validated, not repaired)."""
+    a = as_matrix(A, (n, n), what)
+    check_symmetric(a, what)
+    return a
+
+
+def symmetrize(A):
+    """:math:`(A + A^T)/2`, used after Schur complements to remove round-off."""
+    return 0.5 * (A + A.T)
+
+
+def cholesky(A, what):
+    """Lower Cholesky factor of ``A``; :class:`NotPositiveDefiniteError` if it fails."""
+    if A.shape[0] == 0:
+        return A
+    c, info = lapack.dpotrf(A, lower=1, clean=1)
+    if info != 0:
+        raise NotPositiveDefiniteError(what)
+    return c
+
+
+def is_positive_definite(A):
+    """True if a Cholesky factorization of ``A`` succeeds."""
+    if A.shape[0] == 0:
+        return True
+    _, info = lapack.dpotrf(A, lower=1, clean=0)
+    return info == 0
+
+
+def chol_solve(c, B):
+    """Solve :math:`A X = B` given the lower Cholesky factor ``c`` of ``A``."""
+    if c.shape[0] == 0:
+        return np.zeros_like(B)
+    x, info = lapack.dpotrs(c, B, lower=1)
+    if info != 0:  # pragma: no cover - only on malformed arguments
+        raise ValueError("dpotrs failed with info=%d" % info)
+    return x
+
+
+def spd_inverse(A, what):
+    """Inverse of a symmetric positive-definite matrix via Cholesky."""
+    n = A.shape[0]
+    if n == 0:
+        return A.copy()
+    c = cholesky(A, what)
+    return symmetrize(chol_solve(c, eye(n)))
+
+
+def spd_inverse_and_factor(A, what):
+    """``(A^{-1}, chol(A))`` for a symmetric positive-definite ``A``."""
+    n = A.shape[0]
+    c = cholesky(A, what)
+    return symmetrize(chol_solve(c, eye(n))), c
+
+
+def check_spd(A, n, what):
+    """Validate a covariance-like matrix: shape, finite, symmetric, positive definite."""
+    a = as_symmetric(A, n, what)
+    cholesky(a, what)
+    return a
+
+
+def check_psd(A, n, what, tol=1e-12):
+    """Validate a symmetric positive *semi*-definite matrix (e.g. a zero process noise)."""
+    a = as_symmetric(A, n, what)
+    if n and np.linalg.eigvalsh(a).min() < -tol * max(1.0, np.abs(a).max()):
+        raise NotPositiveDefiniteError(what + " (not positive semi-definite)")
+    return a

@@ -1,0 +1,401 @@
+"""Dynamics and measurement models, linear and nonlinear, with Jacobians.
+
+Dynamics act on one variable each (each variable's motion is independent of the
+others, as in every scenario of the paper):
+
+.. math:: x_{k+1} = f(x_k, u_k) + w_k,\\qquad w_k\\sim\\mathcal N(0, Q)
+
+Measurement models act on an ordered tuple of variables:
+
+.. math:: z = h(\\chi_s) + v,\\qquad v\\sim\\mathcal N(0, R)
+
+Nonlinear models are linearized at the current mean (extended information filter,
+Thrun et al., *Probabilistic Robotics*, Table 3.6); bearings are wrapped to
+:math:`(-\\pi, \\pi]` in the residual.
+"""
+import math
+
+import numpy as np
+
+from .errors import ModelError
+from .linalg import as_matrix, as_vector, check_psd, check_spd, spd_inverse
+from .variables import Variable
+
+
+def wrap_angle(a):
+    """Wrap angle(s) to :math:`(-\\pi, \\pi]`."""
+    w = np.mod(np.asarray(a, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
+    return np.where(w == -np.pi, np.pi, w)
+
+
+# ---------------------------------------------------------------------------
+# Dynamics
+# ---------------------------------------------------------------------------
+class Dynamics:
+    """Base class: the motion of one variable over one time step.
+
+    Attributes
+    ----------
+    dim : int
+        State dimension.
+    control_dim : int
+        Dimension of the control input :math:`u` (0: none).
+    Q : ndarray
+        Additive process noise covariance per step (symmetric PSD).
+    static : bool
+        True for a variable that does not move (bias, landmark): no prediction
+        factor, no time index.
+    linear : bool
+        True if :math:`f` is affine with a constant Jacobian.
+    angle_indices : tuple of int
+        Components that are angles and are wrapped after prediction.
+    """
+
+    dim = 0
+    control_dim = 0
+    static = False
+    linear = True
+    angle_indices = ()
+
+    def propagate(self, x, u=None):
+        """Return :math:`(f(x,u), F=\\partial f/\\partial x)` at ``x``."""
+        raise NotImplementedError
+
+
+class Static(Dynamics):
+    """A variable that does not change: :math:`x_{k+1} = x_k` with no noise."""
+
+    static = True
+
+    def __init__(self, dim):
+        self.dim = int(dim)
+        self.Q = np.zeros((self.dim, self.dim))
+        self.F = np.eye(self.dim)
+
+    def propagate(self, x, u=None):
+        return x, self.F
+
+    def __repr__(self):
+        return "Static(%d)" % self.dim
+
+
+class LinearDynamics(Dynamics):
+    """:math:`x_{k+1} = F x_k + G u_k + w_k`.
+
+    Parameters
+    ----------
+    F : array_like, (n, n)
+        State transition.
+    Q : array_like, (n, n)
+        Process noise covariance (symmetric PSD).
+    G : array_like, (n, m), optional
+        Control input matrix.
+    name : str
+        Used in error messages.
+    """
+
+    def __init__(self, F, Q, G=None, name="linear dynamics"):
+        F = np.asarray(F, dtype=float)
+        if F.ndim != 2 or F.shape[0] != F.shape[1]:
+            raise ModelError("%s: F must be square, got shape %s" % (name, F.shape))
+        n = F.shape[0]
+        self.dim = n
+        self.F = as_matrix(F, (n, n), name + ": F")
+        self.Q = check_psd(Q, n, name + ": Q")
+        if G is None:
+            self.G = None
+            self.control_dim = 0
+        else:
+            G = np.asarray(G, dtype=float)
+            if G.ndim != 2 or G.shape[0] != n:
+                raise ModelError("%s: G must have %d rows, got shape %s" % (name, n, G.shape))
+            self.G = as_matrix(G, G.shape, name + ": G")
+            self.control_dim = G.shape[1]
+        self.name = name
+
+    def propagate(self, x, u=None):
+        fx = self.F @ x
+        if u is not None:
+            if self.G is None:
+                raise ModelError("%s takes no control input" % self.name)
+            fx = fx + self.G @ u
+        return fx, self.F
+
+    def __repr__(self):
+        return "LinearDynamics(dim=%d, control_dim=%d)" % (self.dim, self.control_dim)
+
+
+def constant_velocity(dt, Q, name="constant velocity"):
+    """Nearly-constant-velocity model for :math:`t=[x,\\dot x,y,\\dot y]`.
+
+    .. math::
+        F=\\begin{bmatrix}1&dt&0&0\\\\0&1&0&0\\\\0&0&1&dt\\\\0&0&0&1\\end{bmatrix},\\quad
+        G=\\begin{bmatrix}dt^2/2&0\\\\dt&0\\\\0&dt^2/2\\\\0&dt\\end{bmatrix}
+
+    ``Q`` is the full additive covariance per step (reference experiments, Table 1:
+    ``Q = 0.08 I4``); a scalar is read as ``Q * I4``.
+    """
+    dt = float(dt)
+    if not dt > 0:
+        raise ModelError("%s: dt must be positive, got %r" % (name, dt))
+    F = np.array([[1, dt, 0, 0], [0, 1, 0, 0], [0, 0, 1, dt], [0, 0, 0, 1]], dtype=float)
+    G = np.array([[dt * dt / 2, 0], [dt, 0], [0, dt * dt / 2], [0, dt]], dtype=float)
+    Q = np.asarray(Q, dtype=float)
+    if Q.ndim == 0:
+        Q = float(Q) * np.eye(4)
+    return LinearDynamics(F, Q, G, name=name)
+
+
+def controlled_position(Q, name="controlled position"):
+    """Position with a known control displacement: :math:`x_{k+1} = x_k + u_k + w_k`.
+
+    The paper's simulated targets (Section IV-A): 2-D position, known motion control
+    :math:`u^m_k`, additive Gaussian noise.
+    """
+    Q = np.asarray(Q, dtype=float)
+    n = Q.shape[0] if Q.ndim == 2 else 2
+    if Q.ndim == 0:
+        Q = float(Q) * np.eye(2)
+    return LinearDynamics(np.eye(n), Q, np.eye(n), name=name)
+
+
+class Bicycle(Dynamics):
+    """Discrete Dubins/bicycle model of a robot pose :math:`r=[x, y, \\theta]`.
+
+    .. math::
+        x^+ = x + v\\cos\\theta\\,dt,\\quad y^+ = y + v\\sin\\theta\\,dt,\\quad
+        \\theta^+ = \\theta + \\frac{v}{L}\\tan\\phi\\,dt
+
+    with control :math:`u=[v, \\phi]` (speed in m/s, steering angle in rad) and
+    additive noise :math:`Q` (paper, Section IV-A; theory notes, 7.2).
+
+    .. math::
+        F = \\begin{bmatrix}1&0&-v\\sin\\theta\\,dt\\\\0&1&v\\cos\\theta\\,dt\\\\0&0&1\\end{bmatrix}
+    """
+
+    dim = 3
+    control_dim = 2
+    linear = False
+    angle_indices = (2,)
+
+    def __init__(self, dt, wheelbase, Q, name="bicycle"):
+        self.dt = float(dt)
+        self.L = float(wheelbase)
+        if not self.dt > 0 or not self.L > 0:
+            raise ModelError("%s: dt and wheelbase must be positive" % name)
+        self.Q = check_psd(Q, 3, name + ": Q")
+        self.name = name
+
+    def propagate(self, x, u=None):
+        if u is None:
+            raise ModelError("%s needs a control input [v, phi]" % self.name)
+        v, phi = float(u[0]), float(u[1])
+        th = float(x[2])
+        c, s = math.cos(th), math.sin(th)
+        dt = self.dt
+        fx = np.array([x[0] + v * c * dt, x[1] + v * s * dt,
+                       float(wrap_angle(th + v / self.L * math.tan(phi) * dt))])
+        F = np.array([[1.0, 0.0, -v * s * dt], [0.0, 1.0, v * c * dt], [0.0, 0.0, 1.0]])
+        return fx, F
+
+    def control_jacobian(self, x, u):
+        """:math:`G_u=\\partial f/\\partial[v,\\phi]` (theory notes 7.2), for checks."""
+        v, phi = float(u[0]), float(u[1])
+        th = float(x[2])
+        dt = self.dt
+        return np.array([[math.cos(th) * dt, 0.0], [math.sin(th) * dt, 0.0],
+                         [math.tan(phi) * dt / self.L, v * dt / (self.L * math.cos(phi) ** 2)]])
+
+    def __repr__(self):
+        return "Bicycle(dt=%g, L=%g)" % (self.dt, self.L)
+
+
+# ---------------------------------------------------------------------------
+# Measurements
+# ---------------------------------------------------------------------------
+class MeasurementModel:
+    """Base class: :math:`z = h(\\chi_s) + v`, :math:`v \\sim \\mathcal N(0, R)`.
+
+    Attributes
+    ----------
+    variables : tuple of Variable
+        The measured variables :math:`\\chi_s`, in order.
+    dim : int
+        Measurement dimension.
+    R : ndarray
+        Noise covariance (SPD).
+    linear : bool
+        True if :math:`h(\\chi)=H\\chi` with constant blocks (then the information
+        contribution :math:`H^T R^{-1} H` is cached).
+    angle_indices : tuple of int
+        Components that are angles, wrapped in the residual.
+    """
+
+    linear = False
+    angle_indices = ()
+
+    def _init_noise(self, R, name):
+        self.R = check_spd(R, self.dim, name + ": R")
+        self.R_inv = spd_inverse(self.R, name + ": R")
+
+    def linearize(self, means):
+        """Return ``(h, blocks)``: :math:`h(\\bar\\chi)` and one Jacobian block per variable."""
+        raise NotImplementedError
+
+    def residual(self, z, h):
+        """:math:`z - h`, with angle components wrapped."""
+        r = z - h
+        for i in self.angle_indices:
+            r[i] = wrap_angle(r[i])
+        return r
+
+    def check_value(self, z):
+        """Validate a measured value (shape and finiteness)."""
+        return as_vector(z, self.dim, "measurement %s" % self.name)
+
+
+class LinearMeasurement(MeasurementModel):
+    """:math:`z = \\sum_v H_v v + v`, e.g. the hardware scenario's
+    :math:`y = t + s + v` (``H_t=[[1,0,0,0],[0,0,1,0]]``, ``H_s = I_2``).
+
+    Parameters
+    ----------
+    blocks : sequence of (Variable, array_like)
+        The measured variables with their Jacobian blocks, in order.
+    R : array_like
+        Noise covariance.
+    name : str
+        Used in messages and logs.
+    """
+
+    linear = True
+
+    def __init__(self, blocks, R, name="linear measurement"):
+        blocks = list(blocks)
+        if not blocks:
+            raise ModelError("%s: needs at least one measured variable" % name)
+        self.name = name
+        self.variables = tuple(v for v, _ in blocks)
+        dim = None
+        Hs = []
+        for v, H in blocks:
+            if not isinstance(v, Variable):
+                raise ModelError("%s: %r is not a Variable" % (name, v))
+            H = np.asarray(H, dtype=float)
+            if H.ndim != 2 or H.shape[1] != v.dim:
+                raise ModelError("%s: block of %r must have %d columns, got shape %s"
+                                 % (name, v.name, v.dim, H.shape))
+            if dim is None:
+                dim = H.shape[0]
+            elif H.shape[0] != dim:
+                raise ModelError("%s: block of %r has %d rows, expected %d"
+                                 % (name, v.name, H.shape[0], dim))
+            Hs.append(as_matrix(H, H.shape, "%s: block of %s" % (name, v.name)))
+        self.dim = dim
+        self.H_blocks = tuple(Hs)
+        self.H = np.hstack(Hs)
+        self._init_noise(R, name)
+
+    def linearize(self, means):
+        h = sum(H @ m for H, m in zip(self.H_blocks, means))
+        return h, self.H_blocks
+
+    def __repr__(self):
+        return "LinearMeasurement(%s, [%s])" % (self.name, ", ".join(v.name for v in self.variables))
+
+
+class RangeBearing(MeasurementModel):
+    """Range and bearing from a robot pose :math:`[x, y, \\theta]` to a point.
+
+    The point is either a known landmark position or an estimated target variable
+    (position components ``target_xy``). With :math:`\\delta = p - [x, y]`,
+    :math:`q = \\delta^T\\delta`:
+
+    .. math::
+        h = \\begin{bmatrix}\\sqrt q\\\\ \\operatorname{atan2}(\\delta_y, \\delta_x) - \\theta\\end{bmatrix},\\quad
+        H_{pose} = \\begin{bmatrix}-\\delta_x/\\sqrt q & -\\delta_y/\\sqrt q & 0\\\\
+        \\delta_y/q & -\\delta_x/q & -1\\end{bmatrix},\\quad
+        H_{p} = \\begin{bmatrix}\\delta_x/\\sqrt q & \\delta_y/\\sqrt q\\\\
+        -\\delta_y/q & \\delta_x/q\\end{bmatrix}
+
+    (Thrun et al., eq. 7.14; theory notes 7.1). The bearing residual is wrapped.
+
+    Raises :class:`ModelError` if the predicted range is below ``min_range`` (the
+    Jacobian is undefined there; the measurement is rejected, not clamped).
+    """
+
+    dim = 2
+    angle_indices = (1,)
+
+    def __init__(self, pose, R, landmark=None, target=None, target_xy=(0, 1),
+                 min_range=1e-6, name="range-bearing"):
+        if (landmark is None) == (target is None):
+            raise ModelError("%s: give exactly one of landmark or target" % name)
+        if not isinstance(pose, Variable) or pose.dim != 3:
+            raise ModelError("%s: pose must be a 3-dim Variable [x, y, theta]" % name)
+        self.name = name
+        self.pose = pose
+        self.min_range = float(min_range)
+        if landmark is not None:
+            self.landmark = as_vector(landmark, 2, name + ": landmark position")
+            self.target = None
+            self.variables = (pose,)
+        else:
+            if not isinstance(target, Variable):
+                raise ModelError("%s: target must be a Variable" % name)
+            ix, iy = int(target_xy[0]), int(target_xy[1])
+            if not (0 <= ix < target.dim and 0 <= iy < target.dim and ix != iy):
+                raise ModelError("%s: target_xy %r out of range for %r" % (name, target_xy, target.name))
+            self.landmark = None
+            self.target = target
+            self.target_xy = (ix, iy)
+            self.variables = (pose, target)
+        self._init_noise(R, name)
+
+    def point(self, means):
+        """Position of the observed point at the linearization means."""
+        if self.target is None:
+            return self.landmark
+        t = means[1]
+        return np.array([t[self.target_xy[0]], t[self.target_xy[1]]])
+
+    def linearize(self, means):
+        r = means[0]
+        p = self.point(means)
+        dx, dy = p[0] - r[0], p[1] - r[1]
+        q = dx * dx + dy * dy
+        if q < self.min_range ** 2:
+            raise ModelError("%s: predicted range %.3g m is below min_range %.3g m"
+                             % (self.name, math.sqrt(q), self.min_range))
+        sq = math.sqrt(q)
+        h = np.array([sq, float(wrap_angle(math.atan2(dy, dx) - r[2]))])
+        H_pose = np.array([[-dx / sq, -dy / sq, 0.0], [dy / q, -dx / q, -1.0]])
+        if self.target is None:
+            return h, (H_pose,)
+        H_t = np.zeros((2, self.target.dim))
+        H_t[:, self.target_xy[0]] = [dx / sq, -dy / q]
+        H_t[:, self.target_xy[1]] = [dy / sq, dx / q]
+        return h, (H_pose, H_t)
+
+    def __repr__(self):
+        return "RangeBearing(%s)" % self.name
+
+
+class Measurement:
+    """A measured value together with the model that explains it.
+
+    Parameters
+    ----------
+    model : MeasurementModel
+    value : array_like, shape (model.dim,)
+        Validated at construction (shape, finiteness).
+    """
+
+    __slots__ = ("model", "value")
+
+    def __init__(self, model, value):
+        self.model = model
+        self.value = model.check_value(value)
+
+    def __repr__(self):
+        return "Measurement(%s, %s)" % (self.model.name, np.array2string(self.value, precision=3))

@@ -1,0 +1,26 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>fgddf_ros</name>
+  <version>0.1.0</version>
+  <description>
+    Heterogeneous factor-graph decentralized data fusion (HS-CF and HS-CI) for teams of
+    ROS 1 robots: each robot estimates its own subset of the world and fuses only the
+    variables it shares with each neighbour, over lossy links.
+  </description>
+  <maintainer email="fgddf@example.org">fgddf_ros maintainers</maintainer>
+  <license>BSD-3-Clause</license>
+
+  <buildtool_depend>catkin</buildtool_depend>
+  <buildtool_depend condition="$ROS_PYTHON_VERSION == 3">python3-setuptools</buildtool_depend>
+
+  <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-matplotlib</exec_depend>
+  <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-numpy</exec_depend>
+  <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-scipy</exec_depend>
+  <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-yaml</exec_depend>
+  <exec_depend>rospy</exec_depend>
+
+  <test_depend condition="$ROS_PYTHON_VERSION == 3">python3-pytest</test_depend>
+  <test_depend>rosbag</test_depend>
+  <test_depend>rostest</test_depend>
+</package>
