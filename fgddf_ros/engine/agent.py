@@ -48,6 +48,7 @@ class Link:
         self.channel = None
         self.seq = 0
         self.outbox = None
+        self.marginal = (-1, None, None)
         self.outbox_counted = False
         self.confirmed = False
         self.received_step = None
@@ -111,6 +112,7 @@ class Agent:
             if not len(common):
                 raise InputError("%s: link to %s has no common variables" % (self.name, nb))
             link = Link(nb, common, self.scope)
+            link.label_rest = "%s: information of the variables not common with %s" % (self.name, nb)
             if self.rule.uses_channel_filter:
                 link.channel = ChannelFilter(InformationFilter(
                     prior.marginal(common), {v: dynamics[v] for v in common},
@@ -126,11 +128,19 @@ class Agent:
         multiplicity = len(frozenset().union(*[self.holders[v] for v in shared_dyn])) if shared_dyn else 1
         self.layout = ConservativeLayout(self.scope, [l.common for l in self.links.values()],
                                          shared_dyn, multiplicity)
-        self.lam = 1.0
+        self._lam = 1.0
         self.phase = _MEASURE
         self.rejected_unknown = dict.fromkeys(REJECT_REASONS, 0)
 
     # ------------------------------------------------------------------ helpers
+    @property
+    def lam(self):
+        """Deflation constant of the last prediction (1 = nothing deflated)."""
+        lam = self._lam
+        if lam.__class__ is not float:
+            lam = self._lam = float(lam)
+        return lam
+
     @property
     def step(self):
         """Current filter step (0 = prior)."""
@@ -162,6 +172,8 @@ class Agent:
         controls : mapping Variable -> array_like, optional
             Control inputs, applied at every step predicted.
         """
+        if controls:
+            controls = {v: u for v, u in controls.items() if v in self.scope}
         target = self.step + 1 if to_step is None else int(to_step)
         if target <= self.step:
             raise PhaseError("%s: cannot predict from step %d to step %d" % (self.name, self.step, target))
@@ -182,11 +194,11 @@ class Agent:
                 cc = None if not controls else {v: u for v, u in controls.items() if v in link.common}
                 link.channel.predict(cc)
                 if self.scheme.deflates_channel_filters:
-                    link.channel.deflate(lam)
+                    link.channel.deflate(float(lam))
             link.outbox = None
             link.outbox_counted = False
             link.confirmed = False
-        self.lam = lam
+        self._lam = lam
         self.phase = _MEASURE
 
     def update(self, measurements):
@@ -202,9 +214,8 @@ class Agent:
             return
         z, L = self.filter.zeta, self.filter.Lambda
         for link in self.links.values():
-            mz, mL = schur_marginal(z, L, link.block, link.rest,
-                                    "%s: information of the variables not common with %s"
-                                    % (self.name, link.neighbour))
+            mz, mL = schur_marginal(z, L, link.block, link.rest, link.label_rest)
+            link.marginal = (self.filter.version, mz, mL)
             pz, pL = self.rule.outgoing(link, mz, mL)
             link.seq += 1
             link.outbox = FusionMessage(self.name, link.neighbour, self.step, self.rule.name,
@@ -261,32 +272,35 @@ class Agent:
     def check_message(self, msg):
         """Validate a received message; raises :class:`MessageError` (counted) or returns its link."""
         s = msg.sender
-        if s not in self.links:
+        link = self.links.get(s)
+        if link is None:
             self._reject(s, "unknown_sender", "%r is not a neighbour" % (s,))
-        link = self.links[s]
         if msg.recipient != self.name:
             self._reject(s, "wrong_recipient", "addressed to %r" % (msg.recipient,))
         if msg.rule != self.rule.name:
             self._reject(s, "wrong_rule", "rule %r, this robot runs %r" % (msg.rule, self.rule.name))
-        if msg.step < self.step:
-            self._reject(s, "stale", "message for step %d, robot at step %d" % (msg.step, self.step))
-        if msg.step > self.step:
-            self._reject(s, "future", "message for step %d, robot at step %d" % (msg.step, self.step))
-        if link.received_step == self.step:
+        step = self.filter.step
+        if msg.step != step:
+            self._reject(s, "stale" if msg.step < step else "future",
+                         "message for step %d, robot at step %d" % (msg.step, step))
+        if link.received_step == step:
             self._reject(s, "duplicate", "a message for step %d was already fused" % msg.step)
-        if tuple(msg.variables) != link.common.variables:
+        if msg.variables is not link.common.variables and tuple(msg.variables) != link.common.variables:
             self._reject(s, "unknown_variable", "variables (%s), link has (%s)"
                          % (", ".join(getattr(v, "name", str(v)) for v in msg.variables),
                             ", ".join(link.common.names)))
         n = link.common.dim
-        z = np.asarray(msg.zeta, dtype=float)
-        L = np.asarray(msg.Lambda, dtype=float)
+        try:
+            z = np.asarray(msg.zeta, dtype=float)
+            L = np.asarray(msg.Lambda, dtype=float)
+        except (TypeError, ValueError):
+            self._reject(s, "wrong_dims", "arrays are not numeric")
         if z.shape != (n,) or L.shape != (n, n):
             self._reject(s, "wrong_dims", "shapes %s and %s, expected (%d,) and (%d, %d)"
                          % (z.shape, L.shape, n, n, n))
         if not (np.isfinite(z).all() and np.isfinite(L).all()):
             self._reject(s, "non_finite", "NaN or infinite values")
-        asym = np.abs(L - L.T).max() if n else 0.0
+        asym = np.abs(L - L.T).max()
         if asym > SYMMETRY_RTOL * max(1.0, np.abs(L).max()):
             self._reject(s, "not_symmetric", "max |L - L^T| = %.3g" % asym)
         return link, z, L
@@ -302,9 +316,13 @@ class Agent:
         Z, Lam = self.filter.zeta, self.filter.Lambda
         b = link.block
         info = {}
-        mz, mL = schur_marginal(Z, Lam, b, link.rest,
-                                "%s: information of the variables not common with %s"
-                                % (self.name, link.neighbour))
+        if self.rule.needs_own_marginal:
+            if link.marginal[0] == self.filter.version:   # state unchanged since the outbox
+                _, mz, mL = link.marginal
+            else:
+                mz, mL = schur_marginal(Z, Lam, b, link.rest, link.label_rest)
+        else:
+            mz = mL = None
         try:
             dz, dL, info = self.rule.fuse(link, mz, mL, z_in, L_in)
         except InputError as e:

@@ -43,9 +43,12 @@ variable :math:`x_k` links every robot's local variables that depended on it, a
 """
 import numpy as np
 import scipy.linalg
+from scipy.linalg import lapack
 
 from .errors import InputError
-from .linalg import chol_solve, cholesky, eye, spd_inverse, symmetrize
+from .gaussian import sub
+from .errors import NotPositiveDefiniteError
+from .linalg import eye, potrf, potrs, spd_inverse
 
 
 class ConservativeLayout:
@@ -65,8 +68,12 @@ class ConservativeLayout:
 
     def __init__(self, scope, link_commons, shared_dynamic, multiplicity):
         self.scope = scope
-        self.D = scope.indices([v for v in scope if v in set(shared_dynamic)])
+        dvars = [v for v in scope if v in set(shared_dynamic)]
+        self.D = scope.indices(dvars)
+        self.D_block = scope.block(dvars) if dvars else self.D
+        self.D_dim = len(self.D)
         self.N = np.setdiff1d(np.arange(scope.dim), self.D)
+        self.ix_NN = np.ix_(self.N, self.N)
         self.multiplicity = int(multiplicity)
         # groups for the uniform (paper) scheme: merge overlapping common sets, rest local
         groups = []
@@ -145,47 +152,76 @@ class UniformDeflation(ConservativeScheme):
         return L_cons @ prediction.mean, L_cons, lam
 
 
+class _LazyLambda:
+    """A deflation constant evaluated on first use (``float(x)``)."""
+
+    __slots__ = ("fn", "args", "value")
+
+    def __init__(self, fn, args):
+        self.fn = fn
+        self.args = args
+        self.value = None
+
+    def __float__(self):
+        if self.value is None:
+            self.value = self.fn(*self.args)
+            self.args = None
+        return self.value
+
+
 class ConditionalInflation(ConservativeScheme):
     """Inflate only the conditional of the non-shared states given the shared dynamic ones."""
 
     name = "conditional"
 
     def apply(self, prediction, layout):
-        D, N = layout.D, layout.N
+        D = layout.D_block
         m = layout.multiplicity
-        if len(D) == 0 or len(N) == 0 or m < 2:
+        if layout.D_dim == 0 or len(layout.N) == 0 or m < 2:
             return None
         S0 = prediction.cov_prior
         F = prediction.F
-        S_dd = S0[np.ix_(D, D)]
-        S_nd = S0[np.ix_(N, D)]
-        F_d = F[np.ix_(D, D)]
-        F_n = F[np.ix_(N, N)]
-        c_dd = cholesky(S_dd, "covariance of the shared dynamic variables")
-        K = chol_solve(c_dd, S_nd.T).T                               # K = S_nd S_dd^-1
-        P_pred = F_d @ S_dd @ F_d.T + prediction.Q[np.ix_(D, D)]     # F_D S_DD F_D^T + Q_D
-        c_p = cholesky(P_pred, "predicted covariance of the shared dynamic variables")
-        X = F_d @ S_dd
-        P_e = symmetrize(S_dd - X.T @ chol_solve(c_p, X))             # backward residual
-        W = F_n @ K                                                  # N_{k+1} loads W e
-        dS = (m - 1) * symmetrize(W @ P_e @ W.T)
-        cov = prediction.cov.copy()
-        cov[np.ix_(N, N)] += dS
-        c = cholesky(cov, "inflated predicted covariance")
-        Lam = symmetrize(chol_solve(c, eye(cov.shape[0])))
-        lam = self._lambda(prediction.cov, Lam, N, W, P_e, m)
-        return Lam @ prediction.mean, Lam, lam
+        S_dd = sub(S0, D, D)
+        c_dd, info = potrf(S_dd, lower=1, clean=0)
+        if info != 0:
+            raise NotPositiveDefiniteError("covariance of the shared dynamic variables")
+        Kt, _ = potrs(c_dd, S0[D] if D.__class__ is slice else S0.take(D, 0), lower=1)  # S_dd^-1 S_d*
+        c_p, info = potrf(sub(prediction.cov, D, D), lower=1, clean=0)  # F_D S_DD F_D^T + Q_D
+        if info != 0:
+            raise NotPositiveDefiniteError("predicted covariance of the shared dynamic variables")
+        F_d = sub(F, D, D)
+        X = F_d.dot(S_dd)
+        Y, _ = potrs(c_p, X, lower=1)
+        Pm = (m - 1) * (S_dd - X.T.dot(Y))     # (m - 1) P_e, P_e the backward residual covariance
+        W = F.dot(Kt.T)                       # rows N: F_N K, the load of e on N_{k+1}
+        W[D] = 0.0                          # (F is block diagonal: D rows carry no inflation)
+        cov = W.dot(Pm).dot(W.T)
+        cov += prediction.cov
+        c, info = potrf(cov, lower=1, clean=0)
+        if info != 0:
+            raise NotPositiveDefiniteError("inflated predicted covariance")
+        Lam, _ = potrs(c, eye(cov.shape[0]), lower=1)
+        # lambda is a diagnostic: computed on first read (Agent.lam), not in the hot path.
+        # (ndarray.dot is used in this hot path: ~2x less call overhead than @ on small matrices)
+        return Lam.dot(prediction.mean), Lam, _LazyLambda(self._lambda, (Lam, W, Pm))
 
     @staticmethod
-    def _lambda(cov_true, Lam_cons, N, W, P_e, m):
-        """:math:`\\lambda_{\\min}(\\Lambda_{cons}, \\Lambda) = 1/(1+t_{\\max})` with :math:`t_{\\max}` the
-        largest eigenvalue of :math:`(m-1) P_e W^T \\Lambda_{NN} W` (a rank-|D| update of the covariance)."""
-        c = cholesky(cov_true, "predicted covariance")
-        E = np.zeros((cov_true.shape[0], W.shape[1]))
-        E[N] = W
-        T = E.T @ chol_solve(c, E)                 # W^T (Lambda_true)_NN W
-        t = np.linalg.eigvals((m - 1) * (P_e @ T)).real.max()
-        return float(1.0 / (1.0 + t))
+    def _lambda(Lam_cons, W, Pm):
+        """:math:`\\lambda_{\\min}(\\Lambda_{cons}, \\Lambda) = 1 - s_{\\max}`, with :math:`s` the eigenvalues of
+        :math:`(m-1)P_e W^T\\Lambda_{cons}W` (``W`` zero on the rows of D).
+
+        With :math:`\\Sigma_{cons} = \\Sigma + UU^T`, :math:`U^T\\Lambda_{cons}U = T(I+T)^{-1}` for
+        :math:`T = U^T\\Sigma^{-1}U`, and the generalized eigenvalues of
+        :math:`(\\Lambda_{cons}, \\Lambda)` below 1 are :math:`1/(1+t) = 1 - t/(1+t)`.
+        """
+        M = W.T @ Lam_cons @ W
+        Le, info = lapack.dpotrf(Pm, lower=1, clean=1)
+        if info == 0:   # P_e > 0: symmetric form Le^T M Le, LAPACK dsyev
+            w, _, _ = lapack.dsyev(Le.T @ M @ Le, compute_v=0)
+            s = w[-1]
+        else:           # P_e only semi-definite: eigenvalues of the (similar) product
+            s = np.linalg.eigvals(Pm @ M).real.max()
+        return float(1.0 - s)
 
 
 SCHEMES = {s.name: s for s in (NoConservative, UniformDeflation, ConditionalInflation)}

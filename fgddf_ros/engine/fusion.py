@@ -21,9 +21,9 @@ block replaces the common marginal by the fused one and keeps the conditional
 ``isolated`` no fusion.
 """
 import numpy as np
+from scipy.linalg import lapack
 
-from .errors import InputError
-from .linalg import cholesky, symmetrize
+from .errors import InputError, NotPositiveDefiniteError
 
 
 class FusionMessage:
@@ -76,22 +76,22 @@ class FusionMessage:
 # ---------------------------------------------------------------------------
 # Covariance intersection weight
 # ---------------------------------------------------------------------------
-def ci_weight(La, Lb, criterion="logdet", tol=1e-10):
+def ci_weight(La, Lb, criterion="logdet", tol=1e-12):
     """The CI weight :math:`\\omega^* = \\arg\\min_{\\omega\\in[0,1]} J(\\omega)`.
 
     .. math:: J(\\omega) = \\log\\det\\big((\\omega\\Lambda_a+(1-\\omega)\\Lambda_b)^{-1}\\big)
               \\ \\text{or}\\ \\operatorname{tr}\\big((\\omega\\Lambda_a+(1-\\omega)\\Lambda_b)^{-1}\\big)
 
-    Both criteria are convex in :math:`\\omega` (theory notes 4.1). With
-    :math:`\\Lambda_b = C C^T` and the eigen-decomposition
-    :math:`C^{-1}\\Lambda_a C^{-T} = V\\operatorname{diag}(\\mu)V^T`,
+    Both criteria are convex in :math:`\\omega` (theory notes 4.1). With the generalized
+    eigenpairs :math:`\\Lambda_a z_i = \\mu_i \\Lambda_b z_i`, :math:`Z^T\\Lambda_b Z = I`
+    (LAPACK ``dsygv``) and :math:`a_i = \\mu_i - 1`,
 
-    .. math:: J_{\\log\\det}(\\omega) = -\\log\\det\\Lambda_b - \\sum_i\\log(1+\\omega(\\mu_i-1)),\\qquad
-              J_{tr}(\\omega) = \\sum_i \\frac{w_i}{1+\\omega(\\mu_i-1)},\\ w_i = \\|C^{-T}v_i\\|^2
+    .. math:: J_{\\log\\det}(\\omega) = -\\log\\det\\Lambda_b - \\sum_i\\log(1+\\omega a_i),\\qquad
+              J_{tr}(\\omega) = \\sum_i \\frac{\\|z_i\\|^2}{1+\\omega a_i}
 
-    so the bounded scalar problem is solved exactly on these scalars: endpoints when
-    the derivative does not change sign on [0, 1], else safeguarded Newton/bisection
-    on :math:`J'(\\omega)=0`.
+    so the bounded scalar problem is solved exactly on these n scalars: an endpoint
+    when the derivative does not change sign on [0, 1] (endpoints are allowed), else
+    Newton's method on :math:`J'(\\omega)=0` safeguarded by bisection.
 
     Parameters
     ----------
@@ -104,50 +104,49 @@ def ci_weight(La, Lb, criterion="logdet", tol=1e-10):
     float
         :math:`\\omega^*`, the weight of ``La``.
     """
-    c = cholesky(Lb, "CI: information of the received estimate")
-    Ci = np.linalg.inv(c)                 # C^{-1}, triangular, small
-    M = symmetrize(Ci @ La @ Ci.T)
-    mu, V = np.linalg.eigh(M)
-    a = mu - 1.0
-    if criterion == "logdet":
-        def dJ(w):
-            return -np.sum(a / (1.0 + w * a))
-
-        def d2J(w):
-            d = 1.0 + w * a
-            return np.sum((a / d) ** 2)
-    elif criterion == "trace":
-        wts = np.sum((Ci.T @ V) ** 2, axis=0)
-
-        def dJ(w):
-            d = 1.0 + w * a
-            return -np.sum(wts * a / d ** 2)
-
-        def d2J(w):
-            d = 1.0 + w * a
-            return 2.0 * np.sum(wts * a * a / d ** 3)
-    else:
+    if criterion not in ("logdet", "trace"):
         raise InputError("unknown CI criterion %r (known: logdet, trace)" % (criterion,))
-    g0 = dJ(0.0)
+    w, Z, info = lapack.dsygv(La, Lb, jobz="V" if criterion == "trace" else "N")
+    if info != 0:
+        raise NotPositiveDefiniteError("CI: information of the received estimate")
+    a = [float(x) - 1.0 for x in w]
+    if criterion == "logdet":
+        c = [1.0] * len(a)
+        p = 1
+    else:
+        c = [float(x) for x in (Z * Z).sum(axis=0)]
+        p = 2
+
+    # J'(w) = -sum c_i a_i / (1 + w a_i)^p ;  J''(w) = p sum c_i a_i^2 / (1 + w a_i)^(p+1)
+    def derivs(x):
+        g = h = 0.0
+        for ci, ai in zip(c, a):
+            d = 1.0 / (1.0 + x * ai)
+            t = ci * ai * d ** p
+            g -= t
+            h += p * t * ai * d
+        return g, h
+
+    g0, _ = derivs(0.0)
     if g0 >= 0.0:
         return 0.0
-    g1 = dJ(1.0)
+    g1, _ = derivs(1.0)
     if g1 <= 0.0:
         return 1.0
-    lo, hi = 0.0, 1.0
-    w = 0.5
-    for _ in range(100):
-        g = dJ(w)
-        if g > 0:
-            hi = w
+    lo, hi, x = 0.0, 1.0, 0.5
+    for _ in range(60):
+        g, h = derivs(x)
+        if g > 0.0:
+            hi = x
         else:
-            lo = w
-        h = d2J(w)
-        step = w - g / h if h > 0 else 0.5 * (lo + hi)
-        w = step if lo < step < hi else 0.5 * (lo + hi)
-        if hi - lo < tol or abs(g) < 1e-14:
-            break
-    return float(w)
+            lo = x
+        nx = x - g / h if h > 0.0 else 0.5 * (lo + hi)
+        if not lo < nx < hi:
+            nx = 0.5 * (lo + hi)
+        if abs(nx - x) < tol:
+            return nx
+        x = nx
+    return x
 
 
 def ci_objective(La, Lb, w, criterion="logdet"):
@@ -174,6 +173,8 @@ class FusionRule:
     uses_channel_filter = False
     #: whether the rule exchanges messages at all
     communicates = True
+    #: whether :meth:`fuse` needs the receiver's own common marginal
+    needs_own_marginal = False
 
     def outgoing(self, link, marg_z, marg_L):
         """Payload ``(zeta, Lambda)`` to send on ``link`` given the own common marginal."""
@@ -220,6 +221,7 @@ class HsCi(FusionRule):
     """
 
     name = "hs_ci"
+    needs_own_marginal = True
 
     def __init__(self, criterion="logdet"):
         if criterion not in ("logdet", "trace"):

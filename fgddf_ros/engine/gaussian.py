@@ -14,19 +14,28 @@ with scope alignment for everything else. Operations return new objects.
 """
 import numpy as np
 
-from .errors import InputError, UnknownVariableError
-from .linalg import (as_symmetric, as_vector, chol_solve, cholesky, eye, spd_inverse,
-                     symmetrize)
+from .errors import InputError, NotPositiveDefiniteError, UnknownVariableError
+from .linalg import (as_symmetric, as_vector, chol_solve, cholesky, eye, potrf, potrs, spd_inverse,
+                     symmetrize, symmetrize_inplace)
 from .variables import Scope, as_scope
 
 
 def sub(M, rows, cols):
-    """Block of ``M`` for row/column blocks given as slices or index arrays."""
-    if isinstance(rows, slice) and isinstance(cols, slice):
-        return M[rows, cols]
-    if isinstance(rows, slice):
-        return M[rows][:, cols]
-    return M[rows][:, cols]
+    """Block of ``M`` for row/column blocks given as slices or integer index arrays."""
+    if rows.__class__ is slice:
+        if cols.__class__ is slice:
+            return M[rows, cols]
+        return M[rows].take(cols, 1)
+    if cols.__class__ is slice:
+        return M.take(rows, 0)[:, cols]
+    return M.take(rows, 0).take(cols, 1)
+
+
+def is_empty(block):
+    """True for an empty slice or index array."""
+    if block.__class__ is slice:
+        return block.stop <= block.start
+    return len(block) == 0
 
 
 def schur_marginal(zeta, Lam, keep, drop, what="marginal"):
@@ -50,18 +59,22 @@ def schur_marginal(zeta, Lam, keep, drop, what="marginal"):
     """
     L_kk = sub(Lam, keep, keep)
     z_k = zeta[keep]
-    if (isinstance(drop, slice) and drop.stop - drop.start == 0) or (not isinstance(drop, slice) and len(drop) == 0):
+    if is_empty(drop):
         return z_k.copy(), L_kk.copy()
     L_kd = sub(Lam, keep, drop)
-    c = cholesky(sub(Lam, drop, drop), what)
+    c, info = potrf(sub(Lam, drop, drop), lower=1, clean=0)
+    if info != 0:
+        raise NotPositiveDefiniteError(what)
     # X = Lambda_DD^{-1} [Lambda_DK, zeta_D]
-    rhs = np.empty((c.shape[0], L_kk.shape[0] + 1))
-    rhs[:, :-1] = L_kd.T
-    rhs[:, -1] = zeta[drop]
-    X = chol_solve(c, rhs)
-    L_bar = L_kk - L_kd @ X[:, :-1]
-    z_bar = z_k - L_kd @ X[:, -1]
-    return z_bar, symmetrize(L_bar)
+    nk = L_kk.shape[0]
+    rhs = np.empty((c.shape[0], nk + 1))
+    rhs[:, :nk] = L_kd.T
+    rhs[:, nk] = zeta[drop]
+    X, _ = potrs(c, rhs, lower=1)
+    P = L_kd.dot(X)                     # [Lambda_KD Lambda_DD^-1 Lambda_DK, Lambda_KD Lambda_DD^-1 zeta_D]
+    L_bar = L_kk - P[:, :nk]
+    z_bar = z_k - P[:, nk]
+    return z_bar, symmetrize_inplace(L_bar)
 
 
 class InfoGaussian:

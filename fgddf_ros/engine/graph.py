@@ -24,9 +24,9 @@ conservative-filtering schemes may modify before it is committed.
 """
 import numpy as np
 
-from .errors import ModelError, UnknownVariableError
+from .errors import ModelError, NotPositiveDefiniteError, UnknownVariableError
 from .gaussian import InfoGaussian
-from .linalg import as_vector, chol_solve, cholesky, eye, is_positive_definite, symmetrize
+from .linalg import as_vector, cholesky, eye, is_positive_definite, potrf, potrs, symmetrize
 from .models import Dynamics, Measurement, Static, wrap_angle
 
 
@@ -102,14 +102,18 @@ class InformationFilter:
         self.dynamics = {v: m for v, _, m in self._models}
         self._Q = Q
         self._F_lin = F
+        self._F_lin_T = np.ascontiguousarray(F.T)
+        self._eye = eye(n)
         self._all_linear = all_linear
         self._angle_idx = np.array(angle_idx, dtype=int)
         self._meas_cache = {}
         self._moments = None  # cached (mean, cov) of the current information
+        self.version = 0      # incremented on every change of (zeta, Lambda)
 
     # -- state access ------------------------------------------------------------
     def _changed(self):
         self._moments = None
+        self.version += 1
 
     def information(self):
         """The current joint as an :class:`InfoGaussian` (copies)."""
@@ -124,9 +128,11 @@ class InformationFilter:
     def moments(self):
         """``(mean, cov)`` of the joint (cached until the state changes)."""
         if self._moments is None:
-            c = cholesky(self.Lambda, "%s: information" % self.label)
-            cov = symmetrize(chol_solve(c, eye(self.scope.dim)))
-            self._moments = (cov @ self.zeta, cov)
+            c, info = potrf(self.Lambda, lower=1, clean=0)
+            if info != 0:
+                raise NotPositiveDefiniteError("%s: information" % self.label)
+            cov, _ = potrs(c, self._eye, lower=1)
+            self._moments = (cov.dot(self.zeta), cov)
         return self._moments
 
     def mean(self):
@@ -151,7 +157,10 @@ class InformationFilter:
         mu, cov = self.moments()
         if self._all_linear and not controls:
             F = self._F_lin
-            mean = F @ mu
+            mean = F.dot(mu)
+            pcov = F.dot(cov).dot(self._F_lin_T)
+            pcov += self._Q
+            return Prediction(mu, cov, F, self._Q, mean, pcov)
         else:
             F = self._F_lin.copy()
             mean = mu.copy()
@@ -172,16 +181,20 @@ class InformationFilter:
                     raise UnknownVariableError(v, "%s scope (control input)" % self.label)
         if len(self._angle_idx):
             mean[self._angle_idx] = wrap_angle(mean[self._angle_idx])
-        pcov = F @ cov @ F.T + self._Q
-        return Prediction(mu, cov, F, self._Q, mean, symmetrize(pcov))
+        pcov = F @ cov @ F.T
+        pcov += self._Q
+        return Prediction(mu, cov, F, self._Q, mean, pcov)
 
     def commit(self, prediction):
         """Commit a (possibly modified) prediction: :math:`\\Lambda=\\Sigma^{-1}`, :math:`\\zeta=\\Lambda\\mu`."""
-        c = cholesky(prediction.cov, "%s: predicted covariance" % self.label)
-        Lam = symmetrize(chol_solve(c, eye(self.scope.dim)))
-        self.zeta = Lam @ prediction.mean
+        c, info = potrf(prediction.cov, lower=1, clean=0)
+        if info != 0:
+            raise NotPositiveDefiniteError("%s: predicted covariance" % self.label)
+        Lam, _ = potrs(c, self._eye, lower=1)
+        self.zeta = Lam.dot(prediction.mean)
         self.Lambda = Lam
         self._moments = (prediction.mean, prediction.cov)
+        self.version += 1
         self.step += 1
 
     def commit_information(self, zeta, Lam):
@@ -211,6 +224,17 @@ class InformationFilter:
             self._meas_cache[model] = t
         return t
 
+    def _linear_batch(self, models):
+        """Cached sum of :math:`H^TR^{-1}H` and stacked :math:`H^TR^{-1}` for a tuple of linear models."""
+        t = self._meas_cache.get(models)
+        if t is None:
+            terms = [self._linear_terms(m) for m in models]
+            dL = sum(a for a, _ in terms)
+            B = np.hstack([b for _, b in terms])
+            t = (dL, B)
+            self._meas_cache[models] = t
+        return t
+
     def update(self, measurements):
         """Add measurement factors; all nonlinear models are linearized at the same mean.
 
@@ -219,34 +243,40 @@ class InformationFilter:
         """
         if not measurements:
             return
-        dL = np.zeros_like(self.Lambda)
-        dz = np.zeros_like(self.zeta)
-        mu = None
-        for meas in measurements:
-            if not isinstance(meas, Measurement):
-                raise ModelError("%s: update() takes Measurement objects, got %r" % (self.label, meas))
-            model = meas.model
-            if model.linear:
-                A, B = self._linear_terms(model)
-                dL += A
-                dz += B @ meas.value
-                continue
-            if mu is None:
-                mu = self.mean()
-            sl = []
-            for v in model.variables:
-                if v not in self.scope:
-                    raise UnknownVariableError(v, "%s scope (measurement %s)" % (self.label, model.name))
-                sl.append(self.scope.slice(v))
-            h, blocks = model.linearize([mu[s] for s in sl])
-            H = np.zeros((model.dim, self.scope.dim))
-            for s, Hv in zip(sl, blocks):
-                H[:, s] = Hv
-            r = model.residual(meas.value, h)
-            B = H.T @ model.R_inv
-            dL += B @ H
-            dz += B @ (r + H @ mu)
-        self.Lambda = self.Lambda + symmetrize(dL)
+        try:
+            models = tuple(m.model for m in measurements)
+        except AttributeError:
+            bad = next(m for m in measurements if not isinstance(m, Measurement))
+            raise ModelError("%s: update() takes Measurement objects, got %r" % (self.label, bad))
+        linear = [m for m in measurements if m.model.linear]
+        nonlinear = [m for m in measurements if not m.model.linear] if len(linear) < len(models) else ()
+        if linear:
+            lm = models if not nonlinear else tuple(m.model for m in linear)
+            dL, B = self._linear_batch(lm)
+            z = np.concatenate([m.value for m in linear]) if len(linear) > 1 else linear[0].value
+            dz = B.dot(z)
+            dL = dL.copy() if nonlinear else dL
+        else:
+            dL = np.zeros_like(self.Lambda)
+            dz = np.zeros_like(self.zeta)
+        if nonlinear:
+            mu = self.mean()
+            for meas in nonlinear:
+                model = meas.model
+                sl = []
+                for v in model.variables:
+                    if v not in self.scope:
+                        raise UnknownVariableError(v, "%s scope (measurement %s)" % (self.label, model.name))
+                    sl.append(self.scope.slice(v))
+                h, blocks = model.linearize([mu[s] for s in sl])
+                H = np.zeros((model.dim, self.scope.dim))
+                for s, Hv in zip(sl, blocks):
+                    H[:, s] = Hv
+                r = model.residual(meas.value, h)
+                B = H.T @ model.R_inv
+                dL += B @ H
+                dz += B @ (r + H @ mu)
+        self.Lambda = self.Lambda + dL
         self.zeta = self.zeta + dz
         self._changed()
 
@@ -258,7 +288,6 @@ class InformationFilter:
         z = self.zeta.copy()
         z[idx] += factor.zeta
         if not is_positive_definite(Lam):
-            from .errors import NotPositiveDefiniteError
             raise NotPositiveDefiniteError("%s: information after adding a factor on (%s)"
                                            % (self.label, ", ".join(factor.scope.names)))
         self.set_information(z, Lam)

@@ -13,6 +13,10 @@ from .errors import NonFiniteError, NotPositiveDefiniteError, NotSymmetricError,
 #: Relative tolerance of the symmetry check, scaled by the matrix's largest entry.
 SYMMETRY_RTOL = 1e-9
 
+#: raw LAPACK routines for the hot path (lower triangle; callers check ``info``)
+potrf = lapack.dpotrf
+potrs = lapack.dpotrs
+
 _EYE = {}
 
 
@@ -71,11 +75,18 @@ def symmetrize(A):
     return 0.5 * (A + A.T)
 
 
+def symmetrize_inplace(A):
+    """:math:`A \\leftarrow (A + A^T)/2` in place (numpy buffers the overlapping transpose)."""
+    A += A.T
+    A *= 0.5
+    return A
+
+
 def cholesky(A, what):
     """Lower Cholesky factor of ``A``; :class:`NotPositiveDefiniteError` if it fails."""
     if A.shape[0] == 0:
         return A
-    c, info = lapack.dpotrf(A, lower=1, clean=1)
+    c, info = potrf(A, lower=1, clean=0)  # upper triangle is left as garbage; dpotrs ignores it
     if info != 0:
         raise NotPositiveDefiniteError(what)
     return c
@@ -93,7 +104,7 @@ def chol_solve(c, B):
     """Solve :math:`A X = B` given the lower Cholesky factor ``c`` of ``A``."""
     if c.shape[0] == 0:
         return np.zeros_like(B)
-    x, info = lapack.dpotrs(c, B, lower=1)
+    x, info = potrs(c, B, lower=1)
     if info != 0:  # pragma: no cover - only on malformed arguments
         raise ValueError("dpotrs failed with info=%d" % info)
     return x

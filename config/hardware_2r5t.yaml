@@ -1,0 +1,89 @@
+# fgddf_ros scenario: the paper's hardware experiment (Section IV-B).
+# Two Jackal UGVs track five targets under Vicon motion capture. Each robot estimates
+# three targets and its own constant measurement bias; target T3 is common.
+# Units: metres, seconds, metres per second. Covariances accept a number (times I),
+# a list (the diagonal) or a full matrix; each is checked symmetric positive definite.
+
+scenario:
+  name: hardware_2r5t        # free text, used in reports
+  description: 2 robots, 5 nearly-constant-velocity targets, bias states, one shared target
+  dt: 0.1                    # filter period [s]; the ROS nodes run on this period of ROS time
+  steps: 200                 # run length [steps] for simulation and Monte Carlo (default 200)
+
+# Named dynamics models, referenced by the variables below.
+models:
+  target_ncv:
+    type: constant_velocity  # t = [x, xdot, y, ydot], F = [[1,dt,0,0],[0,1,0,0],[0,0,1,dt],[0,0,0,1]]
+    Q: 0.08                  # full additive process noise per step (0.08 I4, reference code)
+  bias:
+    type: static             # constant, no process noise, no time index
+    dim: 2
+
+# Variables: kind (target | bias | pose | landmark | other), dynamics (a model above
+# or an inline mapping), prior (mean, cov), optional truth (true value used to
+# synthesize data; without it the truth is simulated, see `truth:`).
+variables:
+  T1: {kind: target, dynamics: target_ncv, prior: {mean: 0.0, cov: 100.0}}
+  T2: {kind: target, dynamics: target_ncv, prior: {mean: 0.0, cov: 100.0}}
+  T3: {kind: target, dynamics: target_ncv, prior: {mean: 0.0, cov: 100.0}}
+  T4: {kind: target, dynamics: target_ncv, prior: {mean: 0.0, cov: 100.0}}
+  T5: {kind: target, dynamics: target_ncv, prior: {mean: 0.0, cov: 100.0}}
+  S1: {kind: bias, dynamics: bias, prior: {mean: [5.0, 5.0], cov: 10.0}, truth: [3.0, 4.0]}
+  S2: {kind: bias, dynamics: bias, prior: {mean: [5.0, 5.0], cov: 10.0}, truth: [6.5, 3.0]}
+
+# Robots: the variables each estimates (this order is the order of its state vector)
+# and its sensors. Sensor types:
+#   biased_position: y = [x_t + b_x, y_t + b_y] + v   (relative target position with bias)
+#   bias:            m = s + v                        (landmark measurement of the bias)
+#   range_bearing_landmarks / range_bearing_target:  [range, bearing] from a pose
+# R is the measurement noise covariance; the paper uses R1 = diag(1, 10) for robot 1
+# and R2 = diag(3, 3) for robot 2 on both measurement types.
+robots:
+  robot1:
+    variables: [T1, T2, T3, S1]
+    vicon_body: jackal1      # motion-capture body of the robot itself (for the mocap simulator)
+    sensors:
+      - {type: biased_position, target: T1, bias: S1, R: [1.0, 10.0]}
+      - {type: biased_position, target: T2, bias: S1, R: [1.0, 10.0]}
+      - {type: biased_position, target: T3, bias: S1, R: [1.0, 10.0]}
+      - {type: bias, bias: S1, R: [1.0, 10.0]}
+  robot2:
+    variables: [T3, T4, T5, S2]
+    vicon_body: jackal2
+    sensors:
+      - {type: biased_position, target: T3, bias: S2, R: [3.0, 3.0]}
+      - {type: biased_position, target: T4, bias: S2, R: [3.0, 3.0]}
+      - {type: biased_position, target: T5, bias: S2, R: [3.0, 3.0]}
+      - {type: bias, bias: S2, R: [3.0, 3.0]}
+
+# Communication graph: undirected links between robots that share variables.
+# hs_cf needs a tree (no loop); success_prob in [0, 1] is the probability that one
+# fusion message is delivered (default 1.0).
+network:
+  links: [[robot1, robot2]]
+  success_prob: 1.0
+
+# Fusion: rule hs_cf | hs_ci | naive | isolated (default hs_cf); conservative
+# filtering conditional (default) | uniform (the paper's deflation) | none;
+# ci_criterion logdet (default) | trace for hs_ci's omega.
+fusion:
+  rule: hs_cf
+  conservative: conditional
+  ci_criterion: logdet
+
+# Truth simulation (Monte Carlo, demo, motion-capture simulator).
+truth:
+  targets:
+    motion: straight_then_turn   # drive straight, then turn right; repeat
+    speed: 0.5                   # [m/s]
+    straight_time: 4.0           # [s] straight segment
+    turn_time: 0.5               # [s] right turn
+    turn_angle_mean_deg: 90.0    # mean turn angle [deg]; wheel slip makes it random
+    turn_angle_std_deg: 25.0     # [deg]
+    area: 10.0                   # initial positions uniform in [-area/2, area/2]^2 [m]
+
+# Motion capture (vrpn_client_ros topics /vrpn_client_node/<body>/pose).
+vicon:
+  topic_prefix: /vrpn_client_node
+  frame_id: world
+  bodies: {T1: target1, T2: target2, T3: target3, T4: target4, T5: target5}

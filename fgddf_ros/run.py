@@ -1,0 +1,135 @@
+"""Run a team of agents (or the centralized estimator) over a recorded or simulated run.
+
+This is the offline driver shared by the demo, the Monte Carlo study and the tests;
+it calls exactly the :class:`~fgddf_ros.engine.Agent` API the ROS node calls.
+"""
+import time
+
+import numpy as np
+
+from .sim import streams
+
+
+class RunResult:
+    """Estimates and diagnostics of one run of one rule.
+
+    Attributes
+    ----------
+    rule : str
+    means, covs : dict robot -> dict Variable -> ndarray
+        ``(steps, dim)`` and ``(steps, dim, dim)``; row k-1 is step k (after fusion).
+    lam : dict robot -> ndarray (steps,)
+    omega : dict robot -> dict neighbour -> ndarray (steps,), NaN where no fusion
+    floats_sent : dict robot -> int
+        Numbers sent over all links and steps (n(n+3)/2 per message).
+    step_time : dict robot -> ndarray (steps,)
+        Wall time of the robot's step (predict, update, messages, fusion) [s].
+    diagnostics : dict robot -> dict
+        The agents' final diagnostics.
+    """
+
+    def __init__(self, rule):
+        self.rule = rule
+        self.means = {}
+        self.covs = {}
+        self.lam = {}
+        self.omega = {}
+        self.floats_sent = {}
+        self.messages_sent = {}
+        self.step_time = {}
+        self.diagnostics = {}
+
+
+def _alloc(res, name, variables, steps):
+    res.means[name] = {v: np.zeros((steps, v.dim)) for v in variables}
+    res.covs[name] = {v: np.zeros((steps, v.dim, v.dim)) for v in variables}
+    res.lam[name] = np.ones(steps)
+    res.step_time[name] = np.zeros(steps)
+    res.floats_sent[name] = 0
+    res.messages_sent[name] = 0
+
+
+def _store(res, name, agent, k):
+    mu, cov = agent.filter.moments()
+    for v in agent.scope:
+        s = agent.scope.slice(v)
+        res.means[name][v][k] = mu[s]
+        res.covs[name][v][k] = cov[s, s]
+    res.lam[name][k] = agent.lam
+
+
+def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None, ci_criterion=None,
+             robots=None):
+    """Run every robot of ``sc`` with ``rule`` on recording ``rec``.
+
+    Message delivery is drawn per message from the drop stream of ``seed`` (default:
+    the recording's seed), with probability ``success_prob`` (default: scenario's).
+    The sender is told whether its message was delivered (:meth:`Agent.confirm`).
+    """
+    rule = rule or sc.rule
+    p = sc.success_prob if success_prob is None else float(success_prob)
+    seed = rec.seed if seed is None else seed
+    drops = streams(seed)[2]
+    names = list(robots or sc.robots)
+    agents = {r: sc.make_agent(r, rule=rule, conservative=conservative, ci_criterion=ci_criterion)
+              for r in names}
+    steps = rec.steps
+    res = RunResult(rule)
+    for r, a in agents.items():
+        _alloc(res, r, a.scope, steps)
+        res.omega[r] = {nb: np.full(steps, np.nan) for nb in a.links}
+    clock = time.perf_counter
+    for k in range(steps):
+        u = rec.controls[k]
+        outbox = []
+        for r, a in agents.items():
+            t0 = clock()
+            a.predict(controls=u)
+            a.update(rec.measurements[r][k])
+            if a.rule.communicates:
+                for msg in a.outgoing_all(stamp=(k + 1) * sc.dt):
+                    outbox.append(msg)
+                    res.floats_sent[r] += msg.floats
+                    res.messages_sent[r] += 1
+            res.step_time[r][k] += clock() - t0
+        for msg in outbox:
+            delivered = bool(drops.random() < p)
+            sender = agents[msg.sender]
+            t0 = clock()
+            sender.confirm(msg, delivered)
+            res.step_time[msg.sender][k] += clock() - t0
+            if delivered and msg.recipient in agents:
+                rcv = agents[msg.recipient]
+                t0 = clock()
+                info = rcv.receive(msg)
+                res.step_time[msg.recipient][k] += clock() - t0
+                if "omega" in info:
+                    res.omega[msg.recipient][msg.sender][k] = info["omega"]
+        for r, a in agents.items():
+            _store(res, r, a, k)
+    for r, a in agents.items():
+        res.diagnostics[r] = a.diagnostics()
+    return res
+
+
+def run_centralized(sc, rec):
+    """The centralized estimator over the global state, fed every robot's measurements."""
+    c = sc.make_centralized()
+    steps = rec.steps
+    res = RunResult("centralized")
+    _alloc(res, "centralized", c.scope, steps)
+    clock = time.perf_counter
+    for k in range(steps):
+        t0 = clock()
+        c.predict(controls=rec.controls[k])
+        c.update([m for r in sc.robots for m in rec.measurements[r][k]])
+        res.step_time["centralized"][k] = clock() - t0
+        _store(res, "centralized", c, k)
+    return res
+
+
+def run_rule(sc, rec, rule, **kw):
+    """``run_centralized`` for ``rule == "centralized"``, else :func:`run_team`."""
+    if rule == "centralized":
+        return run_centralized(sc, rec)
+    return run_team(sc, rec, rule=rule, **kw)

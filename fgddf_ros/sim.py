@@ -1,0 +1,159 @@
+"""Truth and measurement simulation for a scenario (seeded, reproducible).
+
+One run draws the truth and every robot's measurements from independent random
+streams spawned from the run's seed, so every fusion rule compared in a run sees
+the same truth and the same measurements; message drops use a third stream.
+"""
+import math
+
+import numpy as np
+
+from .engine import Kind, Measurement, wrap_angle
+
+#: stream indices spawned from a run's seed
+TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM = 0, 1, 2
+
+
+def streams(seed):
+    """``numpy`` generators (truth, measurements, drops) of run ``seed``."""
+    ss = np.random.SeedSequence(int(seed))
+    return [np.random.default_rng(s) for s in ss.spawn(3)]
+
+
+class Recording:
+    """Truth, controls and measurements of one simulated run.
+
+    Attributes
+    ----------
+    truth : dict Variable -> ndarray (steps + 1, dim)
+        Row 0 is the initial state, row k the state at step k.
+    controls : list of dict Variable -> ndarray
+        ``controls[k]`` moves the state from step k to k + 1 (known to the filters).
+    measurements : dict robot -> list of list of Measurement
+        ``measurements[robot][k - 1]`` are the robot's measurements at step k.
+    """
+
+    def __init__(self, scenario, seed, truth, controls, measurements):
+        self.scenario = scenario
+        self.seed = seed
+        self.truth = truth
+        self.controls = controls
+        self.measurements = measurements
+
+    @property
+    def steps(self):
+        return len(self.controls)
+
+
+def _straight_then_turn(sc, variables, rng, steps):
+    """Hardware-experiment targets: straight for ``straight_time``, then a right turn of a
+    random angle over ``turn_time``; state ``[x, xdot, y, ydot]``."""
+    cfg = sc.truth["targets"]
+    dt = sc.dt
+    out = {}
+    period = cfg["straight_time"] + cfg["turn_time"]
+    for v in variables:
+        X = np.zeros((steps + 1, v.dim))
+        half = cfg["area"] / 2.0
+        p = rng.uniform(-half, half, 2)
+        h = rng.uniform(-math.pi, math.pi)
+        s = cfg["speed"]
+        rate = 0.0
+        X[0] = [p[0], s * math.cos(h), p[1], s * math.sin(h)]
+        for k in range(1, steps + 1):
+            t = (k * dt) % period
+            in_turn = t > cfg["straight_time"] + 1e-9 or t < 1e-9
+            if in_turn:
+                if rate == 0.0:
+                    ang = math.radians(rng.normal(cfg["turn_angle_mean_deg"], cfg["turn_angle_std_deg"]))
+                    rate = -ang / cfg["turn_time"]  # right turn: clockwise
+                h += rate * dt
+            else:
+                rate = 0.0
+            p = p + s * dt * np.array([math.cos(h), math.sin(h)])
+            X[k] = [p[0], s * math.cos(h), p[1], s * math.sin(h)]
+        out[v] = X
+    return out
+
+
+def simulate(sc, seed, steps=None):
+    """Simulate truth, controls and measurements of one run of scenario ``sc``.
+
+    Parameters
+    ----------
+    sc : Scenario
+    seed : int
+        Run seed; the same seed gives the same recording.
+    steps : int, optional
+        Run length (default: the scenario's ``steps``).
+    """
+    steps = sc.steps if steps is None else int(steps)
+    rng_t, rng_m, _ = streams(seed)
+    gv = sc.global_variables
+    tcfg = sc.truth["targets"]
+    rcfg = sc.truth["robots"]
+    truth = {}
+    generated = []
+    if tcfg["motion"] == "straight_then_turn":
+        generated = [v for v in gv if v.kind is Kind.TARGET and sc.truth_values[v] is None]
+        truth.update(_straight_then_turn(sc, generated, rng_t, steps))
+    state = {}
+    for v in gv:
+        if v in truth:
+            continue
+        tv = sc.truth_values[v]
+        if tv is None:
+            mean, cov = sc.prior_moments[v]
+            tv = rng_t.multivariate_normal(mean, cov)
+            if sc.dynamics[v].angle_indices:
+                idx = list(sc.dynamics[v].angle_indices)
+                tv[idx] = wrap_angle(tv[idx])
+        state[v] = np.array(tv, dtype=float)
+    X = {v: np.zeros((steps + 1, v.dim)) for v in state}
+    for v in state:
+        X[v][0] = state[v]
+    heading = {v: rng_t.uniform(-math.pi, math.pi) for v in state
+               if sc.dynamics_type[v] == "controlled_position"}
+    phase = {v: rng_t.uniform(0, 2 * math.pi) for v in state if not sc.dynamics[v].linear}
+    controls = []
+    for k in range(steps):
+        u_k = {}
+        for v in state:
+            m = sc.dynamics[v]
+            if m.static:
+                X[v][k + 1] = X[v][k]
+                continue
+            u = None
+            if not m.linear:  # robot pose: [speed, steering angle]
+                steer = rcfg["steer_amplitude"] * math.sin(2 * math.pi * k * sc.dt / rcfg["steer_period"] + phase[v])
+                u = np.array([rcfg["speed"], steer])
+            elif v in heading:  # known target control: displacement per step
+                heading[v] += rng_t.normal(0.0, tcfg["turn_rate_std"])
+                u = tcfg["speed"] * sc.dt * np.array([math.cos(heading[v]), math.sin(heading[v])])
+            fx, _ = m.propagate(X[v][k], u)
+            w = rng_t.multivariate_normal(np.zeros(m.dim), m.Q) if np.any(m.Q) else 0.0
+            nxt = fx + w
+            if m.angle_indices:
+                idx = list(m.angle_indices)
+                nxt[idx] = wrap_angle(nxt[idx])
+            X[v][k + 1] = nxt
+            if u is not None:
+                u_k[v] = u
+        controls.append(u_k)
+    truth.update(X)
+    meas = {}
+    for rname, robot in sc.robots.items():
+        per_step = []
+        models = robot.models
+        chol = [np.linalg.cholesky(m.R) for m in models]
+        for k in range(1, steps + 1):
+            zs = []
+            for m, L in zip(models, chol):
+                h, _ = m.linearize([truth[v][k] for v in m.variables])
+                z = h + L @ rng_m.standard_normal(m.dim)
+                for i in m.angle_indices:
+                    z[i] = wrap_angle(z[i])
+                zs.append(Measurement(m, z))
+            per_step.append(zs)
+        meas[rname] = per_step
+    return Recording(sc, seed, truth, controls, meas)
