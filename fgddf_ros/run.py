@@ -16,8 +16,11 @@ class RunResult:
     Attributes
     ----------
     rule : str
+    scopes : dict robot -> Scope
+    joint_mean, joint_cov : dict robot -> ndarray
+        ``(steps, n)`` and ``(steps, n, n)``: the robot's whole joint after step k in row k-1.
     means, covs : dict robot -> dict Variable -> ndarray
-        ``(steps, dim)`` and ``(steps, dim, dim)``; row k-1 is step k (after fusion).
+        Per-variable views into the joint arrays: ``(steps, dim)`` and ``(steps, dim, dim)``.
     lam : dict robot -> ndarray (steps,)
     omega : dict robot -> dict neighbour -> ndarray (steps,), NaN where no fusion
     floats_sent : dict robot -> int
@@ -30,6 +33,9 @@ class RunResult:
 
     def __init__(self, rule):
         self.rule = rule
+        self.scopes = {}
+        self.joint_mean = {}
+        self.joint_cov = {}
         self.means = {}
         self.covs = {}
         self.lam = {}
@@ -40,9 +46,12 @@ class RunResult:
         self.diagnostics = {}
 
 
-def _alloc(res, name, variables, steps):
-    res.means[name] = {v: np.zeros((steps, v.dim)) for v in variables}
-    res.covs[name] = {v: np.zeros((steps, v.dim, v.dim)) for v in variables}
+def _alloc(res, name, scope, steps):
+    res.scopes[name] = scope
+    M = res.joint_mean[name] = np.zeros((steps, scope.dim))
+    C = res.joint_cov[name] = np.zeros((steps, scope.dim, scope.dim))
+    res.means[name] = {v: M[:, scope.slice(v)] for v in scope}
+    res.covs[name] = {v: C[:, scope.slice(v), scope.slice(v)] for v in scope}
     res.lam[name] = np.ones(steps)
     res.step_time[name] = np.zeros(steps)
     res.floats_sent[name] = 0
@@ -51,10 +60,8 @@ def _alloc(res, name, variables, steps):
 
 def _store(res, name, agent, k):
     mu, cov = agent.filter.moments()
-    for v in agent.scope:
-        s = agent.scope.slice(v)
-        res.means[name][v][k] = mu[s]
-        res.covs[name][v][k] = cov[s, s]
+    res.joint_mean[name][k] = mu
+    res.joint_cov[name][k] = cov
     res.lam[name][k] = agent.lam
 
 
