@@ -75,7 +75,7 @@ def _information_gaps(rule, conservative, steps=60, p=1.0):
     gv = sc.make_centralized().scope
     worst = np.zeros(steps)
     for r, robot in sc.robots.items():
-        idx = gv.indices(robot.variables)
+        idx = gv.indices(team.scopes[r])
         for k in range(steps):
             S_c = cen.joint_cov["centralized"][k][np.ix_(idx, idx)]
             S_a = team.joint_cov[r][k]

@@ -123,7 +123,7 @@ def test_hs_cf_reaches_centralized_marginals_after_diameter_rounds(seed):
     for _ in range(d):
         exchange_round(agents)
     for r, a in agents.items():
-        mine = central.marginal(scopes[r])
+        mine = central.marginal(a.scope)      # the agent orders its joint internally
         got = a.information()
         np.testing.assert_allclose(got.Lambda, mine.Lambda, atol=1e-9, rtol=1e-9)
         np.testing.assert_allclose(got.zeta, mine.zeta, atol=1e-9, rtol=1e-9)
@@ -142,7 +142,7 @@ def test_hs_cf_before_diameter_rounds_is_not_yet_centralized():
     for r, a in agents.items():
         a.update(meas[r])
     exchange_round(agents)
-    diffs = [np.abs(a.information().Lambda - central.marginal(scopes[r]).Lambda).max()
+    diffs = [np.abs(a.information().Lambda - central.marginal(a.scope).Lambda).max()
              for r, a in agents.items()]
     assert max(diffs) > 1e-3
 
@@ -174,7 +174,7 @@ def test_naive_fusion_double_counts():
         a.update(meas[r])
     for _ in range(3):
         exchange_round(agents)
-    gaps = [psd_gap(central.marginal(scopes[r]).Lambda, a.information().Lambda) for r, a in agents.items()]
+    gaps = [psd_gap(central.marginal(a.scope).Lambda, a.information().Lambda) for r, a in agents.items()]
     assert max(gaps) > 1e-2   # strictly more information than the centralized estimate: over-confident
 
 

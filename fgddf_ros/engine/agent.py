@@ -26,7 +26,7 @@ from .errors import InputError, MessageError, PhaseError, UnknownVariableError
 from .fusion import ChannelFilter, FusionMessage, make_rule
 from .gaussian import schur_marginal
 from .graph import InformationFilter
-from .linalg import SYMMETRY_RTOL, is_positive_definite
+from .linalg import SYMMETRY_RTOL, potrf
 from .variables import Scope, Variable
 
 #: reasons a message can be rejected, in the order they are checked
@@ -44,7 +44,8 @@ class Link:
         self.neighbour = neighbour
         self.common = common
         self.block = scope.block(common)
-        self.rest = scope.indices(scope.difference(common))
+        self.rest = scope.block(scope.difference(common)) if len(scope.difference(common)) else \
+            scope.indices(())
         self.channel = None
         self.seq = 0
         self.outbox = None
@@ -96,19 +97,29 @@ class Agent:
         self.name = str(name)
         self.rule = make_rule(rule, **(rule_options or {}))
         self.scheme = make_scheme(conservative)
-        self.filter = InformationFilter(prior, dynamics, label=self.name)
-        self.scope = self.filter.scope
         neighbours = dict(neighbours or {})
         if not self.rule.communicates:
             neighbours = {}
+        for nb, common in neighbours.items():
+            missing = [v for v in common if v not in prior.scope]
+            if missing:
+                raise UnknownVariableError(missing[0], "%s scope (common with %s)" % (self.name, nb))
+        # Internal order: variables shared with nobody first, then each link's common
+        # variables, so that common and non-common blocks are contiguous slices when the
+        # topology allows it (it always does for one neighbour). Callers address
+        # variables, never positions; :attr:`scope` gives the order of joint arrays.
+        shared = []
+        for nb in sorted(neighbours):
+            shared += [v for v in sorted(neighbours[nb], key=lambda v: v.name) if v not in shared]
+        order = Scope([v for v in prior.scope if v not in set(shared)] + shared)
+        self.filter = InformationFilter(prior.reordered(order), dynamics, label=self.name)
+        self.scope = self.filter.scope
         self.links = {}
         for nb, common in neighbours.items():
             if nb == self.name:
                 raise InputError("%s: a robot cannot be its own neighbour" % self.name)
-            common = Scope(v for v in self.scope if v in set(common))
-            missing = [v for v in neighbours[nb] if v not in self.scope]
-            if missing:
-                raise UnknownVariableError(missing[0], "%s scope (common with %s)" % (self.name, nb))
+            # wire order of a link: its common variables sorted by name, at both ends
+            common = Scope(sorted(set(common), key=lambda v: v.name))
             if not len(common):
                 raise InputError("%s: link to %s has no common variables" % (self.name, nb))
             link = Link(nb, common, self.scope)
@@ -285,10 +296,13 @@ class Agent:
                          "message for step %d, robot at step %d" % (msg.step, step))
         if link.received_step == step:
             self._reject(s, "duplicate", "a message for step %d was already fused" % msg.step)
+        perm = None
         if msg.variables is not link.common.variables and tuple(msg.variables) != link.common.variables:
-            self._reject(s, "unknown_variable", "variables (%s), link has (%s)"
-                         % (", ".join(getattr(v, "name", str(v)) for v in msg.variables),
-                            ", ".join(link.common.names)))
+            perm = self._permutation(link, tuple(msg.variables))
+            if perm is None:
+                self._reject(s, "unknown_variable", "variables (%s), link has (%s)"
+                             % (", ".join(getattr(v, "name", str(v)) for v in msg.variables),
+                                ", ".join(link.common.names)))
         n = link.common.dim
         try:
             z = np.asarray(msg.zeta, dtype=float)
@@ -303,7 +317,21 @@ class Agent:
         asym = np.abs(L - L.T).max()
         if asym > SYMMETRY_RTOL * max(1.0, np.abs(L).max()):
             self._reject(s, "not_symmetric", "max |L - L^T| = %.3g" % asym)
+        if perm is not None:
+            z = z[perm]
+            L = L[np.ix_(perm, perm)]
         return link, z, L
+
+    @staticmethod
+    def _permutation(link, variables):
+        """Index array mapping a message's variable order to the link's, or None if they differ."""
+        try:
+            msg_scope = Scope(variables)
+        except Exception:
+            return None
+        if set(msg_scope) != set(link.common):
+            return None
+        return msg_scope.indices(link.common)
 
     def receive(self, msg):
         """Fuse a neighbour's message of the current step; returns the rule's info (e.g. omega).
@@ -312,12 +340,14 @@ class Agent:
         state is then unchanged.
         """
         link, z_in, L_in = self.check_message(msg)
-        self._open_fusion()
-        Z, Lam = self.filter.zeta, self.filter.Lambda
+        if self.phase != _FUSION:
+            self._open_fusion()
+        f = self.filter
+        Z, Lam = f.zeta, f.Lambda
         b = link.block
         info = {}
         if self.rule.needs_own_marginal:
-            if link.marginal[0] == self.filter.version:   # state unchanged since the outbox
+            if link.marginal[0] == f.version:   # state unchanged since the outbox
                 _, mz, mL = link.marginal
             else:
                 mz, mL = schur_marginal(Z, Lam, b, link.rest, link.label_rest)
@@ -329,16 +359,16 @@ class Agent:
             self._reject(msg.sender, "not_positive_definite", str(e))
         newL = Lam.copy()
         newz = Z.copy()
-        if isinstance(b, slice):
+        if b.__class__ is slice:
             newL[b, b] += dL
-            newz[b] += dz
         else:
             newL[np.ix_(b, b)] += dL
-            newz[b] += dz
-        if not is_positive_definite(newL):
+        newz[b] += dz
+        c, bad = potrf(newL, lower=1, clean=0)
+        if bad:
             self._reject(msg.sender, "not_positive_definite",
                          "joint information not positive definite after fusion")
-        self.filter.set_information(newz, newL)
+        f.set_information(newz, newL, chol=c)
         self.rule.received(link, z_in, L_in)
         link.received_step = self.step
         link.received += 1

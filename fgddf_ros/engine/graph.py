@@ -108,29 +108,38 @@ class InformationFilter:
         self._angle_idx = np.array(angle_idx, dtype=int)
         self._meas_cache = {}
         self._moments = None  # cached (mean, cov) of the current information
+        self._chol = None     # cached Cholesky factor of the current information
         self.version = 0      # incremented on every change of (zeta, Lambda)
 
     # -- state access ------------------------------------------------------------
     def _changed(self):
         self._moments = None
+        self._chol = None
         self.version += 1
 
     def information(self):
         """The current joint as an :class:`InfoGaussian` (copies)."""
         return InfoGaussian(self.scope, self.zeta.copy(), self.Lambda.copy(), check=False)
 
-    def set_information(self, zeta, Lam):
-        """Replace the joint (used by fusion and conservative filtering)."""
+    def set_information(self, zeta, Lam, chol=None):
+        """Replace the joint (used by fusion and conservative filtering).
+
+        ``chol``, if given, is the lower Cholesky factor of ``Lam`` (from a positive
+        definiteness check) and is reused by :meth:`moments`.
+        """
         self.zeta = zeta
         self.Lambda = Lam
         self._changed()
+        self._chol = chol
 
     def moments(self):
         """``(mean, cov)`` of the joint (cached until the state changes)."""
         if self._moments is None:
-            c, info = potrf(self.Lambda, lower=1, clean=0)
-            if info != 0:
-                raise NotPositiveDefiniteError("%s: information" % self.label)
+            c = self._chol
+            if c is None:
+                c, info = potrf(self.Lambda, lower=1, clean=0)
+                if info != 0:
+                    raise NotPositiveDefiniteError("%s: information" % self.label)
             cov, _ = potrs(c, self._eye, lower=1)
             self._moments = (cov.dot(self.zeta), cov)
         return self._moments

@@ -210,7 +210,7 @@ class Scope:
         return idx
 
     def block(self, variables):
-        """A slice if ``variables`` are contiguous in this scope, else an index array."""
+        """A slice if ``variables`` are contiguous in this scope (in order), else an index array."""
         key = ("block",) + (variables.variables if isinstance(variables, Scope) else tuple(variables))
         b = self._cache.get(key)
         if b is None:
