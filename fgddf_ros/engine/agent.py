@@ -24,7 +24,7 @@ import numpy as np
 from .conservative import ConservativeLayout, make_scheme
 from .errors import InputError, MessageError, PhaseError, UnknownVariableError
 from .fusion import ChannelFilter, FusionMessage, make_rule
-from .gaussian import schur_marginal
+from .gaussian import schur_marginal, trailing_marginal
 from .graph import InformationFilter
 from .linalg import SYMMETRY_RTOL, potrf
 from .variables import Scope, Variable
@@ -124,6 +124,9 @@ class Agent:
                 raise InputError("%s: link to %s has no common variables" % (self.name, nb))
             link = Link(nb, common, self.scope)
             link.label_rest = "%s: information of the variables not common with %s" % (self.name, nb)
+            link.label_all = "%s: joint information" % self.name
+            b = link.block
+            link.trailing = b.start if (b.__class__ is slice and b.stop == self.scope.dim) else None
             if self.rule.uses_channel_filter:
                 link.channel = ChannelFilter(InformationFilter(
                     prior.marginal(common), {v: dynamics[v] for v in common},
@@ -223,9 +226,14 @@ class Agent:
     def _open_fusion(self):
         if self.phase == _FUSION:
             return
-        z, L = self.filter.zeta, self.filter.Lambda
+        f = self.filter
+        z, L = f.zeta, f.Lambda
         for link in self.links.values():
-            mz, mL = schur_marginal(z, L, link.block, link.rest, link.label_rest)
+            if link.trailing is not None:   # common block last: read the marginal off the Cholesky factor
+                mz, mL, c = trailing_marginal(z, L, link.trailing, link.label_all, f._chol)
+                f._chol = c
+            else:
+                mz, mL = schur_marginal(z, L, link.block, link.rest, link.label_rest)
             link.marginal = (self.filter.version, mz, mL)
             pz, pL = self.rule.outgoing(link, mz, mL)
             link.seq += 1

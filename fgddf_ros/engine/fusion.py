@@ -76,7 +76,7 @@ class FusionMessage:
 # ---------------------------------------------------------------------------
 # Covariance intersection weight
 # ---------------------------------------------------------------------------
-def ci_weight(La, Lb, criterion="logdet", tol=1e-12):
+def ci_weight(La, Lb, criterion="logdet", tol=1e-10):
     """The CI weight :math:`\\omega^* = \\arg\\min_{\\omega\\in[0,1]} J(\\omega)`.
 
     .. math:: J(\\omega) = \\log\\det\\big((\\omega\\Lambda_a+(1-\\omega)\\Lambda_b)^{-1}\\big)
@@ -91,7 +91,8 @@ def ci_weight(La, Lb, criterion="logdet", tol=1e-12):
 
     so the bounded scalar problem is solved exactly on these n scalars: an endpoint
     when the derivative does not change sign on [0, 1] (endpoints are allowed), else
-    Newton's method on :math:`J'(\\omega)=0` safeguarded by bisection.
+    Newton's method on :math:`J'(\\omega)=0` safeguarded by bisection, started from the
+    improved fast-CI weight and stopped when a step is below ``tol``.
 
     Parameters
     ----------
@@ -133,7 +134,15 @@ def ci_weight(La, Lb, criterion="logdet", tol=1e-12):
     g1, _ = derivs(1.0)
     if g1 <= 0.0:
         return 1.0
-    lo, hi, x = 0.0, 1.0, 0.5
+    # start from the "improved fast CI" weight (Franken & Hupper 2005) in eigenvalue form:
+    # (det(La + Lb) - det Lb + det La) / (2 det(La + Lb))
+    p1 = pm = 1.0
+    for ai in a:
+        p1 *= 2.0 + ai
+        pm *= 1.0 + ai
+    lo, hi, x = 0.0, 1.0, (p1 - 1.0 + pm) / (2.0 * p1)
+    if not 0.0 < x < 1.0:
+        x = 0.5
     for _ in range(60):
         g, h = derivs(x)
         if g > 0.0:

@@ -15,7 +15,7 @@ with scope alignment for everything else. Operations return new objects.
 import numpy as np
 
 from .errors import InputError, NotPositiveDefiniteError, UnknownVariableError
-from .linalg import (as_symmetric, as_vector, chol_solve, cholesky, eye, potrf, potrs, spd_inverse,
+from .linalg import (as_symmetric, as_vector, chol_solve, cholesky, eye, potrf, potrs, spd_inverse, trtrs,
                      symmetrize, symmetrize_inplace)
 from .variables import Scope, as_scope
 
@@ -75,6 +75,28 @@ def schur_marginal(zeta, Lam, keep, drop, what="marginal"):
     L_bar = L_kk - P[:, :nk]
     z_bar = z_k - P[:, nk]
     return z_bar, symmetrize_inplace(L_bar)
+
+
+def trailing_marginal(zeta, Lam, start, what="marginal", chol=None):
+    """Marginal over the trailing block ``[start:]`` from the Cholesky factor of the joint.
+
+    With :math:`\\Lambda = LL^T` ordered :math:`[R; K]` and :math:`Ly = \\zeta`,
+
+    .. math:: \\bar\\Lambda_K = L_{KK}L_{KK}^T,\\qquad \\bar\\zeta_K = L_{KK}\\,y_K
+
+    which equals the Schur complement (A2): the trailing block of a Cholesky factor
+    factorizes the Schur complement of the leading block. Returns
+    ``(zeta_bar, Lambda_bar, L)`` so the factor of the joint can be reused.
+    """
+    if chol is None:
+        chol, info = potrf(Lam, lower=1, clean=1)
+        if info != 0:
+            raise NotPositiveDefiniteError(what)
+        Lkk = chol[start:, start:]
+    else:
+        Lkk = np.tril(chol[start:, start:])   # a cached factor may hold garbage above the diagonal
+    y, _ = trtrs(chol, zeta, lower=1)
+    return Lkk.dot(y[start:]), Lkk.dot(Lkk.T), chol
 
 
 class InfoGaussian:

@@ -203,6 +203,7 @@ class InformationFilter:
         self.zeta = Lam.dot(prediction.mean)
         self.Lambda = Lam
         self._moments = (prediction.mean, prediction.cov)
+        self._chol = None
         self.version += 1
         self.step += 1
 

@@ -16,6 +16,7 @@ SYMMETRY_RTOL = 1e-9
 #: raw LAPACK routines for the hot path (lower triangle; callers check ``info``)
 potrf = lapack.dpotrf
 potrs = lapack.dpotrs
+trtrs = lapack.dtrtrs
 
 _EYE = {}
 
