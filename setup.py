@@ -5,4 +5,5 @@ from catkin_pkg.python_setup import generate_distutils_setup
 setup(**generate_distutils_setup(
     packages=["fgddf_ros", "fgddf_ros.engine"],
     package_dir={"": "."},
+    entry_points={"console_scripts": ["fgddf = fgddf_ros.cli:main"]},
 ))

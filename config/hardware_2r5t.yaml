@@ -71,6 +71,13 @@ fusion:
   conservative: conditional
   ci_criterion: logdet
 
+# Measurement update: the hardware scenario is linear, so one linearization is exact.
+# max_iterations > 1 relinearizes nonlinear measurements at the updated mean (iterated
+# EKF) while the mean moves more than tolerance (default 1 and 1e-3).
+filter:
+  max_iterations: 1
+  tolerance: 0.001
+
 # Truth simulation (Monte Carlo, demo, motion-capture simulator).
 truth:
   targets:

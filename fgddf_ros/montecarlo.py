@@ -17,51 +17,81 @@ CENTRAL = "centralized"
 
 
 def error_series(sc, rec, res, robot_vars):
-    """Per (robot, variable): squared position error and NEES at every step.
+    """Per (robot, variable) and per robot: errors, NEES and predicted variances at every step.
 
     ``robot_vars`` maps each robot to its variables; the centralized result is
-    evaluated on each robot's variables (its marginal over them).
+    evaluated on each robot's variables (its marginal over them). Keys:
+    ``(robot, var)`` -> ``sq_pos``, ``var_pos`` (trace of the position covariance),
+    ``nees``, ``dim`` (+ ``sq_angle``, ``var_angle`` for poses); ``(robot, None)`` ->
+    the NEES of the robot's whole state :math:`\\chi^i` and its dimension.
     """
     out = {}
     for robot, variables in robot_vars.items():
         src = CENTRAL if CENTRAL in res.means else robot
+        scope = res.scopes[src]
+        idx = scope.indices(variables)
+        mu_j = res.joint_mean[src][:, idx]
+        cov_j = res.joint_cov[src][:, idx][:, :, idx]
+        truth = np.concatenate([rec.truth[v][1:] for v in variables], axis=1)
+        e_j = truth - mu_j
+        o = 0
         for v in variables:
-            mu = res.means[src][v]
-            cov = res.covs[src][v]
-            truth = rec.truth[v][1:]
-            e = truth - mu
-            for i in sc.dynamics[v].angle_indices:
-                e[:, i] = np.mod(e[:, i] + np.pi, 2 * np.pi) - np.pi
+            ang = [o + i for i in sc.dynamics[v].angle_indices]
+            if ang:
+                e_j[:, ang] = np.mod(e_j[:, ang] + np.pi, 2 * np.pi) - np.pi
+            o += v.dim
+        out[(robot, None)] = {"nees": nees(e_j, cov_j), "dim": len(idx)}
+        o = 0
+        for v in variables:
+            e = e_j[:, o:o + v.dim]
+            cov = cov_j[:, o:o + v.dim, o:o + v.dim]
             pos = list(sc.position_indices.get(v, range(v.dim)))
-            out[(robot, v.name)] = {
-                "sq_pos": np.sum(e[:, pos] ** 2, axis=1),
-                "nees": nees(e, cov),
-                "dim": v.dim,
-            }
-            if sc.dynamics[v].angle_indices:
-                out[(robot, v.name)]["sq_angle"] = np.sum(e[:, list(sc.dynamics[v].angle_indices)] ** 2, axis=1)
+            d = {"sq_pos": np.sum(e[:, pos] ** 2, axis=1),
+                 "var_pos": np.trace(cov[:, pos][:, :, pos], axis1=1, axis2=2),
+                 "nees": nees(e, cov), "dim": v.dim}
+            ang = list(sc.dynamics[v].angle_indices)
+            if ang:
+                d["sq_angle"] = np.sum(e[:, ang] ** 2, axis=1)
+                d["var_angle"] = np.trace(cov[:, ang][:, :, ang], axis1=1, axis2=2)
+            out[(robot, v.name)] = d
+            o += v.dim
     return out
 
 
-def run_once(sc, seed, rules, success_prob=None, conservative=None, ci_criterion=None, steps=None):
-    """Simulate run ``seed`` and evaluate every rule on it; returns plain arrays (picklable)."""
+def _entry(sc, rec, res, robot_vars, central):
+    entry = {"errors": error_series(sc, rec, res, robot_vars)}
+    if central:
+        entry["step_time"] = {CENTRAL: res.step_time[CENTRAL]}
+    else:
+        entry["lam"] = {r: res.lam[r] for r in res.lam}
+        entry["omega"] = {r: {nb: w for nb, w in res.omega[r].items()} for r in res.omega}
+        entry["floats_sent"] = dict(res.floats_sent)
+        entry["messages_sent"] = dict(res.messages_sent)
+        entry["step_time"] = dict(res.step_time)
+        entry["diagnostics"] = res.diagnostics
+    return entry
+
+
+def run_once(sc, seed, rules, success_prob=None, conservative=None, ci_criterion=None, steps=None,
+             success_probs=None):
+    """Simulate run ``seed`` and evaluate every rule on it; returns plain arrays (picklable).
+
+    With ``success_probs`` (a list) the fusing rules run once per probability and the
+    result is keyed ``(rule, p)``; rules that exchange nothing run once, keyed by name.
+    """
     rec = simulate(sc, seed, steps=steps)
     robot_vars = {r: list(rb.variables) for r, rb in sc.robots.items()}
     out = {}
+    probs = success_probs if success_probs is not None else [success_prob]
     for rule in rules:
-        res = run_rule(sc, rec, rule) if rule == CENTRAL else run_rule(
-            sc, rec, rule, success_prob=success_prob, conservative=conservative, ci_criterion=ci_criterion)
-        entry = {"errors": error_series(sc, rec, res, robot_vars)}
         if rule == CENTRAL:
-            entry["step_time"] = {CENTRAL: res.step_time[CENTRAL]}
-        else:
-            entry["lam"] = {r: res.lam[r] for r in res.lam}
-            entry["omega"] = {r: {nb: w for nb, w in res.omega[r].items()} for r in res.omega}
-            entry["floats_sent"] = dict(res.floats_sent)
-            entry["messages_sent"] = dict(res.messages_sent)
-            entry["step_time"] = dict(res.step_time)
-            entry["diagnostics"] = res.diagnostics
-        out[rule] = entry
+            out[rule] = _entry(sc, rec, run_rule(sc, rec, rule), robot_vars, True)
+            continue
+        communicates = rule != "isolated"
+        for p in (probs if communicates else [None]):
+            res = run_rule(sc, rec, rule, success_prob=p, conservative=conservative, ci_criterion=ci_criterion)
+            key = rule if (success_probs is None or not communicates) else (rule, p)
+            out[key] = _entry(sc, rec, res, robot_vars, False)
     return out
 
 
@@ -75,7 +105,7 @@ def aggregate(sc, runs, alpha=0.05):
     rules = list(runs[0])
     summary = {}
     for rule in rules:
-        keys = list(runs[0][rule]["errors"])
+        keys = [k for k in runs[0][rule]["errors"] if k[1] is not None]
         per_var = {}
         for key in keys:
             sq = np.array([run[rule]["errors"][key]["sq_pos"] for run in runs])    # (N, K)
@@ -97,12 +127,22 @@ def aggregate(sc, runs, alpha=0.05):
             tk = [(robot, v.name) for v in rb.variables if v.kind.value == "target"]
             sq = np.array([[run[rule]["errors"][k]["sq_pos"] for k in tk] for run in runs])  # N, nt, K
             rr = {}
+            ne = np.array([run[rule]["errors"][(robot, None)]["nees"] for run in runs])
+            dim = runs[0][rule]["errors"][(robot, None)]["dim"]
+            two, below = consistency(ne.mean(axis=0), N, dim, alpha)
+            rr.update({"nees_dim": dim, "nees_mean": float(ne.mean()), "nees_two_sided": two,
+                       "nees_not_overconfident": below, "nees_bounds": nees_bounds(N, dim, alpha),
+                       "nees_avg_series": ne.mean(axis=0)})
+            pk = [(robot, v.name) for v in rb.variables if v.kind.value == "pose"]
+            if pk:
+                sp = np.array([run[rule]["errors"][pk[0]]["sq_pos"] for run in runs])
+                sa = np.array([run[rule]["errors"][pk[0]]["sq_angle"] for run in runs])
+                rr["pose_rmse"] = float(np.sqrt(sp.mean()))
+                rr["heading_rmse"] = float(np.sqrt(sa.mean()))
             if tk:
                 per_run = np.sqrt(sq.mean(axis=(1, 2)))
                 rr["target_rmse_mean"] = float(per_run.mean())
                 rr["target_rmse_std"] = float(per_run.std())
-                # robot-level NEES over the robot's whole state (sum of per-variable NEES is
-                # exact only for block-diagonal covariance; report per-variable instead)
             if rule != CENTRAL:
                 lam = np.array([run[rule]["lam"][robot] for run in runs])
                 rr["lambda_mean"] = float(lam.mean())

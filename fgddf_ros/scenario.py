@@ -77,6 +77,7 @@ class Scenario:
         self.rule = "hs_cf"
         self.conservative = "conditional"
         self.ci_criterion = "logdet"
+        self.filter_options = {"max_iterations": 1, "tolerance": 1e-3}
         self.truth = {}            # truth-simulation settings (validated dicts)
         self.vicon = {}            # motion-capture settings
         self.raw = None
@@ -128,12 +129,13 @@ class Scenario:
         opts = {"criterion": ci_criterion or self.ci_criterion} if rule == "hs_ci" else {}
         return Agent(robot, self.prior(r.variables), {v: self.dynamics[v] for v in r.variables},
                      self.neighbours(robot), rule=rule, conservative=conservative or self.conservative,
-                     holders=self.holders, rule_options=opts)
+                     holders=self.holders, rule_options=opts, filter_options=self.filter_options)
 
     def make_centralized(self):
         """The centralized estimator over :attr:`global_variables`, fed every robot's data."""
         gv = self.global_variables
-        return centralized(self.prior(gv), {v: self.dynamics[v] for v in gv})
+        return centralized(self.prior(gv), {v: self.dynamics[v] for v in gv},
+                           filter_options=self.filter_options)
 
     def position(self, v, x):
         """Position components of a value of ``v`` (targets and poses)."""
@@ -337,7 +339,7 @@ def load_scenario(source):
         sc.dynamics[v] = model
         sc.dynamics_type[v] = dtype
         pos = DYNAMICS[dtype][1]
-        if pos is None and kind == "bias":
+        if pos is None and kind in ("bias", "target", "landmark"):   # static: all components
             pos = tuple(range(dim))
         if pos is not None:
             sc.position_indices[v] = pos
@@ -403,6 +405,13 @@ def load_scenario(source):
     sc.ci_criterion = fnode.string("ci_criterion", default="logdet", choices=("logdet", "trace"))
     fnode.done()
     check_topology(sc, sc.rule)
+
+    fl = root.node("filter", required=False) or Node({}, "filter")
+    sc.filter_options = {
+        "max_iterations": fl.number("max_iterations", default=1, integer=True, low=1, high=50),
+        "tolerance": fl.number("tolerance", default=1e-3, low=0, low_open=True),
+    }
+    fl.done()
 
     tnode = root.node("truth", required=False) or Node({}, "truth")
     sc.truth = _truth_settings(tnode, sc)

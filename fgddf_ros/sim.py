@@ -76,6 +76,16 @@ def _straight_then_turn(sc, variables, rng, steps):
     return out
 
 
+def _chol_psd(Q):
+    """A factor ``L`` with ``L L^T = Q`` for a PSD process noise (None if Q = 0)."""
+    if not np.any(Q):
+        return None
+    w, V = np.linalg.eigh(Q)
+    if w.min() < -1e-12 * max(1.0, w.max()):
+        raise ValueError("process noise is not positive semi-definite")
+    return V * np.sqrt(np.maximum(w, 0.0))
+
+
 def simulate(sc, seed, steps=None):
     """Simulate truth, controls and measurements of one run of scenario ``sc``.
 
@@ -115,6 +125,7 @@ def simulate(sc, seed, steps=None):
     heading = {v: rng_t.uniform(-math.pi, math.pi) for v in state
                if sc.dynamics_type[v] == "controlled_position"}
     phase = {v: rng_t.uniform(0, 2 * math.pi) for v in state if not sc.dynamics[v].linear}
+    noise_chol = {v: _chol_psd(sc.dynamics[v].Q) for v in state}
     controls = []
     for k in range(steps):
         u_k = {}
@@ -131,8 +142,8 @@ def simulate(sc, seed, steps=None):
                 heading[v] += rng_t.normal(0.0, tcfg["turn_rate_std"])
                 u = tcfg["speed"] * sc.dt * np.array([math.cos(heading[v]), math.sin(heading[v])])
             fx, _ = m.propagate(X[v][k], u)
-            w = rng_t.multivariate_normal(np.zeros(m.dim), m.Q) if np.any(m.Q) else 0.0
-            nxt = fx + w
+            Lq = noise_chol[v]
+            nxt = fx + Lq.dot(rng_t.standard_normal(m.dim)) if Lq is not None else fx.copy()
             if m.angle_indices:
                 idx = list(m.angle_indices)
                 nxt[idx] = wrap_angle(nxt[idx])
@@ -153,7 +164,7 @@ def simulate(sc, seed, steps=None):
                 z = h + L @ rng_m.standard_normal(m.dim)
                 for i in m.angle_indices:
                     z[i] = wrap_angle(z[i])
-                zs.append(Measurement(m, z))
+                zs.append(Measurement.trusted(m, z))
             per_step.append(zs)
         meas[rname] = per_step
     return Recording(sc, seed, truth, controls, meas)

@@ -90,10 +90,12 @@ class Agent:
         scenario). Default: this robot and the neighbours sharing it.
     rule_options : dict, optional
         Keyword options of the rule (``{"criterion": "trace"}`` for ``hs_ci``).
+    filter_options : dict, optional
+        Options of the :class:`~.graph.InformationFilter` (``max_iterations``, ``tolerance``).
     """
 
     def __init__(self, name, prior, dynamics, neighbours=None, rule="hs_cf",
-                 conservative="conditional", holders=None, rule_options=None):
+                 conservative="conditional", holders=None, rule_options=None, filter_options=None):
         self.name = str(name)
         self.rule = make_rule(rule, **(rule_options or {}))
         self.scheme = make_scheme(conservative)
@@ -112,7 +114,8 @@ class Agent:
         for nb in sorted(neighbours):
             shared += [v for v in sorted(neighbours[nb], key=lambda v: v.name) if v not in shared]
         order = Scope([v for v in prior.scope if v not in set(shared)] + shared)
-        self.filter = InformationFilter(prior.reordered(order), dynamics, label=self.name)
+        self.filter = InformationFilter(prior.reordered(order), dynamics, label=self.name,
+                                        **(filter_options or {}))
         self.scope = self.filter.scope
         self.links = {}
         for nb, common in neighbours.items():
@@ -184,10 +187,9 @@ class Agent:
         to_step : int, optional
             Step to predict to; must be later than :attr:`step`.
         controls : mapping Variable -> array_like, optional
-            Control inputs, applied at every step predicted.
+            Control inputs, applied at every step predicted; entries of variables this
+            robot does not hold are ignored (a team-wide broadcast is fine).
         """
-        if controls:
-            controls = {v: u for v, u in controls.items() if v in self.scope}
         target = self.step + 1 if to_step is None else int(to_step)
         if target <= self.step:
             raise PhaseError("%s: cannot predict from step %d to step %d" % (self.name, self.step, target))
@@ -205,8 +207,7 @@ class Agent:
             self.filter.commit_information(z, L)
         for link in self.links.values():
             if link.channel is not None:
-                cc = None if not controls else {v: u for v, u in controls.items() if v in link.common}
-                link.channel.predict(cc)
+                link.channel.predict(controls)
                 if self.scheme.deflates_channel_filters:
                     link.channel.deflate(float(lam))
             link.outbox = None
@@ -413,6 +414,7 @@ class Agent:
                 "rejected_unknown_sender": dict(self.rejected_unknown)}
 
 
-def centralized(prior, dynamics, name="centralized"):
+def centralized(prior, dynamics, name="centralized", filter_options=None):
     """The centralized reference: one agent over the global state, fed every measurement."""
-    return Agent(name, prior, dynamics, neighbours={}, rule="isolated", conservative="none")
+    return Agent(name, prior, dynamics, neighbours={}, rule="isolated", conservative="none",
+                 filter_options=filter_options)

@@ -22,12 +22,21 @@ paper's Fig. 1 (a)-(c):
 The filter never copies itself; prediction returns a :class:`Prediction` record that
 conservative-filtering schemes may modify before it is committed.
 """
+import math
+
 import numpy as np
 
 from .errors import ModelError, NotPositiveDefiniteError, UnknownVariableError
 from .gaussian import InfoGaussian
 from .linalg import as_vector, cholesky, eye, is_positive_definite, potrf, potrs, symmetrize
 from .models import Dynamics, Measurement, Static, wrap_angle
+
+
+def _control(u, dim, label, v):
+    """A control input checked for shape and finiteness (fast path for float arrays)."""
+    if u.__class__ is np.ndarray and u.shape == (dim,) and u.dtype.kind == "f" and math.isfinite(u.sum()):
+        return u
+    return as_vector(u, dim, "%s: control of %s" % (label, v.name))
 
 
 class Prediction:
@@ -67,10 +76,16 @@ class InformationFilter:
         constant variables such as biases).
     label : str
         Name used in error messages (e.g. the robot name).
+    max_iterations : int
+        Linearizations per nonlinear measurement update (1 = EIF; more = iterated).
+    tolerance : float
+        Stop relinearizing when the mean moves less than this (largest component).
     """
 
-    def __init__(self, prior, dynamics, label="filter"):
+    def __init__(self, prior, dynamics, label="filter", max_iterations=1, tolerance=1e-3):
         self.label = label
+        self.max_iterations = int(max_iterations)
+        self.tolerance = float(tolerance)
         self.scope = prior.scope
         n = self.scope.dim
         self.zeta = np.array(prior.zeta, dtype=float)
@@ -100,9 +115,13 @@ class InformationFilter:
             angle_idx.extend(s.start + i for i in m.angle_indices)
             self._models.append((v, s, m))
         self.dynamics = {v: m for v, _, m in self._models}
+        self._nonlinear = [(v, s, m) for v, s, m in self._models if not m.linear and not m.static]
+        self._controlled = [(v, s, m) for v, s, m in self._models
+                            if m.linear and not m.static and getattr(m, "G", None) is not None]
         self._Q = Q
         self._F_lin = F
         self._F_lin_T = np.ascontiguousarray(F.T)
+        self._F_identity = bool(np.array_equal(F, np.eye(n)))
         self._eye = eye(n)
         self._all_linear = all_linear
         self._angle_idx = np.array(angle_idx, dtype=int)
@@ -161,36 +180,40 @@ class InformationFilter:
         Parameters
         ----------
         controls : mapping Variable -> array_like, optional
-            Control inputs of the variables that take one.
+            Control inputs; only the entries of this filter's variables are read (a
+            team-wide broadcast is fine). Each is checked for shape and finiteness.
         """
         mu, cov = self.moments()
-        if self._all_linear and not controls:
+        if self._F_identity and not self._nonlinear:   # random walk / static: F = I
+            mean = mu.copy()
+            if controls:
+                for v, s, m in self._controlled:
+                    u = controls.get(v)
+                    if u is not None:
+                        mean[s] += m.G.dot(_control(u, m.control_dim, self.label, v))
+            pcov = cov + self._Q
+            return Prediction(mu, cov, self._F_lin, self._Q, mean, pcov)
+        if not self._nonlinear and not (controls and self._controlled):
             F = self._F_lin
             mean = F.dot(mu)
-            pcov = F.dot(cov).dot(self._F_lin_T)
-            pcov += self._Q
-            return Prediction(mu, cov, F, self._Q, mean, pcov)
         else:
-            F = self._F_lin.copy()
-            mean = mu.copy()
-            for v, s, m in self._models:
-                if m.static:
-                    continue
-                u = None
-                if controls is not None and v in controls:
-                    u = as_vector(controls[v], m.control_dim, "%s: control of %s" % (self.label, v.name))
-                elif m.control_dim and not m.linear:
+            F = self._F_lin.copy() if self._nonlinear else self._F_lin
+            mean = self._F_lin.dot(mu)
+            for v, s, m in self._nonlinear:
+                u = controls.get(v) if controls else None
+                if u is None and m.control_dim:
                     raise ModelError("%s: variable %r needs a control input" % (self.label, v.name))
+                if u is not None:
+                    u = _control(u, m.control_dim, self.label, v)
                 fx, Fv = m.propagate(mu[s], u)
                 mean[s] = fx
                 F[s, s] = Fv
-        if controls:
-            for v in controls:
-                if v not in self.scope:
-                    raise UnknownVariableError(v, "%s scope (control input)" % self.label)
-        if len(self._angle_idx):
-            mean[self._angle_idx] = wrap_angle(mean[self._angle_idx])
-        pcov = F @ cov @ F.T
+            if controls:
+                for v, s, m in self._controlled:
+                    u = controls.get(v)
+                    if u is not None:
+                        mean[s] += m.G.dot(_control(u, m.control_dim, self.label, v))
+        pcov = F.dot(cov).dot(F.T)
         pcov += self._Q
         return Prediction(mu, cov, F, self._Q, mean, pcov)
 
@@ -220,33 +243,87 @@ class InformationFilter:
 
     # -- measurement update --------------------------------------------------------
     def _linear_terms(self, model):
-        """Cached embedded :math:`H^TR^{-1}H` (n x n) and :math:`H^TR^{-1}` (n x m) of a linear model."""
-        t = self._meas_cache.get(model)
-        if t is None:
-            n = self.scope.dim
-            H = np.zeros((model.dim, n))
-            for v, Hv in zip(model.variables, model.H_blocks):
-                if v not in self.scope:
-                    raise UnknownVariableError(v, "%s scope (measurement %s)" % (self.label, model.name))
-                H[:, self.scope.slice(v)] = Hv
-            B = H.T @ model.R_inv
-            t = (symmetrize(B @ H), B)
-            self._meas_cache[model] = t
-        return t
+        """Embedded :math:`H^TR^{-1}H` (n x n) and :math:`H^TR^{-1}` (n x m) of a linear model."""
+        n = self.scope.dim
+        H = np.zeros((model.dim, n))
+        for v, Hv in zip(model.variables, model.H_blocks):
+            if v not in self.scope:
+                raise UnknownVariableError(v, "%s scope (measurement %s)" % (self.label, model.name))
+            H[:, self.scope.slice(v)] = Hv
+        B = H.T @ model.R_inv
+        return symmetrize(B @ H), B
 
-    def _linear_batch(self, models):
-        """Cached sum of :math:`H^TR^{-1}H` and stacked :math:`H^TR^{-1}` for a tuple of linear models."""
-        t = self._meas_cache.get(models)
-        if t is None:
-            terms = [self._linear_terms(m) for m in models]
+    def _plan(self, models):
+        """Cached update plan of a tuple of measurement models (checked once per tuple).
+
+        Linear models: summed :math:`H^TR^{-1}H` and stacked :math:`H^TR^{-1}`.
+        Nonlinear models: their variables' slices, their rows in a stacked Jacobian,
+        the block-diagonal whitening :math:`W` (:math:`W^TW = R^{-1}`) and the angle rows.
+        """
+        plan = self._meas_cache.get(models)
+        if plan is not None:
+            return plan
+        lin = [i for i, m in enumerate(models) if m.linear]
+        nl = [i for i, m in enumerate(models) if not m.linear]
+        if lin:
+            terms = [self._linear_terms(models[i]) for i in lin]
             dL = sum(a for a, _ in terms)
             B = np.hstack([b for _, b in terms])
-            t = (dL, B)
-            self._meas_cache[models] = t
-        return t
+        else:
+            dL = B = None
+        rows, angle_rows, Ws, row = [], [], [], 0
+        for i in nl:
+            m = models[i]
+            sl = []
+            for v in m.variables:
+                if v not in self.scope:
+                    raise UnknownVariableError(v, "%s scope (measurement %s)" % (self.label, m.name))
+                sl.append(self.scope.slice(v))
+            rows.append((i, m, sl, row))
+            if not m.fills_rows:   # those wrap their own residuals
+                angle_rows.extend(row + a for a in m.angle_indices)
+            Ws.append(np.linalg.cholesky(m.R_inv).T)
+            row += m.dim
+        W = np.zeros((row, row))
+        r0 = 0
+        for Wi in Ws:
+            W[r0:r0 + len(Wi), r0:r0 + len(Wi)] = Wi
+            r0 += len(Wi)
+        plan = (lin, dL, B, rows, row, W, np.array(angle_rows, dtype=int))
+        self._meas_cache[models] = plan
+        return plan
 
-    def update(self, measurements):
-        """Add measurement factors; all nonlinear models are linearized at the same mean.
+    def _nonlinear_terms(self, measurements, plan, mu):
+        """Whitened stacked Jacobian and residual terms of the nonlinear measurements at ``mu``.
+
+        Returns :math:`(\\sum H^TR^{-1}H,\\ \\sum H^TR^{-1}(r + H\\mu))` with the wrapped
+        residual :math:`r = z - h(\\mu)` (Thrun et al., Table 3.6).
+        """
+        _, _, _, rows, M, W, angle_rows = plan
+        H = np.zeros((M, self.scope.dim))
+        r = np.empty(M)
+        for i, m, sl, row in rows:
+            if m.fills_rows:   # writes its Jacobian blocks and wrapped residual in place
+                m.linearize_into(measurements[i].value, mu, sl, H, r, row)
+                continue
+            h, blocks = m.linearize([mu[s] for s in sl])
+            d = m.dim
+            for s, Hv in zip(sl, blocks):
+                H[row:row + d, s] = Hv
+            r[row:row + d] = measurements[i].value - h
+        if len(angle_rows):
+            r[angle_rows] = wrap_angle(r[angle_rows])
+        Hw = W.dot(H)
+        return Hw.T.dot(Hw), Hw.T.dot(W.dot(r + H.dot(mu)))
+
+    def update(self, measurements, max_iterations=None, tolerance=None):
+        """Add measurement factors; nonlinear models are linearized at the current mean.
+
+        With ``max_iterations`` > 1 the nonlinear part is relinearized at the updated
+        mean (iterated EKF, Gauss-Newton on the MAP cost) until the mean moves less
+        than ``tolerance`` (largest absolute component), which removes most of the
+        linearization error when the prior is wide. Defaults: :attr:`max_iterations`,
+        :attr:`tolerance` of the filter.
 
         Every measurement is checked first (variables in scope, finite values, a
         defined Jacobian); if any fails, the state is unchanged and the error names it.
@@ -258,36 +335,33 @@ class InformationFilter:
         except AttributeError:
             bad = next(m for m in measurements if not isinstance(m, Measurement))
             raise ModelError("%s: update() takes Measurement objects, got %r" % (self.label, bad))
-        linear = [m for m in measurements if m.model.linear]
-        nonlinear = [m for m in measurements if not m.model.linear] if len(linear) < len(models) else ()
-        if linear:
-            lm = models if not nonlinear else tuple(m.model for m in linear)
-            dL, B = self._linear_batch(lm)
-            z = np.concatenate([m.value for m in linear]) if len(linear) > 1 else linear[0].value
-            dz = B.dot(z)
-            dL = dL.copy() if nonlinear else dL
+        plan = self._plan(models)
+        lin, dL_lin, B = plan[0], plan[1], plan[2]
+        if lin:
+            z = np.concatenate([measurements[i].value for i in lin]) if len(lin) > 1 else measurements[lin[0]].value
+            L = self.Lambda + dL_lin
+            Z = self.zeta + B.dot(z)
         else:
-            dL = np.zeros_like(self.Lambda)
-            dz = np.zeros_like(self.zeta)
-        if nonlinear:
+            L, Z = self.Lambda, self.zeta
+        if plan[3]:
+            iters = self.max_iterations if max_iterations is None else int(max_iterations)
+            tol = self.tolerance if tolerance is None else float(tolerance)
             mu = self.mean()
-            for meas in nonlinear:
-                model = meas.model
-                sl = []
-                for v in model.variables:
-                    if v not in self.scope:
-                        raise UnknownVariableError(v, "%s scope (measurement %s)" % (self.label, model.name))
-                    sl.append(self.scope.slice(v))
-                h, blocks = model.linearize([mu[s] for s in sl])
-                H = np.zeros((model.dim, self.scope.dim))
-                for s, Hv in zip(sl, blocks):
-                    H[:, s] = Hv
-                r = model.residual(meas.value, h)
-                B = H.T @ model.R_inv
-                dL += B @ H
-                dz += B @ (r + H @ mu)
-        self.Lambda = self.Lambda + dL
-        self.zeta = self.zeta + dz
+            for it in range(max(1, iters)):
+                dL, dz = self._nonlinear_terms(measurements, plan, mu)
+                L_it, Z_it = L + dL, Z + dz
+                if it + 1 >= iters:
+                    break
+                c, info = potrf(L_it, lower=1, clean=0)
+                if info != 0:
+                    raise NotPositiveDefiniteError("%s: information after the measurement update" % self.label)
+                new_mu, _ = potrs(c, Z_it, lower=1)
+                if np.abs(new_mu - mu).max() < tol:
+                    break
+                mu = new_mu
+            L, Z = L_it, Z_it
+        self.Lambda = L
+        self.zeta = Z
         self._changed()
 
     def add_factor(self, factor):

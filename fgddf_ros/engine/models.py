@@ -22,9 +22,16 @@ from .linalg import as_matrix, as_vector, check_psd, check_spd, spd_inverse
 from .variables import Variable
 
 
+_TWO_PI = 2.0 * math.pi
+
+
 def wrap_angle(a):
-    """Wrap angle(s) to :math:`(-\\pi, \\pi]`."""
-    w = np.mod(np.asarray(a, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
+    """Wrap angle(s) to :math:`(-\\pi, \\pi]` (a float for a scalar, else an array)."""
+    if isinstance(a, (float, int)):
+        w = math.fmod(a + math.pi, _TWO_PI)
+        w = w + math.pi if w <= 0.0 else w - math.pi
+        return w
+    w = np.mod(np.asarray(a, dtype=float) + np.pi, _TWO_PI) - np.pi
     return np.where(w == -np.pi, np.pi, w)
 
 
@@ -48,7 +55,7 @@ class Dynamics:
     linear : bool
         True if :math:`f` is affine with a constant Jacobian.
     angle_indices : tuple of int
-        Components that are angles and are wrapped after prediction.
+        Components that are angles; :meth:`propagate` returns them wrapped to (-pi, pi].
     """
 
     dim = 0
@@ -194,7 +201,7 @@ class Bicycle(Dynamics):
         c, s = math.cos(th), math.sin(th)
         dt = self.dt
         fx = np.array([x[0] + v * c * dt, x[1] + v * s * dt,
-                       float(wrap_angle(th + v / self.L * math.tan(phi) * dt))])
+                       wrap_angle(th + v / self.L * math.tan(phi) * dt)])
         F = np.array([[1.0, 0.0, -v * s * dt], [0.0, 1.0, v * c * dt], [0.0, 0.0, 1.0]])
         return fx, F
 
@@ -233,6 +240,8 @@ class MeasurementModel:
 
     linear = False
     angle_indices = ()
+    #: True if the model implements :meth:`linearize_into` (a faster path of the filter)
+    fills_rows = False
 
     def _init_noise(self, R, name):
         self.R = check_spd(R, self.dim, name + ": R")
@@ -338,6 +347,7 @@ class RangeBearing(MeasurementModel):
         self.min_range = float(min_range)
         if landmark is not None:
             self.landmark = as_vector(landmark, 2, name + ": landmark position")
+            self._lx, self._ly = float(self.landmark[0]), float(self.landmark[1])
             self.target = None
             self.variables = (pose,)
         else:
@@ -361,21 +371,62 @@ class RangeBearing(MeasurementModel):
 
     def linearize(self, means):
         r = means[0]
-        p = self.point(means)
-        dx, dy = p[0] - r[0], p[1] - r[1]
+        x, y, th = float(r[0]), float(r[1]), float(r[2])
+        if self.target is None:
+            px, py = float(self.landmark[0]), float(self.landmark[1])
+        else:
+            t = means[1]
+            px, py = float(t[self.target_xy[0]]), float(t[self.target_xy[1]])
+        dx, dy = px - x, py - y
         q = dx * dx + dy * dy
         if q < self.min_range ** 2:
             raise ModelError("%s: predicted range %.3g m is below min_range %.3g m"
                              % (self.name, math.sqrt(q), self.min_range))
         sq = math.sqrt(q)
-        h = np.array([sq, float(wrap_angle(math.atan2(dy, dx) - r[2]))])
+        h = np.array([sq, wrap_angle(math.atan2(dy, dx) - th)])
         H_pose = np.array([[-dx / sq, -dy / sq, 0.0], [dy / q, -dx / q, -1.0]])
         if self.target is None:
             return h, (H_pose,)
         H_t = np.zeros((2, self.target.dim))
-        H_t[:, self.target_xy[0]] = [dx / sq, -dy / q]
-        H_t[:, self.target_xy[1]] = [dy / sq, dx / q]
+        H_t[0, self.target_xy[0]] = dx / sq
+        H_t[1, self.target_xy[0]] = -dy / q
+        H_t[0, self.target_xy[1]] = dy / sq
+        H_t[1, self.target_xy[1]] = dx / q
         return h, (H_pose, H_t)
+
+    fills_rows = True
+
+    def linearize_into(self, z, mu, slices, H, r, row):
+        """:meth:`linearize` and :meth:`residual` at the stacked mean ``mu`` in one pass: writes
+        the Jacobian blocks into rows ``row:row+2`` of ``H`` (columns ``slices``) and the
+        wrapped residual :math:`z - h(\\mu)` into ``r[row:row+2]``."""
+        ps = slices[0].start
+        x, y, th = float(mu[ps]), float(mu[ps + 1]), float(mu[ps + 2])
+        if self.target is None:
+            px, py = self._lx, self._ly
+        else:
+            ts = slices[1].start
+            px, py = float(mu[ts + self.target_xy[0]]), float(mu[ts + self.target_xy[1]])
+        dx, dy = px - x, py - y
+        q = dx * dx + dy * dy
+        if q < self.min_range ** 2:
+            raise ModelError("%s: predicted range %.3g m is below min_range %.3g m"
+                             % (self.name, math.sqrt(q), self.min_range))
+        sq = math.sqrt(q)
+        r0, r1 = H[row], H[row + 1]
+        r0[ps] = -dx / sq
+        r0[ps + 1] = -dy / sq
+        r1[ps] = dy / q
+        r1[ps + 1] = -dx / q
+        r1[ps + 2] = -1.0
+        if self.target is not None:
+            ix, iy = ts + self.target_xy[0], ts + self.target_xy[1]
+            r0[ix] = dx / sq
+            r1[ix] = -dy / q
+            r0[iy] = dy / sq
+            r1[iy] = dx / q
+        r[row] = float(z[0]) - sq
+        r[row + 1] = wrap_angle(float(z[1]) - wrap_angle(math.atan2(dy, dx) - th))
 
     def __repr__(self):
         return "RangeBearing(%s)" % self.name
@@ -396,6 +447,15 @@ class Measurement:
     def __init__(self, model, value):
         self.model = model
         self.value = model.check_value(value)
+
+    @classmethod
+    def trusted(cls, model, value):
+        """A measurement from a source that already guarantees shape and finiteness
+        (the simulator); skips the per-value checks."""
+        m = cls.__new__(cls)
+        m.model = model
+        m.value = value
+        return m
 
     def __repr__(self):
         return "Measurement(%s, %s)" % (self.model.name, np.array2string(self.value, precision=3))

@@ -1,0 +1,312 @@
+"""The ``fgddf`` command line (offline, no ROS needed).
+
+Subcommands
+-----------
+montecarlo CONFIG   seeded Monte Carlo study of fusion rules (parallel over runs)
+scaling             per-robot step time of chain networks of growing size
+"""
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one BLAS thread per worker process
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import multiprocessing  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from .engine.errors import FgddfError  # noqa: E402
+from .engine.fusion import RULES  # noqa: E402
+from .montecarlo import CENTRAL, aggregate, run_once  # noqa: E402
+from .report import fmt, markdown_table, text_table  # noqa: E402
+from .scenario import load_scenario  # noqa: E402
+
+#: the paper's Table III (5 robots, mean RMSE +- spread [m]), for side-by-side reports
+PAPER_TABLE_III = {
+    "robot1": ("0.26 ± 0.16", "0.29 ± 0.38", "0.45 ± 0.63"),
+    "robot2": ("0.23 ± 0.14", "0.38 ± 0.52", "0.54 ± 0.74"),
+    "robot3": ("0.24 ± 0.12", "0.32 ± 0.39", "0.65 ± 0.73"),
+    "robot4": ("0.31 ± 0.23", "0.47 ± 0.55", "0.61 ± 0.67"),
+    "robot5": ("0.55 ± 0.21", "1.69 ± 1.83", "1.63 ± 1.47"),
+}
+
+
+class UsageError(FgddfError, ValueError):
+    """A command-line argument is invalid (the message names it)."""
+
+
+def progress(iterable, total, desc):
+    """A tqdm progress bar on a terminal, a plain iterator elsewhere."""
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return iterable
+    return tqdm(iterable, total=total, desc=desc, disable=not sys.stderr.isatty(), dynamic_ncols=True)
+
+
+def _floats(text, name, low=0.0, high=1.0):
+    try:
+        vals = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise UsageError("--%s: expected comma-separated numbers, got %r" % (name, text))
+    for v in vals:
+        if not low <= v <= high:
+            raise UsageError("--%s: %r is outside [%g, %g]" % (name, v, low, high))
+    if not vals:
+        raise UsageError("--%s: no value given" % name)
+    return vals
+
+
+def _rules(text):
+    rules = [r.strip() for r in text.split(",") if r.strip()]
+    known = set(RULES) | {CENTRAL}
+    for r in rules:
+        if r not in known:
+            raise UsageError("--rules: unknown rule %r (known: %s)" % (r, ", ".join(sorted(known))))
+    if not rules:
+        raise UsageError("--rules: no rule given")
+    return rules
+
+
+# ---------------------------------------------------------------------------
+# montecarlo
+# ---------------------------------------------------------------------------
+_WORKER = {}
+
+
+def _mc_worker(args):
+    config, seed, rules, probs, conservative, ci, steps = args
+    sc = _WORKER.get(config)
+    if sc is None:
+        sc = _WORKER[config] = load_scenario(config)
+    return run_once(sc, seed, rules, conservative=conservative, ci_criterion=ci, steps=steps,
+                    success_probs=probs)
+
+
+def key_name(key):
+    """``hs_cf@0.5`` for a (rule, probability) key, the rule name otherwise."""
+    return "%s@%g" % key if isinstance(key, tuple) else key
+
+
+def _json_robot(rr):
+    return {k: v for k, v in rr.items() if not k.endswith("_series") and not k.startswith("step_time")}
+
+
+def summary_json(sc, summary, meta):
+    """The deterministic part of a summary (no timings), JSON-ready."""
+    out = dict(meta)
+    res = {}
+    for key, s in summary.items():
+        rule, p = (key if isinstance(key, tuple) else (key, None))
+        res[key_name(key)] = {
+            "rule": rule, "success_prob": p,
+            "robots": {r: _json_robot(rr) for r, rr in s["robots"].items()},
+            "variables": {"%s/%s" % k: {kk: vv for kk, vv in d.items() if not kk.endswith("_series")}
+                          for k, d in s["variables"].items()},
+        }
+    out["results"] = res
+    return out
+
+
+def timing_json(sc, summary, runs, steps):
+    out = {}
+    for key, s in summary.items():
+        out[key_name(key)] = {r: {"step_time_median_ms": rr["step_time_median"] * 1e3,
+                                  "step_time_p95_ms": rr["step_time_p95"] * 1e3}
+                              for r, rr in s["robots"].items()}
+    return out
+
+
+def table3(sc, summary, probs, rules):
+    """The paper's Table III layout: per robot, target RMSE mean ± std for each rule."""
+    parts = []
+    for p in probs:
+        cols = [r for r in rules if r != "isolated"] + (["isolated"] if "isolated" in rules else [])
+        header = ["robot"] + ["%s" % c for c in cols]
+        ratio_cols = [c for c in cols if c not in (CENTRAL, "isolated")] if CENTRAL in rules else []
+        header += ["%s / centralized" % c for c in ratio_cols]
+        header += ["NEES in 95%% / below r2 (%s)" % c for c in cols]
+        paper = sc.name.startswith("sim_5r6t")
+        if paper:
+            header += ["paper centralized", "paper HS-CF", "paper HS-CI"]
+        rows = []
+        for robot in sc.robots:
+            row = [robot]
+            vals = {}
+            for c in cols:
+                key = c if c in (CENTRAL, "isolated") else (c, p)
+                rr = summary[key]["robots"][robot]
+                vals[c] = rr.get("target_rmse_mean")
+                row.append("%s ± %s" % (fmt(rr.get("target_rmse_mean")), fmt(rr.get("target_rmse_std"))))
+            for c in ratio_cols:
+                row.append(fmt(vals[c] / vals[CENTRAL], "%.2f"))
+            for c in cols:
+                key = c if c in (CENTRAL, "isolated") else (c, p)
+                rr = summary[key]["robots"][robot]
+                row.append("%.0f %% / %.0f %%" % (100 * rr["nees_two_sided"], 100 * rr["nees_not_overconfident"]))
+            if paper:
+                row += list(PAPER_TABLE_III.get(robot, ("-", "-", "-")))
+            rows.append(row)
+        parts.append(("success probability %g" % p, header, rows))
+    return parts
+
+
+def cmd_montecarlo(a):
+    sc = load_scenario(a.config)
+    rules = _rules(a.rules)
+    probs = _floats(a.success_prob, "success-prob")
+    if a.runs < 1:
+        raise UsageError("--runs: must be at least 1, got %d" % a.runs)
+    jobs = a.jobs or os.cpu_count() or 1
+    steps = a.steps or sc.steps
+    os.makedirs(a.out, exist_ok=True)
+    tasks = [(os.path.abspath(a.config), seed, rules, probs, a.conservative, a.ci_criterion, steps)
+             for seed in range(a.seed, a.seed + a.runs)]
+    t0 = time.time()
+    if jobs == 1:
+        runs = [_mc_worker(t) for t in progress(tasks, len(tasks), "runs")]
+    else:
+        ctx = multiprocessing.get_context("fork")
+        with ctx.Pool(jobs) as pool:
+            runs = list(progress(pool.imap(_mc_worker, tasks), len(tasks), "runs"))
+    wall = time.time() - t0
+    summary = aggregate(sc, runs)
+    meta = {"scenario": sc.name, "config": os.path.basename(a.config), "runs": a.runs,
+            "first_seed": a.seed, "steps": steps, "rules": rules, "success_probs": probs,
+            "conservative": a.conservative or sc.conservative,
+            "ci_criterion": a.ci_criterion or sc.ci_criterion, "alpha": 0.05}
+    with open(os.path.join(a.out, "summary.json"), "w") as f:
+        json.dump(summary_json(sc, summary, meta), f, indent=1, sort_keys=True)
+    timing = timing_json(sc, summary, runs, steps)
+    timing["wall_time_s"] = wall
+    timing["jobs"] = jobs
+    with open(os.path.join(a.out, "timing.json"), "w") as f:
+        json.dump(timing, f, indent=1, sort_keys=True)
+    md = ["# %s: %d runs x %d steps (seeds %d-%d)\n" % (sc.name, a.runs, steps, a.seed, a.seed + a.runs - 1),
+          "Target position RMSE [m], mean ± std over runs of each run's RMSE over the robot's targets "
+          "and steps; NEES of the robot's whole state, fraction of steps inside the two-sided 95 %% "
+          "chi-square interval / below its upper bound.\n"]
+    for title, header, rows in table3(sc, summary, probs, rules):
+        md += ["## %s\n" % title, markdown_table(header, rows), ""]
+        print("\n%s\n%s" % (title, text_table(header, rows)))
+    md += ["", "## Communication and compute per robot and step\n"]
+    crow = []
+    for key, s in summary.items():
+        if key == CENTRAL:
+            continue
+        for robot, rr in s["robots"].items():
+            crow.append([key_name(key), robot, fmt(rr.get("floats_per_step"), "%.1f"),
+                         fmt(8 * rr["floats_per_step"] if rr.get("floats_per_step") is not None else None, "%.0f"),
+                         fmt(rr.get("lambda_mean")), fmt(rr.get("omega_mean")),
+                         fmt(rr["step_time_median"] * 1e3, "%.3f")])
+    chead = ["rule", "robot", "floats sent/step", "bytes/step", "mean lambda", "mean omega", "step [ms]"]
+    md.append(markdown_table(chead, crow))
+    if CENTRAL in summary:
+        n = sum(v.dim for v in sc.global_variables)
+        md += ["", "Centralized step (global %d states): %.3f ms median. Homogeneous fusion of the "
+               "global state would send %d floats per message (n(n+3)/2)."
+               % (n, summary[CENTRAL]["robots"][next(iter(sc.robots))]["step_time_median"] * 1e3,
+                  n * (n + 3) // 2)]
+    with open(os.path.join(a.out, "table.md"), "w") as f:
+        f.write("\n".join(md) + "\n")
+    from .plots import error_figure, lambda_figure
+    robot = a.plot_robot or ("robot6" if "robot6" in sc.robots else list(sc.robots)[len(sc.robots) // 2])
+    if robot not in sc.robots:
+        raise UsageError("--plot-robot: unknown robot %r (known: %s)" % (robot, ", ".join(sc.robots)))
+    fused = [k for k in summary if isinstance(k, tuple)]
+    error_figure(sc, runs, robot, fused + ([CENTRAL] if CENTRAL in summary else []),
+                 os.path.join(a.out, "errors_%s.png" % robot), sc.dt)
+    lambda_figure(sc, summary, robot, fused, os.path.join(a.out, "lambda_%s.png" % robot), sc.dt)
+    print("\nwrote %s/{summary.json, timing.json, table.md, errors_%s.png, lambda_%s.png} "
+          "(%d runs in %.1f s on %d processes)" % (a.out, robot, robot, a.runs, wall, jobs))
+    return 0
+
+
+# ---------------------------------------------------------------------------
+# scaling
+# ---------------------------------------------------------------------------
+def cmd_scaling(a):
+    from .chain import chain_scenario
+    from .plots import line_figure
+    from .run import run_centralized, run_team
+    from .sim import simulate
+    sizes = [int(x) for x in _floats(a.sizes, "sizes", 2, 10000)]
+    os.makedirs(a.out, exist_ok=True)
+    res = {"sizes": sizes, "steps": a.steps, "per_robot_ms": {}, "centralized_ms": []}
+    for rule in ("hs_cf", "hs_ci"):
+        res["per_robot_ms"][rule] = []
+    for n in progress(sizes, len(sizes), "chains"):
+        sc = load_scenario(chain_scenario(n, steps=a.steps))
+        rec = simulate(sc, a.seed, steps=a.steps)
+        for rule in ("hs_cf", "hs_ci"):
+            t = run_team(sc, rec, rule=rule).step_time
+            res["per_robot_ms"][rule].append(1e3 * float(np.median(np.concatenate(list(t.values())))))
+        if n <= a.max_centralized:
+            res["centralized_ms"].append(1e3 * float(np.median(run_centralized(sc, rec).step_time[CENTRAL])))
+        else:
+            res["centralized_ms"].append(None)
+    for rule, ts in res["per_robot_ms"].items():
+        res["growth_%s_first_to_last" % rule] = ts[-1] / ts[0]
+    with open(os.path.join(a.out, "scaling.json"), "w") as f:
+        json.dump(res, f, indent=1)
+    series = {"%s per robot" % r: ts for r, ts in res["per_robot_ms"].items()}
+    cx = [c for c in res["centralized_ms"] if c is not None]
+    if cx:
+        series["centralized (whole team)"] = cx + [np.nan] * (len(sizes) - len(cx))
+    line_figure(sizes, series, "robots in the chain", "median step time [ms]",
+                "Per-robot step time vs network size", os.path.join(a.out, "scaling.png"), logy=True)
+    rows = [[n] + [fmt(res["per_robot_ms"][r][i], "%.3f") for r in ("hs_cf", "hs_ci")]
+            + [fmt(res["centralized_ms"][i], "%.2f")] for i, n in enumerate(sizes)]
+    print(text_table(["robots", "hs_cf per robot [ms]", "hs_ci per robot [ms]", "centralized [ms]"], rows))
+    print("growth %d -> %d robots: hs_cf %.2fx, hs_ci %.2fx; wrote %s/scaling.{json,png}"
+          % (sizes[0], sizes[-1], res["growth_hs_cf_first_to_last"], res["growth_hs_ci_first_to_last"], a.out))
+    return 0
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="fgddf", description="fgddf_ros offline tools")
+    sub = p.add_subparsers(dest="command")
+    m = sub.add_parser("montecarlo", help="Monte Carlo study of fusion rules on a scenario")
+    m.add_argument("config", help="scenario YAML")
+    m.add_argument("--runs", type=int, default=50, help="number of runs (default %(default)s)")
+    m.add_argument("--rules", default="centralized,hs_cf,hs_ci",
+                   help="comma-separated: centralized, hs_cf, hs_ci, naive, isolated (default %(default)s)")
+    m.add_argument("--success-prob", default="1.0",
+                   help="message success probability, or a comma-separated list (e.g. 1.0,0.5)")
+    m.add_argument("--seed", type=int, default=0, help="seed of the first run; run i uses seed+i")
+    m.add_argument("--out", default="out/montecarlo", help="output directory (default %(default)s)")
+    m.add_argument("--jobs", type=int, default=0, help="worker processes (default: all cores)")
+    m.add_argument("--steps", type=int, default=0, help="steps per run (default: the scenario's)")
+    m.add_argument("--conservative", default=None, choices=["none", "uniform", "conditional"],
+                   help="conservative filtering (default: the scenario's)")
+    m.add_argument("--ci-criterion", default=None, choices=["logdet", "trace"])
+    m.add_argument("--plot-robot", default=None, help="robot of the error figure (default robot6 or middle)")
+    m.set_defaults(func=cmd_montecarlo)
+    s = sub.add_parser("scaling", help="per-robot step time for chains of growing size")
+    s.add_argument("--sizes", default="10,20,50,100", help="chain sizes (default %(default)s)")
+    s.add_argument("--steps", type=int, default=60, help="steps per size (default %(default)s)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--max-centralized", type=int, default=50,
+                   help="largest chain for which the centralized filter is timed (default %(default)s)")
+    s.add_argument("--out", default="out/scaling")
+    s.set_defaults(func=cmd_scaling)
+    return p
+
+
+def main(argv=None):
+    p = build_parser()
+    a = p.parse_args(argv)
+    if not getattr(a, "func", None):
+        p.print_help()
+        return 2
+    try:
+        return a.func(a)
+    except FgddfError as e:
+        print("fgddf: error: %s" % e, file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
