@@ -1,0 +1,115 @@
+"""Monte Carlo path: reproducibility, statistical sanity on linear cases, the CLI."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from fgddf_ros.cli import main as fgddf
+from fgddf_ros.montecarlo import aggregate, run_once
+from fgddf_ros.scenario import load_scenario
+
+from conftest import CONFIG
+
+
+def linear_scenario(static=False):
+    """Two robots, two targets (one shared), a bias each; truth drawn from the filter's own
+    model (consistent by construction), so NEES must follow its chi-square law."""
+    dyn = {"type": "static", "dim": 2} if static else {"type": "constant_velocity", "Q": 0.01}
+    return {
+        "scenario": {"name": "linear_check", "dt": 0.1, "steps": 40},
+        "models": {"tgt": dyn, "bias": {"type": "static", "dim": 2}},
+        "variables": {
+            "A": {"kind": "target", "dynamics": "tgt", "prior": {"mean": 0.0, "cov": 4.0}},
+            "B": {"kind": "target", "dynamics": "tgt", "prior": {"mean": 1.0, "cov": 4.0}},
+            "C": {"kind": "target", "dynamics": "tgt", "prior": {"mean": -1.0, "cov": 4.0}},
+            "S1": {"kind": "bias", "dynamics": "bias", "prior": {"mean": [1.0, 1.0], "cov": 1.0}},
+            "S2": {"kind": "bias", "dynamics": "bias", "prior": {"mean": [0.0, 0.5], "cov": 1.0}},
+        },
+        "robots": {
+            "r1": {"variables": ["A", "B", "S1"], "sensors": [
+                {"type": "biased_position", "target": "A", "bias": "S1", "R": [0.5, 1.0]},
+                {"type": "biased_position", "target": "B", "bias": "S1", "R": [0.5, 1.0]},
+                {"type": "bias", "bias": "S1", "R": [2.0, 2.0]}]},
+            "r2": {"variables": ["B", "C", "S2"], "sensors": [
+                {"type": "biased_position", "target": "B", "bias": "S2", "R": [1.0, 0.3]},
+                {"type": "biased_position", "target": "C", "bias": "S2", "R": [1.0, 0.3]},
+                {"type": "bias", "bias": "S2", "R": [1.5, 1.5]}]},
+        },
+        "network": {"links": [["r1", "r2"]]},
+        "truth": {"targets": {"motion": "model"}},
+    }
+
+
+def test_centralized_nees_follows_its_chi_square_law():
+    sc = load_scenario(linear_scenario())
+    runs = [run_once(sc, seed, ["centralized"]) for seed in range(40)]
+    s = aggregate(sc, runs)["centralized"]
+    for robot, rr in s["robots"].items():
+        n, N, K = rr["nees_dim"], len(runs), sc.steps
+        assert rr["nees_two_sided"] >= 0.85, (robot, rr["nees_two_sided"])
+        lo, hi = chi2.ppf([0.0005, 0.9995], N * K * n) / (N * K)   # all samples pooled
+        assert lo <= rr["nees_mean"] <= hi, (robot, rr["nees_mean"], lo, hi)
+
+
+def test_hs_cf_equals_centralized_on_a_static_tree_through_the_monte_carlo_path():
+    sc = load_scenario(linear_scenario(static=True))
+    out = run_once(sc, 3, ["centralized", "hs_cf", "isolated"])
+    for key in out["hs_cf"]["errors"]:
+        a, c = out["hs_cf"]["errors"][key], out["centralized"]["errors"][key]
+        np.testing.assert_allclose(a["nees"], c["nees"], rtol=1e-9, atol=1e-9)
+        if key[1] is not None:            # per variable (the robot-level entry holds NEES only)
+            np.testing.assert_allclose(a["sq_pos"], c["sq_pos"], rtol=1e-9, atol=1e-12)
+    # and it is not trivially so: the isolated robots differ
+    diff = max(np.abs(out["isolated"]["errors"][k]["sq_pos"] - out["centralized"]["errors"][k]["sq_pos"]).max()
+               for k in out["isolated"]["errors"] if k[1] is not None)
+    assert diff > 1e-6
+
+
+def test_same_seed_gives_identical_summary_serial_or_parallel(tmp_path):
+    cfg = os.path.join(CONFIG, "hardware_2r5t.yaml")
+    outs = []
+    for i, jobs in enumerate(("1", "2", "2")):
+        d = tmp_path / ("run%d" % i)
+        assert fgddf(["montecarlo", cfg, "--runs", "4", "--steps", "30", "--seed", "7", "--jobs", jobs,
+                      "--success-prob", "1.0,0.5", "--rules", "centralized,hs_cf,hs_ci,isolated",
+                      "--out", str(d)]) == 0
+        outs.append((d / "summary.json").read_bytes())
+        for f in ("table.md", "timing.json", "errors_robot2.png", "lambda_robot2.png"):
+            assert (d / f).stat().st_size > 0
+    assert outs[0] == outs[1] == outs[2]
+    s = json.loads(outs[0])
+    r = s["results"]["hs_cf@0.5"]["robots"]["robot1"]
+    for k in ("target_rmse_mean", "target_rmse_std", "nees_two_sided", "nees_not_overconfident",
+              "lambda_mean", "floats_per_step"):
+        assert k in r
+    assert s["results"]["hs_ci@1"]["robots"]["robot2"]["omega_mean"] is not None
+    assert r["floats_per_step"] == 14.0       # one message of n(n+3)/2 = 14 floats per step (T3: n=4)
+    other = tmp_path / "other"
+    fgddf(["montecarlo", cfg, "--runs", "4", "--steps", "30", "--seed", "8", "--jobs", "1",
+           "--success-prob", "1.0,0.5", "--rules", "centralized,hs_cf,hs_ci,isolated", "--out", str(other)])
+    assert (other / "summary.json").read_bytes() != outs[0]
+
+
+def test_cli_errors_name_the_argument(capsys):
+    cfg = os.path.join(CONFIG, "hardware_2r5t.yaml")
+    assert fgddf(["montecarlo", cfg, "--rules", "hs_cf,magic", "--runs", "1"]) == 2
+    assert "--rules" in capsys.readouterr().err
+    assert fgddf(["montecarlo", cfg, "--success-prob", "1.2", "--runs", "1"]) == 2
+    assert "--success-prob" in capsys.readouterr().err
+
+
+def test_scaling_subcommand_writes_json_and_plot(tmp_path):
+    assert fgddf(["scaling", "--sizes", "3,5", "--steps", "4", "--out", str(tmp_path)]) == 0
+    res = json.loads((tmp_path / "scaling.json").read_text())
+    assert res["sizes"] == [3, 5] and len(res["per_robot_ms"]["hs_cf"]) == 2
+    assert (tmp_path / "scaling.png").stat().st_size > 0
+
+
+def test_console_script_is_installed():
+    exe = os.path.join(os.path.dirname(sys.executable), "fgddf")
+    out = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and "montecarlo" in out.stdout

@@ -1,0 +1,139 @@
+"""Scenario loader: every kind of bad file gets its own error naming the key path."""
+import copy
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from fgddf_ros.schema import ScenarioError
+from fgddf_ros.scenario import load_scenario
+
+from conftest import CONFIG
+
+HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
+
+
+@pytest.fixture
+def raw():
+    with open(HW) as f:
+        return yaml.safe_load(f)
+
+
+def expect(data, path, words):
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(data)
+    assert e.value.path == path, str(e.value)
+    for w in words:
+        assert w in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("name", ["hardware_2r5t.yaml", "sim_5r6t.yaml", "sim_10r12t.yaml"])
+def test_shipped_scenarios_load(name):
+    sc = load_scenario(os.path.join(CONFIG, name))
+    assert sc.robots and sc.links
+    for r in sc.robots:
+        sc.make_agent(r)
+
+
+def test_hardware_template_facts(raw):
+    sc = load_scenario(raw)
+    assert sc.dt == 0.1 and sc.steps == 200
+    assert [v.name for v in sc.robots["robot1"].variables] == ["T1", "T2", "T3", "S1"]
+    assert sc.neighbours("robot1") == {"robot2": [sc.variable("T3")]}
+    np.testing.assert_array_equal(sc.truth_values[sc.variable("S1")], [3.0, 4.0])
+    assert not np.array_equal(sc.truth_values[sc.variable("S1")], sc.truth_values[sc.variable("S2")])
+
+
+def test_unknown_variable_in_robot(raw):
+    raw["robots"]["robot2"]["variables"][1] = "T9"
+    expect(raw, "robots.robot2.variables[1]", ["unknown variable", "T9"])
+
+
+def test_unknown_variable_in_sensor(raw):
+    raw["robots"]["robot1"]["sensors"][0]["target"] = "T10"
+    expect(raw, "robots.robot1.sensors[0].target", ["unknown variable", "T10"])
+
+
+def test_sensor_on_a_variable_the_robot_does_not_estimate(raw):
+    raw["robots"]["robot1"]["sensors"][0]["target"] = "T4"
+    expect(raw, "robots.robot1.sensors[0].target", ["not estimated by robot1"])
+
+
+def test_wrong_block_width(raw):
+    raw["variables"]["T1"]["prior"]["cov"] = [[1.0, 0.0], [0.0, 1.0]]
+    expect(raw, "variables.T1.prior.cov", ["4x4", "wrong block width"])
+
+
+def test_non_spd_noise(raw):
+    raw["robots"]["robot2"]["sensors"][3]["R"] = [[1.0, 2.0], [2.0, 1.0]]
+    expect(raw, "robots.robot2.sensors[3].R", ["not positive definite"])
+
+
+def test_non_symmetric_noise(raw):
+    raw["models"]["target_ncv"]["Q"] = np.diag([1.0, 1, 1, 1]).tolist()
+    raw["models"]["target_ncv"]["Q"][0][1] = 0.5
+    expect(raw, "models.target_ncv.Q", ["not symmetric"])
+
+
+def test_channel_filter_on_a_graph_with_a_loop():
+    sc = load_scenario(os.path.join(CONFIG, "sim_5r6t.yaml"))
+    raw = copy.deepcopy(sc.raw)
+    raw["network"]["links"].append(["robot2", "robot4"])   # robot2 and robot4 share nothing ...
+    raw["robots"]["robot2"]["variables"].append("T4")      # ... unless robot2 also tracks T4
+    expect(raw, "network.links", ["hs_cf", "tree", "loop", "robot2", "robot4"])
+    raw["fusion"]["rule"] = "hs_ci"                        # covariance intersection is fine on loops
+    assert not load_scenario(raw).is_tree()
+
+
+def test_unknown_key_is_a_typo_error(raw):
+    raw["network"]["sucess_prob"] = 0.5
+    expect(raw, "network.sucess_prob", ["unknown key", "success_prob"])
+
+
+def test_missing_required_key(raw):
+    del raw["scenario"]["dt"]
+    expect(raw, "scenario.dt", ["required"])
+
+
+def test_link_to_unknown_robot(raw):
+    raw["network"]["links"] = [["robot1", "robot3"]]
+    expect(raw, "network.links[0]", ["unknown robot", "robot3"])
+
+
+def test_link_between_robots_sharing_nothing(raw):
+    raw["robots"]["robot2"]["variables"] = ["T4", "T5", "S2"]
+    raw["robots"]["robot2"]["sensors"] = [s for s in raw["robots"]["robot2"]["sensors"] if s.get("target") != "T3"]
+    expect(raw, "network.links[0]", ["share no variable"])
+
+
+def test_success_probability_out_of_range(raw):
+    raw["network"]["success_prob"] = 1.5
+    expect(raw, "network.success_prob", ["<= 1.0"])
+
+
+def test_unknown_rule(raw):
+    raw["fusion"]["rule"] = "hs_xx"
+    expect(raw, "fusion.rule", ["unknown value", "hs_cf", "hs_ci"])
+
+
+def test_wrong_variable_kind_for_sensor(raw):
+    raw["robots"]["robot1"]["sensors"][3]["bias"] = "T1"
+    expect(raw, "robots.robot1.sensors[3].bias", ["is a target", "expected bias"])
+
+
+def test_dim_that_contradicts_dynamics(raw):
+    raw["variables"]["T2"]["dim"] = 2
+    expect(raw, "variables.T2.dim", ["does not match"])
+
+
+def test_bad_yaml_and_missing_file(tmp_path):
+    p = tmp_path / "bad.yaml"
+    p.write_text("scenario: [unclosed\n")
+    with pytest.raises(ScenarioError, match="not valid YAML"):
+        load_scenario(str(p))
+    with pytest.raises(ScenarioError, match="does not exist"):
+        load_scenario(str(tmp_path / "nope.yaml"))
+    p.write_text("")
+    with pytest.raises(ScenarioError, match="empty"):
+        load_scenario(str(p))
