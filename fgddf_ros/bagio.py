@@ -1,0 +1,141 @@
+"""Reading fgddf_ros bags without ROS (PyPI ``rosbags``).
+
+Message types are registered from the definitions embedded in the bag itself, so a
+laptop without ROS (and without this package's ``msg/`` files) decodes them. Arrays
+come back as numpy arrays.
+"""
+import os
+
+import numpy as np
+import yaml
+
+from .engine.errors import FgddfError
+
+FGDDF_TYPES = ("fgddf_ros/msg/Estimate", "fgddf_ros/msg/FusionMessage", "fgddf_ros/msg/FusionAck",
+               "fgddf_ros/msg/Measurement")
+
+
+class BagError(FgddfError, ValueError):
+    """A bag cannot be read or holds no fgddf_ros data; the message says which."""
+
+
+def stamp(h):
+    """Seconds of a ``std_msgs/Header`` stamp."""
+    return h.stamp.sec + 1e-9 * h.stamp.nanosec
+
+
+class BagData:
+    """Everything an evaluation needs, decoded from one bag.
+
+    Attributes
+    ----------
+    path : str
+    estimates : dict robot -> list of dict(step, stamp, variables, dims, mean, cov, deflation,
+        fused, measurements)
+    fusion : dict (sender, recipient) -> list of dict(step, seq, stamp, rule, variables, dims, zeta, Lambda)
+    acks : dict (sender, recipient) -> list of dict(step, seq, fused, reason, stamp)
+    measurements : dict robot -> list of dict(stamp, source, seq, sensor, variables, landmark, value, cov)
+    mocap : dict body -> (stamps, xy) arrays
+    settings : dict robot -> dict (the fusion node's latched settings)
+    diagnostics : dict status name -> dict key -> value (last message)
+    """
+
+    def __init__(self, path):
+        self.path = path
+        self.estimates, self.fusion, self.acks, self.measurements = {}, {}, {}, {}
+        self.mocap, self.settings, self.diagnostics = {}, {}, {}
+        self.topics = {}
+
+    @property
+    def robots(self):
+        return sorted(self.estimates)
+
+
+def _typestore(connections):
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    ts = get_typestore(Stores.EMPTY)
+    types = {}
+    for c in connections:
+        if c.msgtype in types:
+            continue
+        try:
+            types.update(get_types_from_msg(c.msgdef.data, c.msgtype))
+        except Exception as e:   # a malformed definition in a foreign bag
+            raise BagError("%s: cannot parse the definition of %s: %s" % (c.topic, c.msgtype, e))
+    ts.register(types)
+    return ts
+
+
+def read_bag(path, require_estimates=True):
+    """Decode an fgddf_ros bag; raises :class:`BagError` for missing, truncated or foreign bags."""
+    if not os.path.exists(path):
+        raise BagError("bag %s does not exist" % path)
+    if os.path.getsize(path) == 0:
+        raise BagError("bag %s is empty (0 bytes)" % path)
+    try:
+        from rosbags.rosbag1 import Reader
+    except ImportError:  # pragma: no cover
+        raise BagError("reading bags needs the PyPI package 'rosbags' (pip install rosbags)")
+    out = BagData(path)
+    try:
+        with Reader(path) as r:
+            conns = list(r.connections)
+            ts = _typestore(conns)
+            out.topics = {c.topic: c.msgtype for c in conns}
+            if not any(t in FGDDF_TYPES for t in out.topics.values()):
+                raise BagError("bag %s holds no fgddf_ros topics (topics: %s)"
+                               % (path, ", ".join(sorted(out.topics)) or "none"))
+            for conn, _, raw in r.messages(connections=conns):
+                msg = ts.deserialize_ros1(raw, conn.msgtype)
+                _collect(out, conn.topic, conn.msgtype, msg)
+    except BagError:
+        raise
+    except Exception as e:
+        raise BagError("cannot read bag %s (truncated or not a ROS 1 bag?): %s: %s"
+                       % (path, type(e).__name__, e))
+    if require_estimates and not out.estimates:
+        raise BagError("bag %s has fgddf_ros topics but no /<robot>/estimate messages" % path)
+    for body, rows in list(out.mocap.items()):
+        rows.sort()
+        out.mocap[body] = (np.array([r[0] for r in rows]), np.array([r[1:] for r in rows]))
+    for r in out.estimates.values():
+        r.sort(key=lambda e: e["step"])
+    return out
+
+
+def _collect(out, topic, msgtype, m):
+    if msgtype == "fgddf_ros/msg/Estimate":
+        n = int(np.sum(m.dims))
+        out.estimates.setdefault(m.robot, []).append({
+            "step": int(m.step), "stamp": stamp(m.header), "rule": m.rule, "variables": list(m.variables),
+            "dims": [int(d) for d in m.dims], "mean": np.array(m.mean, dtype=float),
+            "cov": np.array(m.covariance, dtype=float).reshape(n, n), "deflation": float(m.deflation),
+            "fused": list(zip(m.fused_senders, [int(x) for x in m.fused_seqs])),
+            "measurements": list(zip(m.measurement_sources, [int(x) for x in m.measurement_seqs]))})
+    elif msgtype == "fgddf_ros/msg/FusionMessage":
+        n = int(np.sum(m.dims))
+        out.fusion.setdefault((m.sender, m.recipient), []).append({
+            "step": int(m.step), "seq": int(m.seq), "stamp": stamp(m.header), "rule": m.rule,
+            "variables": list(m.variables), "dims": [int(d) for d in m.dims],
+            "zeta": np.array(m.information_vector, dtype=float),
+            "Lambda": np.array(m.information_matrix, dtype=float).reshape(n, n) if n else np.zeros((0, 0))})
+    elif msgtype == "fgddf_ros/msg/FusionAck":
+        out.acks.setdefault((m.sender, m.recipient), []).append({
+            "step": int(m.step), "seq": int(m.seq), "fused": bool(m.fused), "reason": m.reason,
+            "stamp": stamp(m.header)})
+    elif msgtype == "fgddf_ros/msg/Measurement":
+        robot = topic.strip("/").split("/")[0]
+        out.measurements.setdefault(robot, []).append({
+            "stamp": stamp(m.header), "source": m.source, "seq": int(m.seq), "sensor": m.sensor,
+            "variables": list(m.variables), "landmark": int(m.landmark), "value": np.array(m.value, dtype=float),
+            "cov": np.array(m.covariance, dtype=float)})
+    elif msgtype == "geometry_msgs/msg/PoseStamped":
+        parts = topic.strip("/").split("/")
+        if len(parts) >= 2 and parts[-1] == "pose":
+            out.mocap.setdefault(parts[-2], []).append((stamp(m.header), m.pose.position.x, m.pose.position.y))
+    elif msgtype == "std_msgs/msg/String" and topic.endswith("/settings"):
+        robot = topic.strip("/").split("/")[0]
+        out.settings[robot] = yaml.safe_load(m.data)
+    elif msgtype == "diagnostic_msgs/msg/DiagnosticArray":
+        for st in m.status:
+            out.diagnostics[st.name] = {kv.key: kv.value for kv in st.values}

@@ -1,0 +1,168 @@
+"""Evaluate recorded runs: decode a bag, compare estimates with the motion-capture truth.
+
+Per robot and variable: position RMSE (targets against the motion-capture body of the
+target at the estimate's stamp; biases against the scenario's true value), position
+NEES with its chi-square bounds over the evaluated steps, 2-sigma envelopes, lambda and
+omega over time; per link: messages and bytes, fused, dropped and rejected counts.
+Pure Python (``rosbags``): no ROS installation needed.
+"""
+import json
+import os
+
+import numpy as np
+from scipy.stats import chi2
+
+from .bagio import BagError, read_bag
+from .report import fmt, text_table
+from .scenario import load_scenario
+
+
+def scenario_of(bag):
+    """The scenario recorded in the bag (the fusion nodes' latched settings)."""
+    for robot in sorted(bag.settings):
+        y = bag.settings[robot].get("scenario_yaml")
+        if y:
+            import yaml
+            return load_scenario(yaml.safe_load(y))
+    raise BagError("bag %s has no /<robot>/settings message with the scenario" % bag.path)
+
+
+def _truth_at(bag, sc, v, stamps):
+    """True position of ``v`` at ``stamps`` (NaN where no motion-capture pose is within 1 ms)."""
+    if v.kind.value == "bias":
+        tv = sc.truth_values.get(v)
+        return np.tile(tv, (len(stamps), 1)) if tv is not None else None
+    body = sc.vicon["bodies"].get(v)
+    if body not in bag.mocap:
+        return None
+    t, xy = bag.mocap[body]
+    idx = np.clip(np.searchsorted(t, stamps), 1, len(t) - 1)
+    near = np.where(np.abs(t[idx - 1] - stamps) < np.abs(t[idx] - stamps), idx - 1, idx)
+    out = xy[near].astype(float)
+    out[np.abs(t[near] - stamps) > 1e-3] = np.nan
+    return out
+
+
+def evaluate_bag(path, alpha=0.05):
+    """Summary dict and per-step series of one bag (see the module docstring)."""
+    bag = read_bag(path)
+    sc = scenario_of(bag)
+    summary = {"bag": os.path.basename(path), "scenario": sc.name, "robots": {}, "links": {}}
+    series = {}
+    for robot, ests in bag.estimates.items():
+        st = bag.settings.get(robot, {})
+        stamps = np.array([e["stamp"] for e in ests])
+        names = ests[0]["variables"]
+        dims = ests[0]["dims"]
+        offs = np.concatenate([[0], np.cumsum(dims)])
+        rr = {"rule": st.get("rule", ests[0]["rule"]), "success_prob": st.get("success_prob"),
+              "steps": len(ests), "lambda_mean": float(np.mean([e["deflation"] for e in ests])),
+              "variables": {}}
+        series[robot] = {"stamps": stamps, "lambda": np.array([e["deflation"] for e in ests]), "variables": {}}
+        for i, name in enumerate(names):
+            v = sc.variable(name)
+            pos = list(sc.position_indices.get(v, range(v.dim)))
+            sl = slice(offs[i], offs[i + 1])
+            mu = np.array([e["mean"][sl][pos] for e in ests])
+            P = np.array([e["cov"][sl, sl][np.ix_(pos, pos)] for e in ests])
+            truth = _truth_at(bag, sc, v, stamps)
+            if truth is None:
+                continue
+            ok = np.isfinite(truth).all(axis=1)
+            err = truth - mu
+            ne = np.full(len(ests), np.nan)
+            ne[ok] = np.einsum("ki,ki->k", err[ok], np.linalg.solve(P[ok], err[ok][..., None])[..., 0])
+            n_ok = int(ok.sum())
+            d = {"evaluated_steps": n_ok}
+            if n_ok:
+                lo, hi = chi2.ppf([alpha / 2, 1 - alpha / 2], len(pos)) if n_ok else (None, None)
+                d.update({"rmse": float(np.sqrt(np.mean(np.sum(err[ok] ** 2, axis=1)))),
+                          "rmse_axes": np.sqrt(np.mean(err[ok] ** 2, axis=0)).tolist(),
+                          "nees_mean": float(np.mean(ne[ok])), "nees_dim": len(pos),
+                          "nees_mean_bounds": [float(x) for x in chi2.ppf([alpha / 2, 1 - alpha / 2],
+                                                                          n_ok * len(pos)) / n_ok],
+                          "nees_in_interval": float(np.mean((ne[ok] >= lo) & (ne[ok] <= hi))),
+                          "two_sigma_mean": (2 * np.sqrt(np.mean(np.diagonal(P[ok], axis1=1, axis2=2), axis=0))).tolist()})
+            rr["variables"][name] = d
+            series[robot]["variables"][name] = {"err": err, "sigma": np.sqrt(np.diagonal(P, axis1=1, axis2=2)),
+                                                 "ok": ok, "nees": ne}
+        summary["robots"][robot] = rr
+    for (s, r), msgs in bag.fusion.items():
+        acks = bag.acks.get((r, s), [])
+        reasons = {}
+        for a in acks:
+            if not a["fused"]:
+                reasons[a["reason"]] = reasons.get(a["reason"], 0) + 1
+        floats = sum(len(m["zeta"]) * (len(m["zeta"]) + 3) // 2 for m in msgs)
+        summary["links"]["%s->%s" % (s, r)] = {
+            "messages": len(msgs), "floats_sent": floats, "bytes_payload": 8 * sum(len(m["zeta"]) + m["Lambda"].size
+                                                                                   for m in msgs),
+            "acked": len(acks), "fused": sum(a["fused"] for a in acks), "not_fused": reasons}
+    summary["diagnostics"] = bag.diagnostics
+    return summary, series, sc
+
+
+def print_summary(summary):
+    rows = []
+    for robot, rr in summary["robots"].items():
+        for name, d in rr["variables"].items():
+            if not d.get("evaluated_steps"):
+                continue
+            rows.append([robot, rr["rule"], fmt(rr.get("success_prob"), "%.2f"), name, d["evaluated_steps"],
+                         fmt(d["rmse"]), "%.2f/%d" % (d["nees_mean"], d["nees_dim"]),
+                         "%.2f-%.2f" % tuple(d["nees_mean_bounds"]), "%.0f %%" % (100 * d["nees_in_interval"]),
+                         fmt(rr["lambda_mean"])])
+    print(text_table(["robot", "rule", "p", "state", "steps", "RMSE [m]", "NEES", "NEES 95% bounds",
+                      "steps in 95%", "mean lambda"], rows))
+    lrows = [[k, v["messages"], v["floats_sent"], v["fused"], sum(v["not_fused"].values()),
+              ", ".join("%s %d" % kv for kv in sorted(v["not_fused"].items())) or "-"]
+             for k, v in summary["links"].items()]
+    print()
+    print(text_table(["link", "messages", "floats", "fused", "not fused", "why not"], lrows))
+
+
+def error_plot(results, path):
+    """Paper Fig. 3: east and north error with 2-sigma of each target, one line per bag."""
+    from .plots import plt
+    targets = sorted({n for s, ser, sc in results for r in ser for n in ser[r]["variables"]
+                      if sc.variable(n).kind.value == "target"})
+    fig, axes = plt.subplots(2, max(1, len(targets)), figsize=(3.6 * max(1, len(targets)), 5.2),
+                             squeeze=False, sharex=True)
+    colors = ["tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:brown"]
+    for bi, (summary, ser, sc) in enumerate(results):
+        c = colors[bi % len(colors)]
+        lab = "%s (%s)" % (summary["bag"], ", ".join(sorted({"%s p=%s" % (rr["rule"], rr["success_prob"])
+                                                            for rr in summary["robots"].values()})))
+        for j, name in enumerate(targets):
+            for robot in sorted(ser):   # the first robot that estimates the target
+                if name in ser[robot]["variables"]:
+                    d = ser[robot]["variables"][name]
+                    t = ser[robot]["stamps"] - ser[robot]["stamps"][0]
+                    for ax_i in range(2):
+                        ax = axes[ax_i][j]
+                        ax.plot(t, d["err"][:, ax_i], color=c, lw=1.0, label=lab if j == 0 and ax_i == 0 else None)
+                        ax.plot(t, 2 * d["sigma"][:, ax_i], color=c, lw=0.7, ls="--")
+                        ax.plot(t, -2 * d["sigma"][:, ax_i], color=c, lw=0.7, ls="--")
+                        ax.set_title("%s %s error [m] (%s)" % (name, "east" if ax_i == 0 else "north", robot),
+                                     fontsize=9)
+                        ax.grid(alpha=0.3)
+                    break
+    for ax in axes[1]:
+        ax.set_xlabel("time [s]")
+    fig.legend(loc="lower center", fontsize=8, ncol=2, frameon=False)
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def evaluate(paths, out_dir):
+    """Evaluate bags, print tables, write ``summary.json`` and ``errors.png`` into ``out_dir``."""
+    results = [evaluate_bag(p) for p in paths]
+    os.makedirs(out_dir, exist_ok=True)
+    for s, _, _ in results:
+        print("\n== %s (scenario %s)" % (s["bag"], s["scenario"]))
+        print_summary(s)
+    with open(os.path.join(out_dir, "summary.json"), "w") as f:
+        json.dump([s for s, _, _ in results], f, indent=1, sort_keys=True, default=float)
+    error_plot(results, os.path.join(out_dir, "errors.png"))
+    return results

@@ -1,0 +1,99 @@
+"""Conversions between fgddf_ros ROS messages and engine objects (row-major matrices).
+
+Matrices travel row-major in ``float64[]`` fields; variable order is explicit in
+``variables`` and ``dims``. Decoding never guesses: a message whose names are unknown
+or whose sizes disagree raises :class:`~fgddf_ros.engine.MessageError` with a reason.
+"""
+import numpy as np
+import rospy
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from std_msgs.msg import Header
+
+from ..engine import FusionMessage, MessageError
+from ..msg import Estimate as EstimateMsg
+from ..msg import FusionAck as AckMsg
+from ..msg import FusionMessage as FusionMsg
+from ..protocol import Ack
+
+
+def header(stamp, frame_id):
+    h = Header()
+    h.stamp = rospy.Time.from_sec(stamp)
+    h.frame_id = frame_id
+    return h
+
+
+def fusion_to_msg(m, frame_id="world"):
+    """An engine :class:`FusionMessage` as ``fgddf_ros/FusionMessage``."""
+    out = FusionMsg()
+    out.header = header(m.stamp, frame_id)
+    out.sender, out.recipient = m.sender, m.recipient
+    out.seq, out.step, out.rule = m.seq, m.step, m.rule
+    out.variables = [v.name for v in m.variables]
+    out.dims = [v.dim for v in m.variables]
+    out.information_vector = np.asarray(m.zeta, dtype=float).tolist()
+    out.information_matrix = np.asarray(m.Lambda, dtype=float).ravel().tolist()
+    return out
+
+
+def fusion_from_msg(msg, scope):
+    """Decode a ``fgddf_ros/FusionMessage`` against the receiver's scope (exact names)."""
+    if len(msg.variables) != len(msg.dims):
+        raise MessageError("wrong_dims", "%d variable names but %d dims" % (len(msg.variables), len(msg.dims)))
+    variables = []
+    for name, dim in zip(msg.variables, msg.dims):
+        if name not in scope.names:
+            raise MessageError("unknown_variable", "variable %r is not estimated here" % (name,))
+        v = scope.by_name(name)
+        if v.dim != dim:
+            raise MessageError("wrong_dims", "variable %r has dim %d, message says %d" % (name, v.dim, dim))
+        variables.append(v)
+    n = sum(msg.dims)
+    z = np.asarray(msg.information_vector, dtype=float)
+    L = np.asarray(msg.information_matrix, dtype=float)
+    if z.size != n or L.size != n * n:
+        raise MessageError("wrong_dims", "vector %d and matrix %d values for dimension %d" % (z.size, L.size, n))
+    return FusionMessage(msg.sender, msg.recipient, msg.step, msg.rule, variables, z, L.reshape(n, n),
+                         seq=msg.seq, stamp=msg.header.stamp.to_sec())
+
+
+def ack_to_msg(a, frame_id="world"):
+    out = AckMsg()
+    out.header = header(a.stamp, frame_id)
+    out.sender, out.recipient, out.step, out.seq = a.sender, a.recipient, a.step, a.seq
+    out.fused, out.reason = a.fused, a.reason
+    return out
+
+
+def ack_from_msg(m):
+    return Ack(m.sender, m.recipient, m.step, m.seq, m.fused, m.reason, m.header.stamp.to_sec())
+
+
+def estimate_to_msg(robot, rule, rec, frame_id="world"):
+    """A :class:`~fgddf_ros.protocol.StepRecord` as ``fgddf_ros/Estimate``."""
+    out = EstimateMsg()
+    out.header = header(rec.stamp, frame_id)
+    out.robot, out.step, out.rule = robot, rec.step, rule
+    out.variables = [v.name for v in rec.variables]
+    out.dims = [v.dim for v in rec.variables]
+    out.mean = rec.mean.tolist()
+    out.covariance = rec.cov.ravel().tolist()
+    out.deflation = float(rec.deflation)
+    out.fused_senders = [s for s, _ in rec.fused]
+    out.fused_seqs = [q for _, q in rec.fused]
+    out.measurement_sources = [s for s, _ in rec.measurements]
+    out.measurement_seqs = [q for _, q in rec.measurements]
+    return out
+
+
+def pose_with_covariance(stamp, frame_id, xy, cov_xy):
+    """A PoseWithCovarianceStamped of a 2-D position (z, rotations: fixed, variance 1e6)."""
+    p = PoseWithCovarianceStamped()
+    p.header = header(stamp, frame_id)
+    p.pose.pose.position.x, p.pose.pose.position.y = float(xy[0]), float(xy[1])
+    p.pose.pose.orientation.w = 1.0
+    c = np.zeros((6, 6))
+    c[:2, :2] = cov_xy
+    c[2, 2] = c[3, 3] = c[4, 4] = c[5, 5] = 1e6
+    p.pose.covariance = c.ravel().tolist()
+    return p

@@ -1,0 +1,250 @@
+"""The per-robot fusion node: runs the robot's filter at the scenario's dt on ROS time.
+
+Private parameters (``~name``, type, default):
+
+* ``~scenario`` (str, required): scenario YAML path.
+* ``~robot`` (str, required): this robot's name in the scenario (also its namespace).
+* ``~rule`` (str, scenario's ``fusion.rule``): ``hs_cf``, ``hs_ci``, ``naive`` or ``isolated``.
+* ``~conservative`` (str, scenario's): ``conditional``, ``uniform`` or ``none``.
+* ``~success_prob`` (float in [0, 1], scenario's): probability a received fusion message is kept.
+* ``~seed`` (int, 0): seeds the drop draws.
+* ``~start_time`` (float, s of ROS time, 0): time of step 0, the same for every robot
+  of the team; 0 means the next multiple of dt after start-up (fine for one robot only).
+* ``~latency`` (float s, 0.3 dt): a step is processed this long after its time.
+* ``~late_margin`` (float s, 0.3 dt): fusion messages of step k are fused until
+  ``t_{k+1} - late_margin`` so that their acks reach the sender within the step.
+* ``~frame_id`` (str, ``world``); ``~diagnostics_period`` (float s, 1.0).
+
+Topics (relative to the robot namespace ``/<robot>``): subscribes ``measurements``
+(fgddf_ros/Measurement), ``/<peer>/fusion/to_<robot>`` and ``/<peer>/fusion/ack_to_<robot>``;
+publishes ``fusion/to_<peer>``, ``fusion/ack_to_<peer>``, ``estimate`` (fgddf_ros/Estimate),
+``settings`` (std_msgs/String, latched YAML: the effective settings and the scenario),
+``targets/<variable>`` (geometry_msgs/PoseWithCovarianceStamped), ``ellipses``
+(visualization_msgs/MarkerArray, 2-sigma) and ``/diagnostics``.
+"""
+import math
+import threading
+
+import numpy as np
+import rospy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PoseWithCovarianceStamped
+from std_msgs.msg import String
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ..engine import MessageError
+from ..engine.errors import FgddfError
+from ..msg import Estimate as EstimateMsg
+from ..msg import FusionAck as AckMsg
+from ..msg import FusionMessage as FusionMsg
+from ..msg import Measurement as MeasurementMsg
+from ..protocol import RobotRuntime
+from . import convert, params
+
+NODE = "fgddf_fusion"
+
+
+class FusionNode:
+    """Wires a :class:`~fgddf_ros.protocol.RobotRuntime` to ROS topics under a lock."""
+
+    def __init__(self):
+        sc, robot = params.common()
+        rule, cons, p = params.fusion_settings(sc)
+        for v in sc.robots[robot].variables:
+            m = sc.dynamics[v]
+            if m.control_dim and not m.linear:
+                raise params.ParamError("parameter %s: variable %s needs a control input, which the ROS "
+                                        "node does not take (use the offline tools for this scenario)"
+                                        % (rospy.resolve_name("~scenario"), v.name))
+        seed = int(params.number("seed", 0))
+        self.frame = params.get("frame_id", "world")
+        start = params.number("start_time", 0.0, low=0.0)
+        latency = params.number("latency", 0.3 * sc.dt, 0.0, sc.dt)
+        late = params.number("late_margin", 0.3 * sc.dt, 0.0, sc.dt)
+        self.diag_period = params.number("diagnostics_period", 1.0, 0.01)
+        now = self._wait_for_time()
+        if not start:
+            start = math.ceil(now / sc.dt) * sc.dt
+            rospy.logwarn("%s: ~start_time not set; step 0 is at %.3f (set the same ~start_time on every "
+                          "robot of the team)" % (robot, start))
+        self.sc, self.robot = sc, robot
+        self.rt = RobotRuntime(sc, robot, rule=rule, conservative=cons, success_prob=p, seed=seed,
+                               start_time=start, latency=latency, late_margin=late)
+        self.lock = threading.Lock()
+        self.pub_est = rospy.Publisher("estimate", EstimateMsg, queue_size=20)
+        self.pub_ell = rospy.Publisher("ellipses", MarkerArray, queue_size=5)
+        self.pub_diag = rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=5)
+        self.pub_targets = {v: rospy.Publisher("targets/%s" % v.name, PoseWithCovarianceStamped, queue_size=5)
+                            for v in self.rt.agent.scope if v.kind.value == "target"}
+        self.pub_fusion, self.pub_ack = {}, {}
+        self.subs = [rospy.Subscriber("measurements", MeasurementMsg, self.on_measurement, queue_size=200)]
+        for nb in self.rt.agent.links:
+            self.pub_fusion[nb] = rospy.Publisher("fusion/to_%s" % nb, FusionMsg, queue_size=10)
+            self.pub_ack[nb] = rospy.Publisher("fusion/ack_to_%s" % nb, AckMsg, queue_size=10)
+            self.subs.append(rospy.Subscriber("/%s/fusion/to_%s" % (nb, robot), FusionMsg, self.on_fusion,
+                                              queue_size=10))
+            self.subs.append(rospy.Subscriber("/%s/fusion/ack_to_%s" % (nb, robot), AckMsg, self.on_ack,
+                                              queue_size=10))
+        self.settings = {"robot": robot, "scenario_name": sc.name, "rule": rule, "conservative": cons,
+                         "success_prob": p, "seed": seed, "start_time": start, "dt": sc.dt,
+                         "latency": latency, "late_margin": late, "neighbours": list(self.rt.agent.links),
+                         "scenario_yaml": yaml.safe_dump(sc.raw, sort_keys=False)}
+        self.pub_settings = rospy.Publisher("settings", String, queue_size=1, latch=True)
+        self.pub_settings.publish(String(yaml.safe_dump(self.settings, sort_keys=False)))
+        rospy.loginfo("%s: scenario %s, rule %s, conservative %s, success_prob %.2f, seed %d, start_time %.3f,"
+                      " dt %.3f, latency %.3f, late_margin %.3f, neighbours [%s]"
+                      % (robot, sc.name, rule, cons, p, seed, start, sc.dt, latency, late,
+                         ", ".join(self.rt.agent.links)))
+
+    @staticmethod
+    def _wait_for_time():
+        """Wait until ROS time is non-zero (sim time starts at 0 until /clock arrives)."""
+        while not rospy.is_shutdown():
+            t = rospy.get_rostime().to_sec()
+            if t > 0:
+                return t
+            rospy.sleep(0.01)
+        return 0.0
+
+    # -- callbacks ---------------------------------------------------------------------------
+    def on_measurement(self, m):
+        with self.lock:
+            status = self.rt.on_measurement(m.header.stamp.to_sec(), m.source, m.seq, m.sensor,
+                                            list(m.variables), m.landmark, list(m.value), list(m.covariance))
+        if status.startswith("rejected"):
+            rospy.logwarn_throttle(5.0, "%s: measurement %s/%d %s" % (self.robot, m.source, m.seq, status))
+
+    def on_fusion(self, m):
+        now = rospy.get_rostime().to_sec()
+        with self.lock:
+            try:
+                em = convert.fusion_from_msg(m, self.rt.agent.scope)
+            except MessageError as e:
+                ack = self.rt.on_undecodable(m.sender, m.recipient, m.step, m.seq, e.reason, now)
+                rospy.logwarn_throttle(5.0, "%s: %s" % (self.robot, e))
+            else:
+                ack = self.rt.on_fusion_message(em, now)
+                if ack is not None and not ack.fused and ack.reason not in ("dropped", "stale", "late"):
+                    rospy.logwarn_throttle(5.0, "%s: fusion message from %s step %d rejected (%s)"
+                                           % (self.robot, m.sender, m.step, ack.reason))
+        if ack is not None and ack.recipient in self.pub_ack:
+            self.pub_ack[ack.recipient].publish(convert.ack_to_msg(ack, self.frame))
+
+    def on_ack(self, m):
+        now = rospy.get_rostime().to_sec()
+        with self.lock:
+            status = self.rt.on_ack(convert.ack_from_msg(m), now)
+        if status == "late" and m.fused:
+            rospy.logwarn_throttle(5.0, "%s: ack from %s for step %d arrived after the step; the channel "
+                                   "filters of the link now differ" % (self.robot, m.sender, m.step))
+
+    # -- publishing --------------------------------------------------------------------------
+    def publish_records(self, records):
+        for rec in records:
+            self.pub_est.publish(convert.estimate_to_msg(self.robot, self.rt.agent.rule.name, rec, self.frame))
+        if not records:
+            return
+        rec = records[-1]
+        markers = MarkerArray()
+        for i, v in enumerate(rec.variables):
+            if v.kind.value != "target":
+                continue
+            s = rec.variables.slice(v)
+            pos = list(self.sc.position_indices[v])
+            mu = rec.mean[s][pos]
+            P = rec.cov[s, s][np.ix_(pos, pos)]
+            self.pub_targets[v].publish(convert.pose_with_covariance(rec.stamp, self.frame, mu, P))
+            markers.markers.append(self._ellipse(i, v.name, rec.stamp, mu, P))
+        self.pub_ell.publish(markers)
+
+    def _ellipse(self, i, name, stamp, mu, P):
+        m = Marker()
+        m.header = convert.header(stamp, self.frame)
+        m.ns = "%s/2sigma" % self.robot
+        m.id = i
+        m.type = Marker.LINE_STRIP
+        m.action = Marker.ADD
+        m.pose.orientation.w = 1.0
+        m.scale.x = 0.03
+        m.color.r, m.color.g, m.color.b, m.color.a = 0.1, 0.4, 0.9, 0.9
+        w, V = np.linalg.eigh(P)
+        A = V * (2.0 * np.sqrt(np.maximum(w, 0.0)))   # only for drawing: 2-sigma semi-axes
+        for a in np.linspace(0.0, 2 * np.pi, 33):
+            q = mu + A @ np.array([np.cos(a), np.sin(a)])
+            m.points.append(Point(float(q[0]), float(q[1]), 0.0))
+        m.text = name
+        return m
+
+    def publish_diagnostics(self):
+        with self.lock:
+            d = self.rt.diagnostics()
+        st = DiagnosticStatus(name="fgddf/%s" % self.robot, hardware_id=self.robot)
+        kv = [("step", d["step"]), ("rule", d["rule"]), ("conservative", d["conservative"]),
+              ("lambda", "%.6f" % d["lambda"]), ("unknown_sender", d["unknown_sender"])]
+        kv += [("measurements/%s" % k, v) for k, v in sorted(d["measurements"].items())]
+        warn = False
+        for nb, c in d["links_runtime"].items():
+            for k, v in c.items():
+                if k == "rejected_reasons":
+                    kv += [("%s/rejected/%s" % (nb, r), n) for r, n in sorted(v.items())]
+                elif k == "last_age":
+                    kv.append(("%s/last_age" % nb, "none" if v is None else "%.3f" % v))
+                else:
+                    kv.append(("%s/%s" % (nb, k), v))
+            om = d["links"][nb]["omega"]
+            kv.append(("%s/omega" % nb, "none" if om is None else "%.6f" % om))
+            warn |= c["late_ack_fused"] > 0 or c["rejected"] > 0
+        st.values = [KeyValue(str(k), str(v)) for k, v in kv]
+        st.level = DiagnosticStatus.WARN if warn else DiagnosticStatus.OK
+        st.message = "step %d" % d["step"] + (" (rejections or channel-filter desync)" if warn else "")
+        arr = DiagnosticArray()
+        arr.header.stamp = rospy.Time.now()
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    # -- main loop -----------------------------------------------------------------------------
+    def spin(self):
+        last = rospy.get_rostime().to_sec()
+        next_diag = last + self.diag_period
+        while not rospy.is_shutdown():
+            now = rospy.get_rostime().to_sec()
+            if now + 1e-6 < last:
+                rospy.logwarn("%s: ROS time moved backwards (%.3f -> %.3f); stopping" % (self.robot, last, now))
+                break
+            last = now
+            with self.lock:
+                outgoing, acks = self.rt.tick(now)
+                records, self.rt.finished = self.rt.finished, []
+            for msg in outgoing:
+                self.pub_fusion[msg.recipient].publish(convert.fusion_to_msg(msg, self.frame))
+            for a in acks:
+                self.pub_ack[a.recipient].publish(convert.ack_to_msg(a, self.frame))
+            self.publish_records(records)
+            if now >= next_diag:
+                self.publish_diagnostics()
+                next_diag = now + self.diag_period
+            try:
+                rospy.sleep(max(0.0, min(self.rt.next_tick(), next_diag) - rospy.get_rostime().to_sec()))
+            except rospy.ROSInterruptException:
+                break
+            except rospy.ROSTimeMovedBackwardsException:
+                rospy.logwarn("%s: ROS time moved backwards; stopping" % self.robot)
+                break
+        with self.lock:
+            self.rt.flush()
+            records, self.rt.finished = self.rt.finished, []
+        try:   # publishers may already be closed when ROS is shutting down
+            self.publish_records(records)
+            self.publish_diagnostics()
+        except rospy.ROSException:
+            pass
+
+
+def main():
+    rospy.init_node(NODE)
+    try:
+        node = FusionNode()
+    except (params.ParamError, FgddfError) as e:
+        params.fail(rospy.get_name(), e)
+    node.spin()

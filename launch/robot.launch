@@ -1,0 +1,32 @@
+<launch>
+  <!-- One robot (one Jackal): fusion node + Vicon measurement node in the robot's namespace.
+       roslaunch fgddf_ros robot.launch robot:=robot1 config:=... rule:=hs_cf success_prob:=1.0 start_time:=T -->
+  <arg name="robot" doc="robot name in the scenario; the nodes run in namespace /ROBOT"/>
+  <arg name="config" default="$(find fgddf_ros)/config/hardware_2r5t.yaml" doc="scenario YAML"/>
+  <arg name="rule" default="" doc="hs_cf | hs_ci | naive | isolated (empty: the scenario's fusion.rule)"/>
+  <arg name="conservative" default="" doc="conditional | uniform | none (empty: the scenario's)"/>
+  <arg name="success_prob" default="-1" doc="probability a received fusion message is kept (-1: the scenario's)"/>
+  <arg name="seed" default="0" doc="seeds message drops and synthetic measurement noise"/>
+  <arg name="start_time" default="0" doc="ROS time [s] of step 0, the same on every robot (0: next multiple of dt)"/>
+  <arg name="vicon" default="true" doc="run the Vicon measurement node"/>
+  <arg name="vicon_prefix" default="/vrpn_client_node" doc="vrpn_client_ros topic prefix"/>
+  <arg name="output" default="screen"/>
+
+  <group ns="$(arg robot)">
+    <node pkg="fgddf_ros" type="fusion_node" name="fusion" output="$(arg output)">
+      <param name="scenario" value="$(arg config)"/>
+      <param name="robot" value="$(arg robot)"/>
+      <param name="rule" value="$(arg rule)" if="$(eval arg('rule') != '')"/>
+      <param name="conservative" value="$(arg conservative)" if="$(eval arg('conservative') != '')"/>
+      <param name="success_prob" type="double" value="$(arg success_prob)" if="$(eval float(arg('success_prob')) != -1)"/>
+      <param name="seed" type="int" value="$(arg seed)"/>
+      <param name="start_time" type="double" value="$(arg start_time)"/>
+    </node>
+    <node if="$(arg vicon)" pkg="fgddf_ros" type="vicon_measurement_node" name="vicon" output="$(arg output)">
+      <param name="scenario" value="$(arg config)"/>
+      <param name="robot" value="$(arg robot)"/>
+      <param name="seed" type="int" value="$(arg seed)"/>
+      <param name="topic_prefix" value="$(arg vicon_prefix)"/>
+    </node>
+  </group>
+</launch>

@@ -1,0 +1,15 @@
+# A robot's full estimate after one filter step (fgddf_ros): mean and covariance of all
+# its variables, so bags decode without guessing. Published on /<robot>/estimate.
+std_msgs/Header header          # stamp = time of validity of the estimate (the step's time)
+string robot
+uint32 step                     # filter step (step 0 = ~start_time)
+string rule                     # fusion rule
+string[] variables              # variable names, in array order
+uint32[] dims                   # their dimensions
+float64[] mean                  # length sum(dims)
+float64[] covariance            # sum(dims) x sum(dims), row-major
+float64 deflation               # conservative-filtering constant lambda of this step (1 = none)
+string[] fused_senders          # fusion messages fused in this step, in order: senders ...
+uint32[] fused_seqs             # ... and their seq numbers
+string[] measurement_sources    # measurements used in this step: Measurement.source ...
+uint32[] measurement_seqs       # ... and Measurement.seq
