@@ -111,6 +111,7 @@ class RobotRuntime:
         self.agent = scenario.make_agent(robot, rule=rule, conservative=conservative)
         self.dt = scenario.dt
         self.start_time = float(start_time)
+        self.max_buffer = int(max_buffer)
         self.latency = 0.3 * self.dt if latency is None else float(latency)
         self.late_margin = 0.3 * self.dt if late_margin is None else float(late_margin)
         self.success_prob = scenario.success_prob if success_prob is None else float(success_prob)
@@ -249,7 +250,7 @@ class RobotRuntime:
                 outgoing.append(msg)
         acks = []
         for nb, buf in self.future.items():
-            for step in sorted(buf):
+            for step in sorted(s for s in buf if s <= due):   # later steps stay buffered
                 msg = buf.pop(step)
                 if step == due:
                     acks.append(self._fuse(msg, now))
@@ -288,7 +289,7 @@ class RobotRuntime:
         step = self.agent.step
         if msg.step > step:
             buf = self.future[msg.sender]
-            if msg.step in buf or len(buf) >= 10:
+            if msg.step in buf or len(buf) >= self.max_buffer:
                 c["future_overflow"] += 1
                 return self._ack(msg, False, "future_overflow", now)
             buf[msg.step] = msg

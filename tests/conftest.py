@@ -23,3 +23,36 @@ def rng():
 def psd_gap(L_upper, L_lower):
     """Largest eigenvalue of ``L_lower - L_upper``; <= 0 means ``L_lower <= L_upper`` (PSD order)."""
     return float(np.linalg.eigvalsh(L_lower - L_upper).max())
+
+
+@pytest.fixture(scope="session")
+def ros_master(tmp_path_factory):
+    """A private roscore on a free loopback port for the whole session; stopped at the end.
+
+    Sets ROS_MASTER_URI/ROS_IP for this process (rospy) and returns (env, tmpdir) for
+    subprocesses (roslaunch, nodes).
+    """
+    from fgddf_ros import processes
+    d = str(tmp_path_factory.mktemp("ros"))
+    port = processes.free_port()
+    env = processes.ros_env(port, os.path.join(d, "ros_home"))
+    core = processes.start_roscore(port, env, d)
+    os.environ["ROS_MASTER_URI"] = env["ROS_MASTER_URI"]
+    os.environ["ROS_IP"] = "127.0.0.1"
+    os.environ["ROS_HOME"] = env["ROS_HOME"]
+    yield env, d
+    try:
+        import rospy
+        if rospy.core.is_initialized():
+            rospy.signal_shutdown("tests done")
+    except ImportError:  # pragma: no cover
+        pass
+    core.stop()
+
+
+@pytest.fixture(scope="session")
+def rospy_node(ros_master):
+    """This test process as one rospy node (init_node can run once per process)."""
+    import rospy
+    rospy.init_node("fgddf_tests", anonymous=True, disable_signals=True)
+    return rospy

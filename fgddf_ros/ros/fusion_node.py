@@ -122,14 +122,23 @@ class FusionNode:
                 em = convert.fusion_from_msg(m, self.rt.agent.scope)
             except MessageError as e:
                 ack = self.rt.on_undecodable(m.sender, m.recipient, m.step, m.seq, e.reason, now)
-                rospy.logwarn_throttle(5.0, "%s: %s" % (self.robot, e))
+                detail = str(e)
             else:
                 ack = self.rt.on_fusion_message(em, now)
-                if ack is not None and not ack.fused and ack.reason not in ("dropped", "stale", "late"):
-                    rospy.logwarn_throttle(5.0, "%s: fusion message from %s step %d rejected (%s)"
-                                           % (self.robot, m.sender, m.step, ack.reason))
-        if ack is not None and ack.recipient in self.pub_ack:
-            self.pub_ack[ack.recipient].publish(convert.ack_to_msg(ack, self.frame))
+                detail = ""
+        if ack is None and m.sender not in self.pub_ack:
+            rospy.logwarn_throttle_identical(5.0, "%s: fusion message from unknown sender %r ignored (counted)"
+                                             % (self.robot, m.sender))
+        self._answer(ack, detail)
+
+    def _answer(self, ack, detail=""):
+        """Publish an ack; log rejections, throttled per reason (drops and stale are only counted)."""
+        if ack is None or ack.recipient not in self.pub_ack:
+            return
+        self.pub_ack[ack.recipient].publish(convert.ack_to_msg(ack, self.frame))
+        if not ack.fused and ack.reason not in ("dropped", "stale", "late"):
+            rospy.logwarn_throttle_identical(5.0, "%s: fusion message from %s rejected (%s), counted in "
+                                             "diagnostics %s" % (self.robot, ack.recipient, ack.reason, detail))
 
     def on_ack(self, m):
         now = rospy.get_rostime().to_sec()
@@ -219,7 +228,7 @@ class FusionNode:
             for msg in outgoing:
                 self.pub_fusion[msg.recipient].publish(convert.fusion_to_msg(msg, self.frame))
             for a in acks:
-                self.pub_ack[a.recipient].publish(convert.ack_to_msg(a, self.frame))
+                self._answer(a)
             self.publish_records(records)
             if now >= next_diag:
                 self.publish_diagnostics()

@@ -1,0 +1,250 @@
+"""ROS 1 integration: real roscore (private loopback port), real roslaunch, rospy and rosbag.
+
+Every process started here is stopped by the fixtures (process groups), and every wait
+is bounded in time.
+"""
+import math
+import os
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from fgddf_ros import processes
+from fgddf_ros.bagio import read_bag
+from fgddf_ros.evaluate import scenario_of
+from fgddf_ros.replay import reconstruct
+from fgddf_ros.scenario import load_scenario
+
+from conftest import CONFIG, ROOT
+
+HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
+LAUNCH = os.path.join(ROOT, "launch")
+NODE = os.path.join(ROOT, "catkin_ws", "devel", "lib", "fgddf_ros", "fusion_node")
+
+
+def wait_until(pred, timeout, what):
+    t_end = time.time() + timeout
+    while time.time() < t_end:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.1)
+    raise AssertionError("timed out after %.0f s waiting for %s" % (timeout, what))
+
+
+def start_time_in(seconds, dt=0.1):
+    return math.ceil((time.time() + seconds) / dt) * dt
+
+
+def run_experiment(env, d, name, duration=5.0, **args):
+    """Run launch/experiment.launch for ``duration`` s of steps; returns the bag path."""
+    bag = os.path.join(d, name + ".bag")
+    start = start_time_in(3.0)
+    a = {"config": HW, "start_time": "%.3f" % start, "duration": duration, "bag": bag}
+    a.update(args)
+    launch = processes.roslaunch(os.path.join(LAUNCH, "experiment.launch"), a, env, os.path.join(d, name + ".log"))
+    try:
+        end = start + duration + 1.5
+        while time.time() < end:
+            assert launch.alive(), launch.output()[-3000:]
+            time.sleep(0.2)
+    finally:
+        launch.stop()
+    assert os.path.exists(bag), launch.output()[-3000:]
+    return bag
+
+
+@pytest.fixture(scope="module")
+def hs_cf_bag(ros_master):
+    env, d = ros_master
+    return run_experiment(env, d, "hs_cf_p1", rule="hs_cf", success_prob=1.0, seed=3)
+
+
+@pytest.fixture(scope="module")
+def p0_bag(ros_master):
+    env, d = ros_master
+    return run_experiment(env, d, "hs_cf_p0", rule="hs_cf", success_prob=0.0, conservative="none", seed=4)
+
+
+def test_robot_launch_topics_params_and_types(ros_master, rospy_node):
+    import rosgraph
+    env, d = ros_master
+    launch = processes.roslaunch(os.path.join(LAUNCH, "robot.launch"),
+                                 {"robot": "robot1", "config": HW, "start_time": "%.3f" % start_time_in(1.0)},
+                                 env, os.path.join(d, "robot1.log"))
+    try:
+        master = rosgraph.Master("/fgddf_tests")
+        expected_pub = {"/robot1/estimate": "fgddf_ros/Estimate",
+                        "/robot1/fusion/to_robot2": "fgddf_ros/FusionMessage",
+                        "/robot1/fusion/ack_to_robot2": "fgddf_ros/FusionAck",
+                        "/robot1/targets/T1": "geometry_msgs/PoseWithCovarianceStamped",
+                        "/robot1/targets/T3": "geometry_msgs/PoseWithCovarianceStamped",
+                        "/robot1/ellipses": "visualization_msgs/MarkerArray",
+                        "/robot1/settings": "std_msgs/String",
+                        "/robot1/measurements": "fgddf_ros/Measurement",
+                        "/diagnostics": "diagnostic_msgs/DiagnosticArray"}
+
+        def ready():
+            pubs, subs, _ = master.getSystemState()
+            return {t for t, _ in pubs} >= set(expected_pub) and \
+                {t for t, _ in subs} >= {"/robot1/measurements", "/robot2/fusion/to_robot1",
+                                         "/robot2/fusion/ack_to_robot1", "/vrpn_client_node/target1/pose",
+                                         "/vrpn_client_node/jackal1/pose"}
+        wait_until(ready, 30, "robot1's topics")
+        types = dict(master.getTopicTypes())
+        for t, ty in expected_pub.items():
+            assert types[t] == ty, t
+        assert master.getParam("/robot1/fusion/robot") == "robot1"
+        assert master.getParam("/robot1/fusion/scenario") == HW
+        assert master.getParam("/robot1/vicon/robot") == "robot1"
+        pubs, subs, _ = master.getSystemState()
+        assert "/robot1/fusion" in dict(pubs)["/robot1/estimate"]
+        assert "/robot1/vicon" in dict(pubs)["/robot1/measurements"]
+        assert "/robot1/fusion" in dict(subs)["/robot1/measurements"]
+        assert not any(t.startswith("/robot1/fusion/to_robot3") for t in dict(pubs))
+    finally:
+        assert launch.stop() is not None
+
+
+@pytest.mark.parametrize("case, args, param", [
+    ("missing_robot", {"_scenario": HW}, "robot"),
+    ("unknown_robot", {"_scenario": HW, "_robot": "robot7"}, "robot"),
+    ("unknown_rule", {"_scenario": HW, "_robot": "robot1", "_rule": "hs_xx"}, "rule"),
+    ("bad_probability", {"_scenario": HW, "_robot": "robot1", "_success_prob": 1.5}, "success_prob"),
+    ("missing_scenario_file", {"_scenario": "/nonexistent.yaml", "_robot": "robot1"}, "scenario"),
+])
+def test_bad_parameters_end_the_node_naming_the_parameter(ros_master, case, args, param):
+    env, d = ros_master
+    node = "bad_%s" % case            # a fresh private namespace: private params outlive a node
+    name = "/%s/%s" % (node, param)
+    cmd = [NODE, "__name:=%s" % node] + ["%s:=%s" % kv for kv in args.items()]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stdout + out.stderr
+    assert name in out.stderr, out.stderr
+
+
+def test_replay_equivalence_hs_cf(hs_cf_bag):
+    """The estimates the nodes published equal the offline engine fed the same recorded
+    measurements and fusion messages (to 1e-9)."""
+    bag = read_bag(hs_cf_bag)
+    sc = scenario_of(bag)
+    fused = 0
+    for robot in ("robot1", "robot2"):
+        res = reconstruct(bag, sc, robot)
+        assert len(res) >= 40
+        for rec, mu, cov in res:
+            np.testing.assert_allclose(mu, rec["mean"], rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(cov, rec["cov"], rtol=1e-9, atol=1e-9)
+            fused += len(rec["fused"])
+        assert sum(1 for rec, _, _ in res if rec["measurements"]) >= 30
+    assert fused >= 60
+    # after a complete exchange both robots hold the same marginal of the common target
+    e1 = {e["step"]: e for e in bag.estimates["robot1"]}
+    e2 = {e["step"]: e for e in bag.estimates["robot2"]}
+    both = [k for k in e1 if k in e2 and e1[k]["fused"] and e2[k]["fused"]]
+    assert both
+    k = both[len(both) // 2]
+
+    def t3(e):
+        o = int(np.sum(e["dims"][:e["variables"].index("T3")]))
+        return e["mean"][o:o + 4], e["cov"][o:o + 4, o:o + 4]
+    np.testing.assert_allclose(t3(e1[k])[1], t3(e2[k])[1], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(t3(e1[k])[0], t3(e2[k])[0], rtol=1e-9, atol=1e-9)
+
+
+def test_success_prob_zero_equals_the_isolated_filter(p0_bag):
+    bag = read_bag(p0_bag)
+    sc = scenario_of(bag)
+    from fgddf_ros.protocol import RobotRuntime
+    for robot in ("robot1", "robot2"):
+        rt = RobotRuntime(sc, robot, rule="isolated", conservative="none")
+        meas = {(m["source"], m["seq"]): rt.measurement(m["sensor"], m["variables"], m["landmark"], m["value"],
+                                                         m["cov"]) for m in bag.measurements[robot]}
+        used = 0
+        for rec in bag.estimates[robot]:
+            assert rec["fused"] == []
+            if rec["step"] > rt.agent.step:
+                rt.agent.predict()
+                ms = [meas[k] for k in rec["measurements"]]
+                used += len(ms)
+                rt.agent.update(ms) if ms else None
+            order = rt.agent.scope.indices([rt.agent.scope.by_name(n) for n in rec["variables"]])
+            mu, cov = rt.agent.filter.moments()
+            np.testing.assert_allclose(mu[order], rec["mean"], rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(cov[np.ix_(order, order)], rec["cov"], rtol=1e-9, atol=1e-9)
+        assert used > 100
+        acks = bag.acks[("robot2" if robot == "robot1" else "robot1", robot)]
+        assert acks and all(not a["fused"] and a["reason"] == "dropped" for a in acks)
+
+
+def _fusion_msg(FusionMsg, step, **kw):
+    m = FusionMsg()
+    m.sender, m.recipient, m.step, m.rule, m.seq = "robot2", "robot1", step, "hs_cf", 1000 + step
+    m.variables, m.dims = ["T3"], [4]
+    m.information_vector = [0.1, 0.0, 0.2, 0.0]
+    m.information_matrix = np.eye(4).ravel().tolist()
+    for k, v in kw.items():
+        setattr(m, k, v)
+    return m
+
+
+def test_bad_fusion_messages_are_rejected_counted_and_change_nothing(ros_master, rospy_node):
+    rospy = rospy_node
+    from diagnostic_msgs.msg import DiagnosticArray
+    from fgddf_ros.msg import Estimate, FusionAck
+    from fgddf_ros.msg import FusionMessage as FusionMsg
+    env, d = ros_master
+    start = start_time_in(2.0)
+    sc = load_scenario(HW)
+    launch = processes.roslaunch(os.path.join(LAUNCH, "robot.launch"),
+                                 {"robot": "robot1", "config": HW, "start_time": "%.3f" % start, "vicon": "false",
+                                  "success_prob": 1.0}, env, os.path.join(d, "bad_msgs.log"))
+    acks, ests, diags = [], [], []
+    subs = [rospy.Subscriber("/robot1/fusion/ack_to_robot2", FusionAck, acks.append),
+            rospy.Subscriber("/robot1/estimate", Estimate, ests.append),
+            rospy.Subscriber("/diagnostics", DiagnosticArray, diags.append)]
+    pub = rospy.Publisher("/robot2/fusion/to_robot1", FusionMsg, queue_size=20)
+    try:
+        wait_until(lambda: pub.get_num_connections() > 0 and len(ests) >= 3, 30, "robot1 running")
+        k = ests[-1].step + 4          # a step the node reaches in ~0.4 s: bad content is checked then
+        L_asym = np.eye(4)
+        L_asym[0, 1] = 0.5
+        bad = {
+            "wrong_dims": _fusion_msg(FusionMsg, k, dims=[3]),
+            "unknown_variable": _fusion_msg(FusionMsg, k, variables=["T9"]),
+            "non_finite": _fusion_msg(FusionMsg, k, information_vector=[0.1, float("nan"), 0.0, 0.0]),
+            "not_symmetric": _fusion_msg(FusionMsg, k + 1, information_matrix=L_asym.ravel().tolist()),
+        }
+        for m in bad.values():
+            pub.publish(m)
+        pub.publish(_fusion_msg(FusionMsg, k, sender="robot9"))      # unknown sender
+        try:
+            wait_until(lambda: {a.reason for a in acks} >= set(bad), 20, "negative acks for every bad message")
+        except AssertionError:
+            raise AssertionError("acks: %s; log: %s" % ([(a.step, a.reason) for a in acks], launch.output()[-2000:]))
+        assert all(not a.fused for a in acks)
+        t_diag = time.time()
+        wait_until(lambda: diags and time.time() - t_diag > 1.5, 10, "diagnostics")
+        kv = {x.key: x.value for x in diags[-1].status[0].values}
+        for reason in bad:
+            assert kv["robot2/rejected/%s" % reason] == "1", (reason, kv)
+        assert kv["robot2/fused"] == "0"
+        assert kv["unknown_sender"] == "1"
+        # the estimates equal the prior predicted forward: nothing was fused
+        a = sc.make_agent("robot1", conservative=None)
+        last = ests[-1]
+        a.predict(to_step=last.step)
+        order = a.scope.indices([a.scope.by_name(n) for n in last.variables])
+        mu, cov = a.filter.moments()
+        np.testing.assert_allclose(np.array(last.mean), mu[order], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(np.array(last.covariance).reshape(len(order), -1), cov[np.ix_(order, order)],
+                                   rtol=1e-9, atol=1e-9)
+    finally:
+        for s in subs:
+            s.unregister()
+        pub.unregister()
+        launch.stop()
+    log = launch.output()
+    assert "rejected" in log and "non_finite" in log
