@@ -111,6 +111,7 @@ def _collect(out, topic, msgtype, m):
             "dims": [int(d) for d in m.dims], "mean": np.array(m.mean, dtype=float),
             "cov": np.array(m.covariance, dtype=float).reshape(n, n), "deflation": float(m.deflation),
             "fused": list(zip(m.fused_senders, [int(x) for x in m.fused_seqs])),
+            "fused_omegas": [float(x) for x in getattr(m, "fused_omegas", [])],
             "measurements": list(zip(m.measurement_sources, [int(x) for x in m.measurement_seqs]))})
     elif msgtype == "fgddf_ros/msg/FusionMessage":
         n = int(np.sum(m.dims))

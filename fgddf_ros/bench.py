@@ -42,13 +42,33 @@ def bench_step(config, seeds, steps, conservative=None):
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="fgddf-bench", description=__doc__.split("\n")[0])
-    p.add_argument("what", nargs="?", default="step", choices=["step"], help="benchmark to run")
+    p.add_argument("what", nargs="?", default="all", choices=["step", "montecarlo", "scaling", "all"],
+                   help="step: one robot step; montecarlo: 50 runs x 200 steps x 3 rules on sim_10r12t; "
+                        "scaling: chains of 10-100 robots; all (default)")
     p.add_argument("--config", default=DEFAULT_CONFIG)
     p.add_argument("--runs", type=int, default=5, help="seeded runs (default %(default)s)")
     p.add_argument("--steps", type=int, default=400, help="steps per run (default %(default)s)")
     p.add_argument("--conservative", default=None)
     p.add_argument("--json", default=None, help="also write the figures to this JSON file")
     a = p.parse_args(argv)
+    if a.what in ("step", "all"):
+        step_bench(a)
+    if a.what in ("montecarlo", "all"):
+        from .cli import main as fgddf
+        cfg = os.path.join(os.path.dirname(DEFAULT_CONFIG), "sim_10r12t.yaml")
+        print("\n== Monte Carlo speed: 50 runs x 200 steps x 3 rules on sim_10r12t, all cores (goal <= 60 s)")
+        t0 = time.time()
+        fgddf(["montecarlo", cfg, "--runs", "50", "--rules", "centralized,hs_cf,hs_ci", "--success-prob", "1.0",
+               "--out", "out/bench_montecarlo"])
+        print("Monte Carlo wall time: %.1f s" % (time.time() - t0))
+    if a.what in ("scaling", "all"):
+        from .cli import main as fgddf
+        print("\n== Scaling: per-robot step time for chains of 10, 20, 50, 100 robots (goal growth <= 1.2x)")
+        fgddf(["scaling", "--sizes", "10,20,50,100", "--steps", "60", "--out", "out/bench_scaling"])
+    return 0
+
+
+def step_bench(a):
     t0 = time.time()
     sc, out = bench_step(a.config, range(a.runs), a.steps, a.conservative)
     rows, res = [], {}
@@ -67,7 +87,6 @@ def main(argv=None):
     if a.json:
         with open(a.json, "w") as f:
             json.dump(res, f, indent=2)
-    return 0
 
 
 if __name__ == "__main__":

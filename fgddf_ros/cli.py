@@ -4,6 +4,8 @@ Subcommands
 -----------
 montecarlo CONFIG   seeded Monte Carlo study of fusion rules (parallel over runs)
 scaling             per-robot step time of chain networks of growing size
+evaluate BAG...     errors, NEES, lambda/omega and link counts of recorded runs
+replay BAG          re-run the engine on a bag's measurements (same or other settings)
 """
 import os
 
@@ -265,6 +267,48 @@ def cmd_scaling(a):
     return 0
 
 
+# ---------------------------------------------------------------------------
+# evaluate, replay
+# ---------------------------------------------------------------------------
+def cmd_evaluate(a):
+    from .evaluate import evaluate
+    evaluate(a.bags, a.out)
+    print("\nwrote %s/{summary.json, errors.png, lambda_omega.png}" % a.out)
+    return 0
+
+
+def cmd_replay(a):
+    from .bagio import read_bag
+    from .evaluate import evaluate_estimates, link_counts, scenario_of, write_outputs
+    from .replay import reconstruct, rerun
+    bag = read_bag(a.bag)
+    sc = scenario_of(bag)
+    if a.success_prob is not None and not 0.0 <= a.success_prob <= 1.0:
+        raise UsageError("--success-prob: %r is outside [0, 1]" % a.success_prob)
+    if a.rule is not None and a.rule not in RULES:
+        raise UsageError("--rule: unknown rule %r (known: %s)" % (a.rule, ", ".join(sorted(RULES))))
+    same = a.rule is None and a.success_prob is None and a.seed is None and a.conservative is None
+    if same:
+        worst = 0.0
+        for robot in bag.robots:
+            for rec, mu, cov in reconstruct(bag, sc, robot):
+                worst = max(worst, float(np.abs(mu - rec["mean"]).max()), float(np.abs(cov - rec["cov"]).max()))
+        print("replay with the recorded settings: %d robots, largest difference to the recorded estimates "
+              "%.3g (tolerance 1e-9): %s" % (len(bag.robots), worst, "equal" if worst <= 1e-9 else "DIFFERENT"))
+        estimates, settings = bag.estimates, bag.settings
+    else:
+        estimates, settings, _ = rerun(bag, sc, rule=a.rule, success_prob=a.success_prob, seed=a.seed,
+                                       conservative=a.conservative)
+        worst = 0.0
+    summary, series = evaluate_estimates(bag, sc, estimates, settings)
+    summary["bag"] = "%s (replay%s)" % (os.path.basename(a.bag), "" if same else
+                                        ": rule %s, p %s, seed %s" % (a.rule, a.success_prob, a.seed))
+    if same:
+        summary["links"] = link_counts(bag)
+    write_outputs([(summary, series, sc)], a.out)
+    return 0 if worst <= 1e-9 else 1
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="fgddf", description="fgddf_ros offline tools")
     sub = p.add_subparsers(dest="command")
@@ -292,6 +336,18 @@ def build_parser():
                    help="largest chain for which the centralized filter is timed (default %(default)s)")
     s.add_argument("--out", default="out/scaling")
     s.set_defaults(func=cmd_scaling)
+    e = sub.add_parser("evaluate", help="evaluate recorded bags against the motion-capture truth")
+    e.add_argument("bags", nargs="+", help="bags recorded by launch/experiment.launch (or the robots)")
+    e.add_argument("--out", default="out/evaluate", help="output directory (default %(default)s)")
+    e.set_defaults(func=cmd_evaluate)
+    r = sub.add_parser("replay", help="re-run the engine on a bag's recorded measurements")
+    r.add_argument("bag")
+    r.add_argument("--rule", default=None, help="fusion rule (default: the recorded one)")
+    r.add_argument("--success-prob", type=float, default=None, help="success probability (default: recorded)")
+    r.add_argument("--seed", type=int, default=None, help="drop seed (default: recorded)")
+    r.add_argument("--conservative", default=None, choices=["none", "uniform", "conditional"])
+    r.add_argument("--out", default="out/replay", help="output directory (default %(default)s)")
+    r.set_defaults(func=cmd_replay)
     return p
 
 

@@ -63,7 +63,7 @@ def ros_demo(args):
     os.makedirs(out, exist_ok=True)
     port = processes.free_port()
     env = processes.ros_env(port, os.path.join(out, "ros_home"))
-    bag = os.path.join(out, "demo_%s_p%g.bag" % (args.rule, args.success_prob))
+    bag = os.path.abspath(args.bag) if args.bag else os.path.join(out, "demo_%s_p%g.bag" % (args.rule, args.success_prob))
     if os.path.exists(bag):
         os.remove(bag)
     print("fgddf_ros demo: private ROS master on 127.0.0.1:%d, rule %s, success_prob %.2f, %.0f s"
@@ -102,6 +102,7 @@ def main(argv=None):
     p.add_argument("--duration", type=float, default=20.0, help="ROS demo: experiment length [s]")
     p.add_argument("--warmup", type=float, default=5.0, help="ROS demo: seconds before step 0")
     p.add_argument("--out", default="out/demo", help="ROS demo: output directory")
+    p.add_argument("--bag", default=None, help="ROS demo: bag path (default OUT/demo_RULE_pP.bag)")
     p.add_argument("--runs", type=int, default=20, help="offline: Monte Carlo runs (default: %(default)s)")
     p.add_argument("--seed", type=int, default=0, help="seed (default: %(default)s)")
     p.add_argument("--conservative", default=None, help="offline: none | uniform | conditional")

@@ -47,10 +47,19 @@ def evaluate_bag(path, alpha=0.05):
     """Summary dict and per-step series of one bag (see the module docstring)."""
     bag = read_bag(path)
     sc = scenario_of(bag)
-    summary = {"bag": os.path.basename(path), "scenario": sc.name, "robots": {}, "links": {}}
+    summary, series = evaluate_estimates(bag, sc, bag.estimates, bag.settings, alpha)
+    summary["bag"] = os.path.basename(path)
+    summary["links"] = link_counts(bag)
+    summary["diagnostics"] = bag.diagnostics
+    return summary, series, sc
+
+
+def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05):
+    """Errors of ``estimates`` (``BagData.estimates``-shaped) against the bag's truth."""
+    summary = {"bag": os.path.basename(bag.path), "scenario": sc.name, "robots": {}, "links": {}}
     series = {}
-    for robot, ests in bag.estimates.items():
-        st = bag.settings.get(robot, {})
+    for robot, ests in estimates.items():
+        st = settings.get(robot, {})
         stamps = np.array([e["stamp"] for e in ests])
         names = ests[0]["variables"]
         dims = ests[0]["dims"]
@@ -82,11 +91,24 @@ def evaluate_bag(path, alpha=0.05):
                           "nees_mean_bounds": [float(x) for x in chi2.ppf([alpha / 2, 1 - alpha / 2],
                                                                           n_ok * len(pos)) / n_ok],
                           "nees_in_interval": float(np.mean((ne[ok] >= lo) & (ne[ok] <= hi))),
+                          # errors are correlated in time (a bias barely changes), so the run
+                          # average is compared with the single-sample quantile too
+                          "nees_single_sample_975": float(chi2.ppf(0.975, len(pos))),
                           "two_sigma_mean": (2 * np.sqrt(np.mean(np.diagonal(P[ok], axis1=1, axis2=2), axis=0))).tolist()})
             rr["variables"][name] = d
             series[robot]["variables"][name] = {"err": err, "sigma": np.sqrt(np.diagonal(P, axis1=1, axis2=2)),
                                                  "ok": ok, "nees": ne}
+        om = [w for e in ests for w in e.get("fused_omegas", []) if np.isfinite(w)]
+        rr["omega_mean"] = float(np.mean(om)) if om else None
+        series[robot]["omega"] = np.array([np.nanmean(e["fused_omegas"]) if e.get("fused_omegas") and
+                                           np.isfinite(e["fused_omegas"]).any() else np.nan for e in ests])
         summary["robots"][robot] = rr
+    return summary, series
+
+
+def link_counts(bag):
+    """Messages, floats, bytes, fused and not-fused counts (with reasons) per directed link."""
+    links = {}
     for (s, r), msgs in bag.fusion.items():
         acks = bag.acks.get((r, s), [])
         reasons = {}
@@ -94,12 +116,11 @@ def evaluate_bag(path, alpha=0.05):
             if not a["fused"]:
                 reasons[a["reason"]] = reasons.get(a["reason"], 0) + 1
         floats = sum(len(m["zeta"]) * (len(m["zeta"]) + 3) // 2 for m in msgs)
-        summary["links"]["%s->%s" % (s, r)] = {
-            "messages": len(msgs), "floats_sent": floats, "bytes_payload": 8 * sum(len(m["zeta"]) + m["Lambda"].size
-                                                                                   for m in msgs),
+        links["%s->%s" % (s, r)] = {
+            "messages": len(msgs), "floats_sent": floats,
+            "bytes_payload": 8 * sum(len(m["zeta"]) + m["Lambda"].size for m in msgs),
             "acked": len(acks), "fused": sum(a["fused"] for a in acks), "not_fused": reasons}
-    summary["diagnostics"] = bag.diagnostics
-    return summary, series, sc
+    return links
 
 
 def print_summary(summary):
@@ -114,11 +135,15 @@ def print_summary(summary):
                          fmt(rr["lambda_mean"])])
     print(text_table(["robot", "rule", "p", "state", "steps", "RMSE [m]", "NEES", "NEES 95% bounds",
                       "steps in 95%", "mean lambda"], rows))
+    print("(position NEES; the bounds of the run average assume independent steps, which correlated "
+          "errors - a bias above all - are not: compare with chi2 97.5 %% = %.2f for one sample)"
+          % chi2.ppf(0.975, 2))
     lrows = [[k, v["messages"], v["floats_sent"], v["fused"], sum(v["not_fused"].values()),
               ", ".join("%s %d" % kv for kv in sorted(v["not_fused"].items())) or "-"]
-             for k, v in summary["links"].items()]
-    print()
-    print(text_table(["link", "messages", "floats", "fused", "not fused", "why not"], lrows))
+             for k, v in summary.get("links", {}).items()]
+    if lrows:
+        print()
+        print(text_table(["link", "messages", "floats", "fused", "not fused", "why not"], lrows))
 
 
 def error_plot(results, path):
@@ -147,6 +172,12 @@ def error_plot(results, path):
                                      fontsize=9)
                         ax.grid(alpha=0.3)
                     break
+    for row in axes:
+        for ax in row:
+            lines = [l.get_ydata() for l in ax.get_lines() if l.get_linestyle() == "--"]
+            if lines:   # zoom past the prior's transient: 1.5 x the typical 2-sigma bound
+                lim = 1.5 * max(np.percentile(np.abs(y[len(y) // 10:]), 90) for y in lines)
+                ax.set_ylim(-lim, lim)
     for ax in axes[1]:
         ax.set_xlabel("time [s]")
     fig.legend(loc="lower center", fontsize=8, ncol=2, frameon=False)
@@ -155,9 +186,31 @@ def error_plot(results, path):
     plt.close(fig)
 
 
-def evaluate(paths, out_dir):
-    """Evaluate bags, print tables, write ``summary.json`` and ``errors.png`` into ``out_dir``."""
-    results = [evaluate_bag(p) for p in paths]
+def lambda_omega_plot(results, path):
+    """Lambda and omega over time of every robot in every evaluated run."""
+    from .plots import plt
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for summary, ser, _ in results:
+        for robot in sorted(ser):
+            t = ser[robot]["stamps"] - ser[robot]["stamps"][0]
+            lab = "%s %s" % (summary["bag"], robot)
+            axes[0].plot(t, ser[robot]["lambda"], lw=1, label=lab)
+            if np.isfinite(ser[robot]["omega"]).any():
+                axes[1].plot(t, ser[robot]["omega"], ".", ms=2, label=lab)
+    axes[0].set_title(r"deflation constant $\lambda$", fontsize=10)
+    axes[1].set_title(r"HS-CI weight $\omega$ of the own estimate", fontsize=10)
+    for ax in axes:
+        ax.set_xlabel("time [s]")
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_outputs(results, out_dir):
+    """Print tables; write summary.json, errors.png, lambda_omega.png into ``out_dir``."""
     os.makedirs(out_dir, exist_ok=True)
     for s, _, _ in results:
         print("\n== %s (scenario %s)" % (s["bag"], s["scenario"]))
@@ -165,4 +218,11 @@ def evaluate(paths, out_dir):
     with open(os.path.join(out_dir, "summary.json"), "w") as f:
         json.dump([s for s, _, _ in results], f, indent=1, sort_keys=True, default=float)
     error_plot(results, os.path.join(out_dir, "errors.png"))
+    lambda_omega_plot(results, os.path.join(out_dir, "lambda_omega.png"))
+
+
+def evaluate(paths, out_dir):
+    """Evaluate bags, print tables, write ``summary.json`` and plots into ``out_dir``."""
+    results = [evaluate_bag(p) for p in paths]
+    write_outputs(results, out_dir)
     return results

@@ -37,6 +37,10 @@ from .engine import Measurement, MessageError
 from .engine.errors import FgddfError, InputError
 from .engine.models import LinearMeasurement, RangeBearing
 
+#: time tolerance [s]: ROS stamps are integer nanoseconds and epoch-sized doubles resolve ~0.2 us,
+#: so a stamp "at t_k" may differ from start_time + k dt by that much
+TIME_EPS = 1e-4
+
 LINK_COUNTERS = ("sent", "acked_fused", "acked_not_fused", "received", "fused", "dropped", "stale",
                  "late", "future_buffered", "future_overflow", "duplicate", "rejected", "late_ack",
                  "late_ack_fused")
@@ -72,7 +76,7 @@ class StepRecord:
     """What the robot estimated at one step, and from which inputs (for the Estimate message)."""
 
     __slots__ = ("step", "stamp", "mean", "cov", "variables", "deflation", "fused", "measurements",
-                 "omega")
+                 "fused_omegas")
 
     def __init__(self, step, stamp, variables):
         self.step, self.stamp, self.variables = step, stamp, variables
@@ -80,7 +84,7 @@ class StepRecord:
         self.deflation = 1.0
         self.fused = []           # (sender, seq) in fusion order
         self.measurements = []    # (source, seq) in update order
-        self.omega = {}
+        self.fused_omegas = []    # hs_ci's omega of each fused message (NaN otherwise)
 
 
 class RobotRuntime:
@@ -140,7 +144,7 @@ class RobotRuntime:
 
     def due_step(self, now):
         """The latest step whose processing time has come at ``now``."""
-        return int(math.floor((now - self.latency - self.start_time) / self.dt + 1e-9))
+        return int(math.floor((now - self.latency - self.start_time) / self.dt + TIME_EPS / self.dt))
 
     def next_tick(self):
         """ROS time at which the next step is to be processed."""
@@ -199,7 +203,7 @@ class RobotRuntime:
             reason = getattr(e, "reason", None) or _REASON_OF.get(type(e).__name__, type(e).__name__)
             self.meas_counts["rejected:" + reason] += 1
             return "rejected: %s" % e
-        if stamp <= self.step_time(self.agent.step) + 1e-9:
+        if stamp <= self.step_time(self.agent.step) + TIME_EPS:
             self.meas_counts["stale"] += 1
             return "stale"
         self.pending.append((float(stamp), source, int(seq), m))
@@ -228,8 +232,8 @@ class RobotRuntime:
             k = self.agent.step + 1
             self.agent.predict()
             t_k = self.step_time(k)
-            use = [p for p in self.pending if p[0] <= t_k + 1e-9]
-            self.pending = [p for p in self.pending if p[0] > t_k + 1e-9]
+            use = [p for p in self.pending if p[0] <= t_k + TIME_EPS]
+            self.pending = [p for p in self.pending if p[0] > t_k + TIME_EPS]
             rec = StepRecord(k, t_k, self.agent.scope)
             if use:
                 use.sort(key=lambda p: (p[0], p[1], p[2]))
@@ -329,8 +333,7 @@ class RobotRuntime:
             return self._ack(msg, False, e.reason, now)
         c["fused"] += 1
         self.record.fused.append((msg.sender, msg.seq))
-        if "omega" in info:
-            self.record.omega[msg.sender] = info["omega"]
+        self.record.fused_omegas.append(info.get("omega", float("nan")))
         self._fill_record()
         return self._ack(msg, True, "", now)
 

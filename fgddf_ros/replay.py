@@ -78,3 +78,63 @@ def reconstruct(bag, sc, robot):
         mu, cov = agent.filter.moments()
         out.append((rec, mu[idx], cov[np.ix_(idx, idx)]))
     return out
+
+
+def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
+    """Replay the whole team on the bag's recorded measurements through the same
+    :class:`~fgddf_ros.protocol.RobotRuntime` the nodes use, on an ideal network clock.
+
+    Each robot gets, at each step, the measurements its node used at that step; fusion
+    messages are delivered within the step, the success probability is drawn per
+    message as online. Defaults: the recorded settings. Returns
+    ``(estimates, settings)`` shaped like :attr:`BagData.estimates` and
+    :attr:`BagData.settings`.
+    """
+    robots = [r for r in sc.robots if r in bag.estimates]
+    rts, meas, settings = {}, {}, {}
+    for r in robots:
+        st = dict(_settings(bag, r))
+        st["rule"] = rule or st["rule"]
+        st["conservative"] = conservative or st["conservative"]
+        st["success_prob"] = st["success_prob"] if success_prob is None else float(success_prob)
+        st["seed"] = st["seed"] if seed is None else int(seed)
+        settings[r] = st
+        rts[r] = RobotRuntime(sc, r, rule=st["rule"], conservative=st["conservative"],
+                              success_prob=st["success_prob"], seed=st["seed"], start_time=st["start_time"],
+                              latency=st.get("latency"), late_margin=st.get("late_margin"))
+        idx = _measurement_index(bag, rts[r], r)
+        meas[r] = {rec["step"]: [(key, idx[key]) for key in rec["measurements"]] for rec in bag.estimates[r]}
+    last = min(bag.estimates[r][-1]["step"] for r in robots)
+    out = {r: [] for r in robots}
+
+    def record(r):
+        rt = rts[r]
+        mu, cov = rt.agent.filter.moments()
+        names = [v.name for v in rt.agent.scope]
+        out[r].append({"step": rt.agent.step, "stamp": rt.step_time(rt.agent.step), "rule": rt.agent.rule.name,
+                       "variables": names, "dims": [v.dim for v in rt.agent.scope], "mean": mu.copy(),
+                       "cov": cov.copy(), "deflation": rt.agent.lam, "fused": list(rt.record.fused),
+                       "fused_omegas": list(rt.record.fused_omegas),
+                       "measurements": [k for k, _ in meas[r].get(rt.agent.step, [])]})
+
+    for r in robots:
+        record(r)
+    for k in range(1, last + 1):
+        outbox = []
+        for r in robots:
+            rt = rts[r]
+            now = rt.step_time(k) + rt.latency
+            rt.pending = [(rt.step_time(k), key[0], key[1], m) for key, m in meas[r].get(k, [])]
+            msgs, _ = rt.tick(now)
+            rt.finished = []
+            outbox += msgs
+        for m in outbox:
+            if m.recipient not in rts:
+                continue
+            rcv = rts[m.recipient]
+            ack = rcv.on_fusion_message(m, rcv.step_time(k) + rcv.latency)
+            if ack is not None:
+                rts[m.sender].on_ack(ack, rts[m.sender].step_time(k) + rts[m.sender].latency)
+        for r in robots:
+            record(r)
+    return out, settings, {r: rts[r].diagnostics() for r in robots}

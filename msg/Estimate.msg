@@ -11,5 +11,6 @@ float64[] covariance            # sum(dims) x sum(dims), row-major
 float64 deflation               # conservative-filtering constant lambda of this step (1 = none)
 string[] fused_senders          # fusion messages fused in this step, in order: senders ...
 uint32[] fused_seqs             # ... and their seq numbers
+float64[] fused_omegas          # ... and hs_ci's weight omega of each (NaN for other rules)
 string[] measurement_sources    # measurements used in this step: Measurement.source ...
 uint32[] measurement_seqs       # ... and Measurement.seq

@@ -81,6 +81,7 @@ def estimate_to_msg(robot, rule, rec, frame_id="world"):
     out.deflation = float(rec.deflation)
     out.fused_senders = [s for s, _ in rec.fused]
     out.fused_seqs = [q for _, q in rec.fused]
+    out.fused_omegas = [float(w) for w in rec.fused_omegas]
     out.measurement_sources = [s for s, _ in rec.measurements]
     out.measurement_seqs = [q for _, q in rec.measurements]
     return out

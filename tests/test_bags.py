@@ -1,0 +1,194 @@
+"""Committed bags (bags/): regression against oracles computed here from each bag's own
+measurements, replay equivalence, error handling, and evaluation without ROS.
+
+Oracles: covariance-form Kalman filters (tests/test_hardware_scenario.OracleKF), one
+isolated per robot and one centralized, fed exactly the measurements the nodes used at
+each step (as listed in the recorded Estimate messages); truth = the recorded motion
+capture (targets) and the scenario's true biases.
+
+Stated factors (single 20 s runs, so errors are noisy: in this scenario even the
+centralized filter can be worse than an isolated robot on a bias in one run):
+* every state's RMSE <= 1.35 x the centralized oracle's;
+* every state's RMSE <= 1.30 x max(isolated oracle, centralized oracle);
+* the shared target T3 strictly better than the isolated oracle at both robots;
+* NEES not over-confident: the run-average position NEES <= chi2_2(97.5 %) = 7.38 (a bound
+  that holds for correlated steps) and >= 95 % of steps below chi2_2(99 %) = 9.21.
+"""
+import glob
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from fgddf_ros.bagio import BagError, read_bag
+from fgddf_ros.cli import main as fgddf
+from fgddf_ros.evaluate import _truth_at, evaluate_bag, scenario_of
+from fgddf_ros.replay import reconstruct, rerun
+
+from conftest import ROOT
+from test_hardware_scenario import OracleKF
+
+BAGS = sorted(glob.glob(os.path.join(ROOT, "bags", "*.bag")))
+
+
+def test_the_committed_bags_are_there():
+    names = {os.path.basename(b) for b in BAGS}
+    assert names == {"hardware_hs_cf_p1.0.bag", "hardware_hs_cf_p0.5.bag", "hardware_hs_ci_p1.0.bag",
+                     "hardware_hs_ci_p0.5.bag"}
+    for b in BAGS:
+        assert os.path.getsize(b) < 5e6
+
+
+def _sensor(raw, robot, m):
+    for s in raw["robots"][robot]["sensors"]:
+        names = ([s["target"]] if s["type"] == "biased_position" else []) + [s["bias"]]
+        if s["type"] == m["sensor"] and names == m["variables"]:
+            return s
+    raise KeyError(m["sensor"])
+
+
+def oracle_rmse(bag, sc):
+    """RMSE of the isolated and centralized oracles per (robot, state), on the bag's steps."""
+    raw = sc.raw
+    meas = {r: {(m["source"], m["seq"]): m for m in bag.measurements[r]} for r in bag.robots}
+    recs = {r: {e["step"]: e for e in bag.estimates[r]} for r in bag.robots}
+    steps = sorted(set.intersection(*[set(v) for v in recs.values()]))
+    cen = OracleKF(raw, list(raw["variables"]))
+    iso = {r: OracleKF(raw, raw["robots"][r]["variables"]) for r in bag.robots}
+    sq = {}
+    for k in steps[1:]:
+        cen.predict()
+        for f in iso.values():
+            f.predict()
+        for r in bag.robots:
+            for key in recs[r][k]["measurements"]:
+                m = meas[r][key]
+                s = dict(_sensor(raw, r, m))
+                s["R"] = np.diag(np.asarray(m["cov"]).reshape(2, 2)).tolist()
+                iso[r].update(s, m["value"])
+                cen.update(s, m["value"])
+        for r in bag.robots:
+            for name in raw["robots"][r]["variables"]:
+                v = sc.variable(name)
+                t = _truth_at(bag, sc, v, np.array([recs[r][k]["stamp"]]))[0]
+                if not np.isfinite(t).all():
+                    continue
+                pos = list(sc.position_indices[v])
+                for which, f in (("isolated", iso[r]), ("centralized", cen)):
+                    sq.setdefault((which, r, name), []).append(np.sum((t - f.get(name)[0][pos]) ** 2))
+    return {k: float(np.sqrt(np.mean(v))) for k, v in sq.items()}
+
+
+@pytest.fixture(scope="module", params=BAGS, ids=[os.path.basename(b) for b in BAGS])
+def bag_case(request):
+    bag = read_bag(request.param)
+    sc = scenario_of(bag)
+    summary, series, _ = evaluate_bag(request.param)
+    return request.param, bag, sc, summary, series, oracle_rmse(bag, sc)
+
+
+def test_regression_against_oracles(bag_case):
+    path, bag, sc, summary, series, orc = bag_case
+    for r, rr in summary["robots"].items():
+        for name, d in rr["variables"].items():
+            iso, cen = orc[("isolated", r, name)], orc[("centralized", r, name)]
+            assert d["rmse"] <= 1.35 * cen, (r, name, d["rmse"], cen)
+            assert d["rmse"] <= 1.30 * max(iso, cen), (r, name, d["rmse"], iso, cen)
+        assert rr["variables"]["T3"]["rmse"] < orc[("isolated", r, "T3")], r
+
+
+def test_nees_is_not_overconfident(bag_case):
+    path, bag, sc, summary, series, orc = bag_case
+    for r, rr in summary["robots"].items():
+        for name, d in rr["variables"].items():
+            assert d["nees_mean"] <= chi2.ppf(0.975, 2), (r, name, d["nees_mean"])
+            ne = series[r]["variables"][name]["nees"]
+            ne = ne[np.isfinite(ne)]
+            assert np.mean(ne <= chi2.ppf(0.99, 2)) >= 0.95, (r, name)
+
+
+def test_replay_equivalence(bag_case):
+    path, bag, sc, summary, series, orc = bag_case
+    for robot in bag.robots:
+        res = reconstruct(bag, sc, robot)
+        assert len(res) > 150
+        for rec, mu, cov in res:
+            np.testing.assert_allclose(mu, rec["mean"], rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(cov, rec["cov"], rtol=1e-9, atol=1e-9)
+    # the team re-run with the recorded settings (same drop seed) gives the same estimates
+    est, _, _ = rerun(bag, sc)
+    for robot in bag.robots:
+        rec = {e["step"]: e for e in bag.estimates[robot]}
+        for e in est[robot]:
+            np.testing.assert_allclose(e["mean"], rec[e["step"]]["mean"], rtol=1e-9, atol=1e-9)
+
+
+def test_recorded_settings_and_drops_match_the_file_name(bag_case):
+    path, bag, sc, summary, series, orc = bag_case
+    rule = "hs_cf" if "hs_cf" in path else "hs_ci"
+    p = 0.5 if "p0.5" in path else 1.0
+    for robot, st in bag.settings.items():
+        assert st["rule"] == rule and st["success_prob"] == p and st["seed"] == 1
+    for link in summary["links"].values():
+        frac = link["fused"] / link["messages"]
+        assert (0.35 < frac < 0.65) if p == 0.5 else frac == 1.0
+
+
+def test_replay_cli_with_other_settings(tmp_path):
+    src = [b for b in BAGS if "hs_cf_p1.0" in b][0]
+    assert fgddf(["replay", src, "--out", str(tmp_path / "same")]) == 0
+    assert fgddf(["replay", src, "--rule", "hs_ci", "--success-prob", "0.5", "--seed", "3",
+                  "--out", str(tmp_path / "other")]) == 0
+    import json
+    s = json.loads((tmp_path / "other" / "summary.json").read_text())[0]
+    assert s["robots"]["robot1"]["rule"] == "hs_ci" and s["robots"]["robot1"]["omega_mean"] is not None
+    assert (tmp_path / "other" / "errors.png").stat().st_size > 0
+
+
+def _foreign_bag(path):
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    String = ts.types["std_msgs/msg/String"]
+    with Writer(path) as w:
+        c = w.add_connection("/chatter", "std_msgs/msg/String", typestore=ts)
+        w.write(c, 1, ts.serialize_ros1(String(data="hello"), "std_msgs/msg/String"))
+
+
+def test_truncated_empty_and_foreign_bags_give_clear_errors(tmp_path, capsys):
+    good = open(BAGS[0], "rb").read()
+    cases = {"truncated.bag": good[: len(good) // 3], "empty.bag": b"", "garbage.bag": b"not a bag at all\n" * 10}
+    for name, data in cases.items():
+        (tmp_path / name).write_bytes(data)
+    _foreign_bag(str(tmp_path / "foreign.bag"))
+    expect = {"truncated.bag": "cannot read bag", "empty.bag": "is empty", "garbage.bag": "cannot read bag",
+              "foreign.bag": "no fgddf_ros topics", "missing.bag": "does not exist"}
+    for name, words in expect.items():
+        with pytest.raises(BagError, match=words):
+            read_bag(str(tmp_path / name))
+        assert fgddf(["evaluate", str(tmp_path / name), "--out", str(tmp_path / "o")]) == 2
+        err = capsys.readouterr().err
+        assert "fgddf: error:" in err and words in err and "Traceback" not in err
+
+
+def test_evaluation_runs_where_rospy_cannot_be_imported(tmp_path):
+    code = r"""
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('rospy', 'rosbag', 'genpy', 'rosgraph', 'roslib', 'std_msgs'):
+            raise ImportError('no ROS here: ' + name)
+sys.meta_path.insert(0, Block())
+from fgddf_ros.cli import main
+rc = main(['evaluate'] + sys.argv[2:] + ['--out', sys.argv[1]])
+assert not [m for m in sys.modules if m.split('.')[0] in ('rospy', 'rosbag', 'genpy')]
+sys.exit(rc)
+"""
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path)] + BAGS, capture_output=True, text=True,
+                         timeout=300, cwd=ROOT)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "hardware_hs_ci_p0.5.bag" in out.stdout and "RMSE" in out.stdout
+    assert (tmp_path / "errors.png").stat().st_size > 0 and (tmp_path / "lambda_omega.png").stat().st_size > 0
