@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 from .engine.errors import FgddfError  # noqa: E402
 from .engine.fusion import RULES  # noqa: E402
 from .montecarlo import CENTRAL, aggregate, run_once  # noqa: E402
-from .report import fmt, markdown_table, text_table  # noqa: E402
+from .report import fmt, markdown_table, progress, text_table  # noqa: E402
 from .scenario import load_scenario  # noqa: E402
 
 #: the paper's Table III (5 robots, mean RMSE +- spread [m]), for side-by-side reports
@@ -37,15 +37,6 @@ PAPER_TABLE_III = {
 
 class UsageError(FgddfError, ValueError):
     """A command-line argument is invalid (the message names it)."""
-
-
-def progress(iterable, total, desc):
-    """A tqdm progress bar on a terminal, a plain iterator elsewhere."""
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover
-        return iterable
-    return tqdm(iterable, total=total, desc=desc, disable=not sys.stderr.isatty(), dynamic_ncols=True)
 
 
 def _floats(text, name, low=0.0, high=1.0):

@@ -16,20 +16,11 @@ import sys
 import time
 
 from .montecarlo import aggregate, run_once
-from .report import fmt, per_state_rows, text_table
+from .report import fmt, per_state_rows, progress, text_table
 from .scenario import load_scenario
 
 DEFAULT_CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                               "config", "hardware_2r5t.yaml")
-
-
-def progress(iterable, total, desc):
-    """tqdm if available and on a terminal, else a plain iterator."""
-    try:
-        from tqdm import tqdm
-        return tqdm(iterable, total=total, desc=desc, disable=not sys.stderr.isatty(), leave=False)
-    except ImportError:  # pragma: no cover
-        return iterable
 
 
 def offline(args):

@@ -13,6 +13,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from .bagio import BagError, read_bag
+from .metrics import nees
 from .report import fmt, text_table
 from .scenario import load_scenario
 
@@ -80,7 +81,7 @@ def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05):
             ok = np.isfinite(truth).all(axis=1)
             err = truth - mu
             ne = np.full(len(ests), np.nan)
-            ne[ok] = np.einsum("ki,ki->k", err[ok], np.linalg.solve(P[ok], err[ok][..., None])[..., 0])
+            ne[ok] = nees(err[ok], P[ok])
             n_ok = int(ok.sum())
             d = {"evaluated_steps": n_ok}
             if n_ok:

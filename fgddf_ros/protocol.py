@@ -212,6 +212,7 @@ class RobotRuntime:
 
     # -- ticks ---------------------------------------------------------------------------
     def _fill_record(self):
+        """Copy the current estimate into the current step's record (when the step is finished)."""
         mu, cov = self.agent.filter.moments()
         self.record.mean, self.record.cov = mu.copy(), cov.copy()
         self.record.deflation = self.agent.lam
@@ -261,7 +262,6 @@ class RobotRuntime:
                 else:
                     self.links[nb]["stale"] += 1
                     acks.append(self._ack(msg, False, "stale", now))
-        self._fill_record()
         return outgoing, acks
 
     def flush(self):
@@ -334,7 +334,6 @@ class RobotRuntime:
         c["fused"] += 1
         self.record.fused.append((msg.sender, msg.seq))
         self.record.fused_omegas.append(info.get("omega", float("nan")))
-        self._fill_record()
         return self._ack(msg, True, "", now)
 
     def on_ack(self, ack, now):

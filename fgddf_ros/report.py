@@ -1,4 +1,5 @@
-"""Plain-text tables of Monte Carlo summaries (terminal and Markdown)."""
+"""Plain-text tables of Monte Carlo summaries (terminal and Markdown), and a progress bar."""
+import sys
 
 
 def fmt(x, spec="%.3f"):
@@ -52,3 +53,13 @@ def per_state_rows(sc, summary, rules, reference="centralized", baseline="isolat
             header.append("%s/cen" % rule)
     header += ["NEES %s" % r for r in rules]
     return header, rows
+
+
+def progress(iterable, total, desc):
+    """A tqdm progress bar on a terminal, a plain iterator elsewhere."""
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return iterable
+    return tqdm(iterable, total=total, desc=desc, disable=not sys.stderr.isatty(), dynamic_ncols=True,
+                leave=False)

@@ -160,8 +160,7 @@ def simulate(sc, seed, steps=None):
         for k in range(1, steps + 1):
             zs = []
             for m, L in zip(models, chol):
-                h, _ = m.linearize([truth[v][k] for v in m.variables])
-                z = h + L @ rng_m.standard_normal(m.dim)
+                z = m.h([truth[v][k] for v in m.variables]) + L.dot(rng_m.standard_normal(m.dim))
                 for i in m.angle_indices:
                     z[i] = wrap_angle(z[i])
                 zs.append(Measurement.trusted(m, z))

@@ -8,6 +8,17 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(ROOT, "config")
 
 
+#: Python source that makes every import of a ROS module fail (prepend to a ``python -c`` script)
+NO_ROS_PRELUDE = r"""
+import sys
+class _BlockRos:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('rospy', 'rosbag', 'genpy', 'rosgraph', 'roslib', 'std_msgs'):
+            raise ImportError('no ROS here: ' + name)
+sys.meta_path.insert(0, _BlockRos())
+"""
+
+
 def random_spd(rng, n, scale=1.0, cond=10.0):
     """A random symmetric positive-definite matrix with eigenvalues in [scale, scale*cond]."""
     Q, _ = np.linalg.qr(rng.standard_normal((n, n)))

@@ -11,7 +11,7 @@ from fgddf_ros.engine import FusionMessage, MessageError, PhaseError
 from fgddf_ros.scenario import load_scenario
 from fgddf_ros.sim import simulate
 
-from conftest import CONFIG, ROOT
+from conftest import CONFIG, NO_ROS_PRELUDE, ROOT
 
 HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
 
@@ -125,13 +125,7 @@ def test_predict_several_steps_at_once(pair):
 
 def test_engine_imports_and_runs_without_rospy():
     """Import the engine, scenario and simulation while any import of ROS modules fails."""
-    code = r"""
-import sys
-class Block:
-    def find_spec(self, name, path=None, target=None):
-        if name.split('.')[0] in ('rospy', 'rosgraph', 'genpy', 'std_msgs', 'roslib', 'rosbag'):
-            raise ImportError('blocked for this test: ' + name)
-sys.meta_path.insert(0, Block())
+    code = NO_ROS_PRELUDE + r"""
 import fgddf_ros.engine, fgddf_ros.scenario, fgddf_ros.sim, fgddf_ros.run
 from fgddf_ros.scenario import load_scenario
 from fgddf_ros.sim import simulate

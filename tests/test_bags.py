@@ -28,7 +28,7 @@ from fgddf_ros.cli import main as fgddf
 from fgddf_ros.evaluate import _truth_at, evaluate_bag, scenario_of
 from fgddf_ros.replay import reconstruct, rerun
 
-from conftest import ROOT
+from conftest import NO_ROS_PRELUDE, ROOT
 from test_hardware_scenario import OracleKF
 
 BAGS = sorted(glob.glob(os.path.join(ROOT, "bags", "*.bag")))
@@ -175,13 +175,7 @@ def test_truncated_empty_and_foreign_bags_give_clear_errors(tmp_path, capsys):
 
 
 def test_evaluation_runs_where_rospy_cannot_be_imported(tmp_path):
-    code = r"""
-import sys
-class Block:
-    def find_spec(self, name, path=None, target=None):
-        if name.split('.')[0] in ('rospy', 'rosbag', 'genpy', 'rosgraph', 'roslib', 'std_msgs'):
-            raise ImportError('no ROS here: ' + name)
-sys.meta_path.insert(0, Block())
+    code = NO_ROS_PRELUDE + r"""
 from fgddf_ros.cli import main
 rc = main(['evaluate'] + sys.argv[2:] + ['--out', sys.argv[1]])
 assert not [m for m in sys.modules if m.split('.')[0] in ('rospy', 'rosbag', 'genpy')]

@@ -102,6 +102,16 @@ def make_team(rule, robots, edges, holders, priors, scopes):
     return agents
 
 
+def measured_team(rule, seed):
+    """A random tree problem, its centralized oracle, and a team that has its measurements."""
+    robots, edges, adj, holders, variables, priors, scopes, meas = random_tree_problem(seed)
+    central = centralized_oracle(variables, priors, meas)
+    agents = make_team(rule, robots, edges, holders, priors, scopes)
+    for r, a in agents.items():
+        a.update(meas[r])
+    return agents, central, diameter(robots, adj)
+
+
 def exchange_round(agents):
     for a in agents.values():
         a.predict()                       # static variables: the prediction is the identity
@@ -113,12 +123,7 @@ def exchange_round(agents):
 
 @pytest.mark.parametrize("seed", [1, 2, 3, 4])
 def test_hs_cf_reaches_centralized_marginals_after_diameter_rounds(seed):
-    robots, edges, adj, holders, variables, priors, scopes, meas = random_tree_problem(seed)
-    central = centralized_oracle(variables, priors, meas)
-    agents = make_team("hs_cf", robots, edges, holders, priors, scopes)
-    for r, a in agents.items():
-        a.update(meas[r])
-    d = diameter(robots, adj)
+    agents, central, d = measured_team("hs_cf", seed)
     assert d >= 2
     for _ in range(d):
         exchange_round(agents)
@@ -136,11 +141,7 @@ def test_hs_cf_reaches_centralized_marginals_after_diameter_rounds(seed):
 
 def test_hs_cf_before_diameter_rounds_is_not_yet_centralized():
     """Guards the test above against a trivially passing setup: fewer rounds differ."""
-    robots, edges, adj, holders, variables, priors, scopes, meas = random_tree_problem(1)
-    central = centralized_oracle(variables, priors, meas)
-    agents = make_team("hs_cf", robots, edges, holders, priors, scopes)
-    for r, a in agents.items():
-        a.update(meas[r])
+    agents, central, _ = measured_team("hs_cf", 1)
     exchange_round(agents)
     diffs = [np.abs(a.information().Lambda - central.marginal(a.scope).Lambda).max()
              for r, a in agents.items()]
@@ -149,13 +150,9 @@ def test_hs_cf_before_diameter_rounds_is_not_yet_centralized():
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_hs_ci_never_more_confident_than_centralized_on_common_states(seed):
-    robots, edges, adj, holders, variables, priors, scopes, meas = random_tree_problem(seed)
-    central = centralized_oracle(variables, priors, meas)
-    agents = make_team("hs_ci", robots, edges, holders, priors, scopes)
-    for r, a in agents.items():
-        a.update(meas[r])
+    agents, central, d = measured_team("hs_ci", seed)
     omegas = []
-    for _ in range(diameter(robots, adj) + 2):
+    for _ in range(d + 2):
         exchange_round(agents)
         for r, a in agents.items():
             for nb, link in a.links.items():
@@ -167,11 +164,7 @@ def test_hs_ci_never_more_confident_than_centralized_on_common_states(seed):
 
 
 def test_naive_fusion_double_counts():
-    robots, edges, adj, holders, variables, priors, scopes, meas = random_tree_problem(2)
-    central = centralized_oracle(variables, priors, meas)
-    agents = make_team("naive", robots, edges, holders, priors, scopes)
-    for r, a in agents.items():
-        a.update(meas[r])
+    agents, central, _ = measured_team("naive", 2)
     for _ in range(3):
         exchange_round(agents)
     gaps = [psd_gap(central.marginal(a.scope).Lambda, a.information().Lambda) for r, a in agents.items()]

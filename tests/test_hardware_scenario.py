@@ -28,6 +28,7 @@ class OracleKF:
         self.names = names
         dims = [4 if raw["variables"][n]["kind"] == "target" else 2 for n in names]
         self.off = dict(zip(names, np.cumsum([0] + dims[:-1])))
+        self.dim = dict(zip(names, dims))
         n = sum(dims)
         dt = raw["scenario"]["dt"]
         q = raw["models"]["target_ncv"]["Q"]
@@ -62,14 +63,8 @@ class OracleKF:
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
 
     def get(self, name):
-        o = self.off[name]
-        d = 4 if name.startswith("T") and len(self.x) and name in self.off and self._dim(name) == 4 else 2
+        o, d = self.off[name], self.dim[name]
         return self.x[o:o + d].copy(), self.P[o:o + d, o:o + d].copy()
-
-    def _dim(self, name):
-        later = sorted(v for v in self.off.values() if v > self.off[name])
-        end = later[0] if later else len(self.x)
-        return end - self.off[name]
 
 
 def oracle_runs(sc, rec):

@@ -95,8 +95,6 @@ class InformationFilter:
         self._models = []
         Q = np.zeros((n, n))
         F = np.eye(n)
-        all_linear = True
-        angle_idx = []
         for v in self.scope:
             try:
                 m = dynamics[v]
@@ -111,8 +109,6 @@ class InformationFilter:
             Q[s, s] = m.Q
             if m.linear and not m.static:
                 F[s, s] = m.F
-            all_linear &= m.linear
-            angle_idx.extend(s.start + i for i in m.angle_indices)
             self._models.append((v, s, m))
         self.dynamics = {v: m for v, _, m in self._models}
         self._nonlinear = [(v, s, m) for v, s, m in self._models if not m.linear and not m.static]
@@ -123,8 +119,6 @@ class InformationFilter:
         self._F_lin_T = np.ascontiguousarray(F.T)
         self._F_identity = bool(np.array_equal(F, np.eye(n)))
         self._eye = eye(n)
-        self._all_linear = all_linear
-        self._angle_idx = np.array(angle_idx, dtype=int)
         self._meas_cache = {}
         self._moments = None  # cached (mean, cov) of the current information
         self._chol = None     # cached Cholesky factor of the current information

@@ -251,6 +251,10 @@ class MeasurementModel:
         """Return ``(h, blocks)``: :math:`h(\\bar\\chi)` and one Jacobian block per variable."""
         raise NotImplementedError
 
+    def h(self, values):
+        """:math:`h(\\chi)` alone (e.g. to synthesize measurements from the truth)."""
+        return self.linearize(values)[0]
+
     def residual(self, z, h):
         """:math:`z - h`, with angle components wrapped."""
         r = z - h
@@ -369,29 +373,34 @@ class RangeBearing(MeasurementModel):
         t = means[1]
         return np.array([t[self.target_xy[0]], t[self.target_xy[1]]])
 
-    def linearize(self, means):
-        r = means[0]
-        x, y, th = float(r[0]), float(r[1]), float(r[2])
-        if self.target is None:
-            px, py = float(self.landmark[0]), float(self.landmark[1])
-        else:
-            t = means[1]
-            px, py = float(t[self.target_xy[0]]), float(t[self.target_xy[1]])
+    def _geometry(self, x, y, px, py):
+        """:math:`(\\delta_x, \\delta_y, q, \\sqrt q)` from the pose position to the point; refuses
+        a range below ``min_range`` (the Jacobian is undefined there)."""
         dx, dy = px - x, py - y
         q = dx * dx + dy * dy
         if q < self.min_range ** 2:
             raise ModelError("%s: predicted range %.3g m is below min_range %.3g m"
                              % (self.name, math.sqrt(q), self.min_range))
-        sq = math.sqrt(q)
+        return dx, dy, q, math.sqrt(q)
+
+    def h(self, values):
+        r = values[0]
+        p = self.point(values)
+        dx, dy, q, sq = self._geometry(float(r[0]), float(r[1]), float(p[0]), float(p[1]))
+        return np.array([sq, wrap_angle(math.atan2(dy, dx) - float(r[2]))])
+
+    def linearize(self, means):
+        r = means[0]
+        th = float(r[2])
+        p = self.point(means)
+        dx, dy, q, sq = self._geometry(float(r[0]), float(r[1]), float(p[0]), float(p[1]))
         h = np.array([sq, wrap_angle(math.atan2(dy, dx) - th)])
         H_pose = np.array([[-dx / sq, -dy / sq, 0.0], [dy / q, -dx / q, -1.0]])
         if self.target is None:
             return h, (H_pose,)
         H_t = np.zeros((2, self.target.dim))
-        H_t[0, self.target_xy[0]] = dx / sq
-        H_t[1, self.target_xy[0]] = -dy / q
-        H_t[0, self.target_xy[1]] = dy / sq
-        H_t[1, self.target_xy[1]] = dx / q
+        H_t[:, self.target_xy[0]] = -H_pose[:, 0]   # the point enters with the opposite sign
+        H_t[:, self.target_xy[1]] = -H_pose[:, 1]
         return h, (H_pose, H_t)
 
     fills_rows = True
@@ -399,34 +408,23 @@ class RangeBearing(MeasurementModel):
     def linearize_into(self, z, mu, slices, H, r, row):
         """:meth:`linearize` and :meth:`residual` at the stacked mean ``mu`` in one pass: writes
         the Jacobian blocks into rows ``row:row+2`` of ``H`` (columns ``slices``) and the
-        wrapped residual :math:`z - h(\\mu)` into ``r[row:row+2]``."""
+        wrapped residual :math:`z - h(\\mu)` into ``r[row:row+2]`` (the filter's fast path)."""
         ps = slices[0].start
-        x, y, th = float(mu[ps]), float(mu[ps + 1]), float(mu[ps + 2])
         if self.target is None:
             px, py = self._lx, self._ly
         else:
             ts = slices[1].start
             px, py = float(mu[ts + self.target_xy[0]]), float(mu[ts + self.target_xy[1]])
-        dx, dy = px - x, py - y
-        q = dx * dx + dy * dy
-        if q < self.min_range ** 2:
-            raise ModelError("%s: predicted range %.3g m is below min_range %.3g m"
-                             % (self.name, math.sqrt(q), self.min_range))
-        sq = math.sqrt(q)
+        dx, dy, q, sq = self._geometry(float(mu[ps]), float(mu[ps + 1]), px, py)
         r0, r1 = H[row], H[row + 1]
-        r0[ps] = -dx / sq
-        r0[ps + 1] = -dy / sq
-        r1[ps] = dy / q
-        r1[ps + 1] = -dx / q
-        r1[ps + 2] = -1.0
+        r0[ps], r0[ps + 1] = -dx / sq, -dy / sq
+        r1[ps], r1[ps + 1], r1[ps + 2] = dy / q, -dx / q, -1.0
         if self.target is not None:
             ix, iy = ts + self.target_xy[0], ts + self.target_xy[1]
-            r0[ix] = dx / sq
-            r1[ix] = -dy / q
-            r0[iy] = dy / sq
-            r1[iy] = dx / q
+            r0[ix], r1[ix] = dx / sq, -dy / q
+            r0[iy], r1[iy] = dy / sq, dx / q
         r[row] = float(z[0]) - sq
-        r[row + 1] = wrap_angle(float(z[1]) - wrap_angle(math.atan2(dy, dx) - th))
+        r[row + 1] = wrap_angle(float(z[1]) - wrap_angle(math.atan2(dy, dx) - float(mu[ps + 2])))
 
     def __repr__(self):
         return "RangeBearing(%s)" % self.name
