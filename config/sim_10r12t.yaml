@@ -129,7 +129,7 @@ fusion:
 # The wide priors (25 m^2) make a single linearization over-confident in the first steps.
 filter:
   max_iterations: 5
-  tolerance: 0.1
+  tolerance: 0.3
 
 # Truth simulation: target control u = speed dt [cos psi, sin psi], psi a random walk
 # (turn_rate_std rad per step); robots drive at `speed` with steering

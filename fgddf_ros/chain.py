@@ -79,7 +79,7 @@ def chain_scenario(n_robots, seed=2024, name=None, **overrides):
         "network": {"links": [["robot%d" % i, "robot%d" % (i + 1)] for i in range(1, n_robots)],
                     "success_prob": 1.0},
         "fusion": {"rule": "hs_cf", "conservative": "conditional", "ci_criterion": "logdet"},
-        "filter": {"max_iterations": 5, "tolerance": 0.1},
+        "filter": {"max_iterations": 5, "tolerance": 0.3},
         "truth": {"targets": {"motion": "model", "speed": 0.5, "turn_rate_std": 0.05},
                   "robots": {"speed": 1.0, "steer_amplitude": 0.1, "steer_period": 20.0}},
     }
