@@ -76,7 +76,7 @@ class FusionMessage:
 # ---------------------------------------------------------------------------
 # Covariance intersection weight
 # ---------------------------------------------------------------------------
-def ci_weight(La, Lb, criterion="logdet", tol=1e-10):
+def ci_weight(La, Lb, criterion="logdet", tol=1e-8):
     """The CI weight :math:`\\omega^* = \\arg\\min_{\\omega\\in[0,1]} J(\\omega)`.
 
     .. math:: J(\\omega) = \\log\\det\\big((\\omega\\Lambda_a+(1-\\omega)\\Lambda_b)^{-1}\\big)
@@ -110,29 +110,30 @@ def ci_weight(La, Lb, criterion="logdet", tol=1e-10):
     w, Z, info = lapack.dsygv(La, Lb, jobz="V" if criterion == "trace" else "N")
     if info != 0:
         raise NotPositiveDefiniteError("CI: information of the received estimate")
-    a = [float(x) - 1.0 for x in w]
+    a = [x - 1.0 for x in w.tolist()]
     if criterion == "logdet":
-        c = [1.0] * len(a)
-        p = 1
+        def derivs(x):   # -J'(x) = sum a/(1+xa),  J''(x) = sum (a/(1+xa))^2
+            g = h = 0.0
+            for ai in a:
+                t = ai / (1.0 + x * ai)
+                g += t
+                h += t * t
+            return g, h
     else:
-        c = [float(x) for x in (Z * Z).sum(axis=0)]
-        p = 2
+        c = (Z * Z).sum(axis=0).tolist()
 
-    # J'(w) = -sum c_i a_i / (1 + w a_i)^p ;  J''(w) = p sum c_i a_i^2 / (1 + w a_i)^(p+1)
-    def derivs(x):
-        g = h = 0.0
-        for ci, ai in zip(c, a):
-            d = 1.0 / (1.0 + x * ai)
-            t = ci * ai * d ** p
-            g -= t
-            h += p * t * ai * d
-        return g, h
+        def derivs(x):   # -J'(x) = sum c a/(1+xa)^2,  J''(x) = 2 sum c a^2/(1+xa)^3
+            g = h = 0.0
+            for ci, ai in zip(c, a):
+                d = 1.0 / (1.0 + x * ai)
+                t = ci * ai * d * d
+                g += t
+                h += 2.0 * t * ai * d
+            return g, h
 
-    g0, _ = derivs(0.0)
-    if g0 >= 0.0:
+    if derivs(0.0)[0] <= 0.0:      # J non-decreasing at 0: the minimum is at omega = 0
         return 0.0
-    g1, _ = derivs(1.0)
-    if g1 <= 0.0:
+    if derivs(1.0)[0] >= 0.0:      # J non-increasing at 1: the minimum is at omega = 1
         return 1.0
     # start from the "improved fast CI" weight (Franken & Hupper 2005) in eigenvalue form:
     # (det(La + Lb) - det Lb + det La) / (2 det(La + Lb))
@@ -143,13 +144,13 @@ def ci_weight(La, Lb, criterion="logdet", tol=1e-10):
     lo, hi, x = 0.0, 1.0, (p1 - 1.0 + pm) / (2.0 * p1)
     if not 0.0 < x < 1.0:
         x = 0.5
-    for _ in range(60):
+    for _ in range(100):
         g, h = derivs(x)
         if g > 0.0:
-            hi = x
-        else:
             lo = x
-        nx = x - g / h if h > 0.0 else 0.5 * (lo + hi)
+        else:
+            hi = x
+        nx = x + g / h
         if not lo < nx < hi:
             nx = 0.5 * (lo + hi)
         if abs(nx - x) < tol:
