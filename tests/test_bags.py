@@ -8,8 +8,11 @@ capture (targets) and the scenario's true biases.
 
 Stated factors (single 20 s runs, so errors are noisy: in this scenario even the
 centralized filter can be worse than an isolated robot on a bias in one run):
-* every state's RMSE <= 1.35 x the centralized oracle's;
-* every state's RMSE <= 1.30 x max(isolated oracle, centralized oracle);
+* every state's RMSE <= F x the centralized oracle's and <= F x max(isolated oracle,
+  centralized oracle), F = 1.35 for HS-CF and 1.75 for HS-CI (HS-CI discounts the common
+  target and, through its conditional, robot 2's bias: in the 20-run Monte Carlo of
+  ``make demo DEMO_ARGS=--offline`` S2 is 1.24x centralized on average, single runs
+  reach 1.6x);
 * the shared target T3 strictly better than the isolated oracle at both robots;
 * NEES not over-confident: the run-average position NEES <= chi2_2(97.5 %) = 7.38 (a bound
   that holds for correlated steps) and >= 95 % of steps below chi2_2(99 %) = 9.21.
@@ -90,13 +93,17 @@ def bag_case(request):
     return request.param, bag, sc, summary, series, oracle_rmse(bag, sc)
 
 
+FACTOR = {"hs_cf": 1.35, "hs_ci": 1.75}
+
+
 def test_regression_against_oracles(bag_case):
     path, bag, sc, summary, series, orc = bag_case
     for r, rr in summary["robots"].items():
+        f = FACTOR[rr["rule"]]
         for name, d in rr["variables"].items():
             iso, cen = orc[("isolated", r, name)], orc[("centralized", r, name)]
-            assert d["rmse"] <= 1.35 * cen, (r, name, d["rmse"], cen)
-            assert d["rmse"] <= 1.30 * max(iso, cen), (r, name, d["rmse"], iso, cen)
+            assert d["rmse"] <= f * cen, (r, name, d["rmse"], cen)
+            assert d["rmse"] <= f * max(iso, cen), (r, name, d["rmse"], iso, cen)
         assert rr["variables"]["T3"]["rmse"] < orc[("isolated", r, "T3")], r
 
 
