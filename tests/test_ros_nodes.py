@@ -248,3 +248,62 @@ def test_bad_fusion_messages_are_rejected_counted_and_change_nothing(ros_master,
         launch.stop()
     log = launch.output()
     assert "rejected" in log and "non_finite" in log
+
+
+def test_fusion_node_runs_on_sim_time_from_a_played_bag(ros_master, rospy_node):
+    """replay.launch plays a committed bag's measurements with --clock; a fresh robot1 node
+    (isolated, on /use_sim_time) steps on the bag's clock and equals the offline filter."""
+    import glob
+    import rosgraph
+    rospy = rospy_node
+    from fgddf_ros.msg import Estimate
+    from fgddf_ros.protocol import RobotRuntime
+    env, d = ros_master
+    src = [b for b in glob.glob(os.path.join(ROOT, "bags", "*.bag")) if "hs_cf_p1.0" in b][0]
+    bag = read_bag(src)
+    start = bag.settings["robot1"]["start_time"]
+    master = rosgraph.Master("/fgddf_tests")
+    ests = []
+    sub = rospy.Subscriber("/robot1/estimate", Estimate, ests.append)
+    play = processes.roslaunch(os.path.join(LAUNCH, "replay.launch"),
+                               {"bag": src, "rate": 2.0, "delay": 4, "topics": "/robot1/measurements"},
+                               env, os.path.join(d, "play.log"))
+    node = None
+    try:
+        wait_until(lambda: master.hasParam("/use_sim_time") and master.getParam("/use_sim_time"), 20,
+                   "/use_sim_time")
+        node = processes.roslaunch(os.path.join(LAUNCH, "robot.launch"),
+                                   {"robot": "robot1", "config": HW, "rule": "isolated", "conservative": "none",
+                                    "vicon": "false", "start_time": "%.3f" % start}, env,
+                                   os.path.join(d, "simtime_node.log"))
+        wait_until(lambda: sum(1 for e in ests if e.measurement_seqs) >= 60, 60,
+                   "estimates with measurements on sim time")
+    finally:
+        sub.unregister()
+        if node is not None:
+            node.stop()
+        play.stop()
+        master.setParam("/use_sim_time", False)
+    assert all(abs(e.header.stamp.to_sec() - (start + e.step * 0.1)) < 1e-3 for e in ests)   # bag time, not wall
+    sc = load_scenario(HW)
+    rt = RobotRuntime(sc, "robot1", rule="isolated", conservative="none")
+    meas = {(m["source"], m["seq"]): rt.measurement(m["sensor"], m["variables"], m["landmark"], m["value"],
+                                                     m["cov"]) for m in bag.measurements["robot1"]}
+    first = ests[0].step
+    if first > 0:
+        rt.agent.predict(to_step=first)
+    checked = 0
+    for e in ests:
+        if e.step > rt.agent.step:
+            assert e.step == rt.agent.step + 1
+            rt.agent.predict()
+            ms = [meas[(s, q)] for s, q in zip(e.measurement_sources, e.measurement_seqs)]
+            if ms:
+                rt.agent.update(ms)
+        elif e.step < first:
+            continue
+        order = rt.agent.scope.indices([rt.agent.scope.by_name(n) for n in e.variables])
+        mu, cov = rt.agent.filter.moments()
+        np.testing.assert_allclose(np.array(e.mean), mu[order], rtol=1e-9, atol=1e-9)
+        checked += 1
+    assert checked >= 60

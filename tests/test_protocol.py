@@ -1,0 +1,135 @@
+"""The fusion node's schedule without ROS (fgddf_ros.protocol.RobotRuntime): steps on a
+shared clock, measurement windows, early/late/stale/duplicate messages, acks, drops."""
+import os
+
+import numpy as np
+import pytest
+
+from fgddf_ros.protocol import RobotRuntime
+from fgddf_ros.scenario import load_scenario
+from fgddf_ros.sim import simulate
+
+from conftest import CONFIG
+
+HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
+T0 = 1.8e9          # an epoch-sized start time, as on a robot (stamps resolve ~0.2 us there)
+
+
+@pytest.fixture
+def pair():
+    sc = load_scenario(HW)
+    kw = dict(start_time=T0, seed=5)
+    return sc, RobotRuntime(sc, "robot1", **kw), RobotRuntime(sc, "robot2", **kw)
+
+
+def feed(rt, sc, rec, robot, k):
+    """Queue the simulated measurements of step k, stamped at t_k (as the mocap does)."""
+    for i, m in enumerate(rec.measurements[robot][k - 1]):
+        sensor = next(s for s in sc.robots[robot].sensors if m.model in s.models)
+        assert rt.on_measurement(rt.step_time(k), "sim", 100 * k + i, sensor.kind,
+                                 [v.name for v in m.model.variables], -1, m.value, m.model.R.ravel()) == "queued"
+
+
+def test_steps_follow_the_shared_clock_and_measurement_windows(pair):
+    sc, a, b = pair
+    rec = simulate(sc, 1, steps=5)
+    assert a.tick(T0 + 0.5 * a.dt) == ([], []) and a.agent.step == 0
+    feed(a, sc, rec, "robot1", 1)
+    out, acks = a.tick(a.step_time(1) + a.latency)
+    assert a.agent.step == 1 and len(out) == 1 and out[0].step == 1 and acks == []
+    assert [r.step for r in a.finished] == [0]
+    # a measurement stamped at or before the processed step is stale, counted
+    assert a.on_measurement(a.step_time(1), "sim", 9, "bias", ["S1"], -1, [1.0, 2.0], np.diag([1.0, 10]).ravel()) \
+        == "stale"
+    assert a.meas_counts["stale"] == 1
+    # a bad covariance is rejected with its reason
+    assert a.on_measurement(a.step_time(2), "sim", 10, "bias", ["S1"], -1, [1.0, 2.0],
+                            [1.0, 2.0, 2.0, 1.0]).startswith("rejected")
+    assert a.meas_counts["rejected:not_positive_definite"] == 1
+    # three steps at once: the intermediate ones have no fusion phase
+    out, _ = a.tick(a.step_time(4) + a.latency)
+    assert a.agent.step == 4 and [m.step for m in out] == [4]
+    assert [r.step for r in a.finished] == [0, 1, 2, 3]
+    assert a.finished[1].measurements and a.finished[2].measurements == []
+
+
+def exchange(sc, a, b, rec, k, deliver=True):
+    feed(a, sc, rec, "robot1", k)
+    feed(b, sc, rec, "robot2", k)
+    now = a.step_time(k) + a.latency
+    ma, _ = a.tick(now)
+    mb, _ = b.tick(now)
+    acks = []
+    if deliver:
+        acks = [b.on_fusion_message(ma[0], now), a.on_fusion_message(mb[0], now)]
+        assert a.on_ack(acks[0], now) == "confirmed" and b.on_ack(acks[1], now) == "confirmed"
+    return ma[0], mb[0], acks
+
+
+def test_exchange_confirms_and_keeps_channel_filters_equal(pair):
+    sc, a, b = pair
+    rec = simulate(sc, 2, steps=6)
+    for k in range(1, 6):
+        ma, mb, acks = exchange(sc, a, b, rec, k)
+        assert all(x.fused for x in acks)
+        np.testing.assert_allclose(a.agent.links["robot2"].channel.Lambda,
+                                   b.agent.links["robot1"].channel.Lambda, rtol=1e-12)
+    assert a.links["robot2"]["fused"] == 5 and a.links["robot2"]["acked_fused"] == 5
+
+
+def test_early_late_stale_and_duplicate_messages(pair):
+    sc, a, b = pair
+    rec = simulate(sc, 3, steps=6)
+    exchange(sc, a, b, rec, 1)
+    # b runs ahead: its step-2 message reaches a while a is still at step 1 -> buffered
+    feed(b, sc, rec, "robot2", 2)
+    mb2, _ = b.tick(b.step_time(2) + b.latency)
+    assert a.on_fusion_message(mb2[0], b.step_time(2) + b.latency - 0.01) is None
+    assert a.links["robot2"]["future_buffered"] == 1
+    feed(a, sc, rec, "robot1", 2)
+    _, acks = a.tick(a.step_time(2) + a.latency)          # fused when a reaches step 2
+    assert len(acks) == 1 and acks[0].fused and acks[0].step == 2
+    # the same message again is a duplicate: not fused twice, no second ack
+    assert a.on_fusion_message(mb2[0], a.step_time(2) + a.latency) is None
+    assert a.links["robot2"]["duplicate"] == 1 and a.links["robot2"]["fused"] == 2
+    # step 3: b's message arrives after t_4 - late_margin -> late, not fused
+    feed(a, sc, rec, "robot1", 3)
+    feed(b, sc, rec, "robot2", 3)
+    a.tick(a.step_time(3) + a.latency)
+    mb3, _ = b.tick(b.step_time(3) + b.latency)
+    ack = a.on_fusion_message(mb3[0], a.step_time(4) - 0.5 * a.late_margin)
+    assert not ack.fused and ack.reason == "late" and a.links["robot2"]["late"] == 1
+    # ... and a message for a step a already left is stale
+    a.tick(a.step_time(4) + a.latency)
+    ack = a.on_fusion_message(mb3[0], a.step_time(4) + a.latency)
+    assert not ack.fused and ack.reason == "stale"
+    # an ack that comes after its sender left the step is counted, not applied
+    b.tick(b.step_time(4) + b.latency)
+    assert b.on_ack(ack, b.step_time(4) + b.latency) == "late" and b.links["robot1"]["late_ack"] == 1
+
+
+def test_drops_are_seeded_per_link_and_happen_before_any_state_change():
+    sc = load_scenario(HW)
+    rec = simulate(sc, 4, steps=40)
+    results = []
+    for _ in range(2):
+        a = RobotRuntime(sc, "robot1", start_time=T0, seed=11, success_prob=0.5)
+        b = RobotRuntime(sc, "robot2", start_time=T0, seed=11, success_prob=0.5)
+        decisions = []
+        for k in range(1, 41):
+            feed(a, sc, rec, "robot1", k)
+            feed(b, sc, rec, "robot2", k)
+            now = a.step_time(k) + a.latency
+            ma, _ = a.tick(now)
+            mb, _ = b.tick(now)
+            before = a.agent.information()
+            ack = a.on_fusion_message(mb[0], now)
+            if not ack.fused:
+                assert ack.reason == "dropped" and a.agent.information().allclose(before, atol=0, rtol=0)
+            decisions.append(ack.fused)
+            b.on_ack(ack, now)
+            a.on_ack(b.on_fusion_message(ma[0], now), now)
+        results.append(decisions)
+    assert results[0] == results[1]                     # same seed, same drops
+    assert 10 < sum(results[0]) < 30
+    assert a.links["robot2"]["dropped"] == 40 - sum(results[0])
