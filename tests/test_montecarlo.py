@@ -5,7 +5,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 from scipy.stats import chi2
 
 from fgddf_ros.cli import main as fgddf

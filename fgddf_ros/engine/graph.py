@@ -28,8 +28,8 @@ import numpy as np
 
 from .errors import ModelError, NotPositiveDefiniteError, UnknownVariableError
 from .gaussian import InfoGaussian
-from .linalg import as_vector, cholesky, eye, is_positive_definite, potrf, potrs, symmetrize
-from .models import Dynamics, Measurement, Static, wrap_angle
+from .linalg import as_vector, cholesky, eye, potrf, potrs, symmetrize
+from .models import Dynamics, Measurement, wrap_angle
 
 
 def _control(u, dim, label, v):
@@ -357,20 +357,3 @@ class InformationFilter:
         self.Lambda = L
         self.zeta = Z
         self._changed()
-
-    def add_factor(self, factor):
-        """Add a factor (scope-aligned) to the graph, e.g. a fusion factor."""
-        idx = self.scope.indices(factor.scope)
-        Lam = self.Lambda.copy()
-        Lam[np.ix_(idx, idx)] += factor.Lambda
-        z = self.zeta.copy()
-        z[idx] += factor.zeta
-        if not is_positive_definite(Lam):
-            raise NotPositiveDefiniteError("%s: information after adding a factor on (%s)"
-                                           % (self.label, ", ".join(factor.scope.names)))
-        self.set_information(z, Lam)
-
-
-def static_dynamics(variables):
-    """``{v: Static(v.dim)}`` for the given variables."""
-    return {v: Static(v.dim) for v in variables}

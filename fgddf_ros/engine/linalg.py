@@ -120,13 +120,6 @@ def spd_inverse(A, what):
     return symmetrize(chol_solve(c, eye(n)))
 
 
-def spd_inverse_and_factor(A, what):
-    """``(A^{-1}, chol(A))`` for a symmetric positive-definite ``A``."""
-    n = A.shape[0]
-    c = cholesky(A, what)
-    return symmetrize(chol_solve(c, eye(n))), c
-
-
 def check_spd(A, n, what):
     """Validate a covariance-like matrix: shape, finite, symmetric, positive definite."""
     a = as_symmetric(A, n, what)

@@ -10,8 +10,6 @@ It maps variables to slices or index arrays of the stacked state vector
 :math:`\\chi = [v_1; v_2; \\dots]`.
 """
 import enum
-from typing import Dict, Iterable, Iterator, Sequence, Tuple
-
 import numpy as np
 
 from .errors import DuplicateVariableError, InputError, UnknownVariableError
@@ -135,16 +133,16 @@ class Scope:
             by_name[v.name] = v
             offset[v] = o
             o += v.dim
-        self.variables = variables  # type: Tuple[Variable, ...]
+        self.variables = variables
         self.dim = o
-        self._offset = offset  # type: Dict[Variable, int]
+        self._offset = offset
         self._by_name = by_name
         self._cache = {}
         self._hash = hash(variables)
 
     # -- container protocol -------------------------------------------------
     def __iter__(self):
-        # type: () -> Iterator[Variable]
+      
         return iter(self.variables)
 
     def __len__(self):
@@ -247,12 +245,6 @@ class Scope:
 
 
 def as_scope(variables):
-    # type: (Iterable[Variable]) -> Scope
+  
     """Return ``variables`` as a :class:`Scope` (no copy if it already is one)."""
     return variables if isinstance(variables, Scope) else Scope(variables)
-
-
-def total_dim(variables):
-    # type: (Sequence[Variable]) -> int
-    """Sum of the dimensions."""
-    return sum(v.dim for v in variables)
