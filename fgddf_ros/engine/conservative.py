@@ -73,9 +73,6 @@ class ConservativeLayout:
         self.D_block = scope.block(dvars) if dvars else self.D
         self.D_dim = len(self.D)
         self.N = np.setdiff1d(np.arange(scope.dim), self.D)
-        self.ix_NN = np.ix_(self.N, self.N)
-        nvars = [v for v in scope if v not in set(shared_dynamic)]
-        self.N_block = scope.block(nvars) if nvars else self.N
         self.multiplicity = int(multiplicity)
         # groups for the uniform (paper) scheme: merge overlapping common sets, rest local
         groups = []
