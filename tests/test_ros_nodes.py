@@ -266,7 +266,7 @@ def test_fusion_node_runs_on_sim_time_from_a_played_bag(ros_master, rospy_node):
     ests = []
     sub = rospy.Subscriber("/robot1/estimate", Estimate, ests.append)
     play = processes.roslaunch(os.path.join(LAUNCH, "replay.launch"),
-                               {"bag": src, "rate": 2.0, "delay": 4, "topics": "/robot1/measurements"},
+                               {"bag": src, "rate": 2.0, "delay": 8, "topics": "/robot1/measurements"},
                                env, os.path.join(d, "play.log"))
     node = None
     try:
@@ -276,6 +276,8 @@ def test_fusion_node_runs_on_sim_time_from_a_played_bag(ros_master, rospy_node):
                                    {"robot": "robot1", "config": HW, "rule": "isolated", "conservative": "none",
                                     "vicon": "false", "start_time": "%.3f" % start}, env,
                                    os.path.join(d, "simtime_node.log"))
+        # connected before the bag's clock starts (the node publishes nothing until then)
+        wait_until(lambda: sub.get_num_connections() > 0, 8, "the node's estimate publisher")
         wait_until(lambda: sum(1 for e in ests if e.measurement_seqs) >= 60, 60,
                    "estimates with measurements on sim time")
     finally:
@@ -289,21 +291,19 @@ def test_fusion_node_runs_on_sim_time_from_a_played_bag(ros_master, rospy_node):
     rt = RobotRuntime(sc, "robot1", rule="isolated", conservative="none")
     meas = {(m["source"], m["seq"]): rt.measurement(m["sensor"], m["variables"], m["landmark"], m["value"],
                                                      m["cov"]) for m in bag.measurements["robot1"]}
-    first = ests[0].step
-    if first > 0:
-        rt.agent.predict(to_step=first)
+    assert ests[0].step == 0 or not any(e.measurement_seqs for e in ests[:1])
     checked = 0
     for e in ests:
         if e.step > rt.agent.step:
-            assert e.step == rt.agent.step + 1
+            if e.step > rt.agent.step + 1:
+                rt.agent.predict(to_step=e.step - 1)   # records before the subscription connected
             rt.agent.predict()
             ms = [meas[(s, q)] for s, q in zip(e.measurement_sources, e.measurement_seqs)]
             if ms:
                 rt.agent.update(ms)
-        elif e.step < first:
-            continue
         order = rt.agent.scope.indices([rt.agent.scope.by_name(n) for n in e.variables])
         mu, cov = rt.agent.filter.moments()
-        np.testing.assert_allclose(np.array(e.mean), mu[order], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(np.array(e.mean), mu[order], rtol=1e-9, atol=1e-9,
+                                   err_msg="step %d (records %s)" % (e.step, [x.step for x in ests[:12]]))
         checked += 1
     assert checked >= 60

@@ -63,9 +63,8 @@ class FusionNode:
         latency = params.number("latency", 0.3 * sc.dt, 0.0, sc.dt)
         late = params.number("late_margin", 0.3 * sc.dt, 0.0, sc.dt)
         self.diag_period = params.number("diagnostics_period", 1.0, 0.01)
-        now = self._wait_for_time()
-        if not start:
-            start = math.ceil(now / sc.dt) * sc.dt
+        if not start:   # (with ~start_time set, nothing waits: topics come up before /clock does)
+            start = math.ceil(self._wait_for_time() / sc.dt) * sc.dt
             rospy.logwarn("%s: ~start_time not set; step 0 is at %.3f (set the same ~start_time on every "
                           "robot of the team)" % (robot, start))
         self.sc, self.robot = sc, robot
