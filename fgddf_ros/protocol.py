@@ -217,6 +217,11 @@ class RobotRuntime:
         self.record.mean, self.record.cov = mu.copy(), cov.copy()
         self.record.deflation = self.agent.lam
 
+    def _finish(self, rec):
+        """Fill ``rec`` with the current estimate and queue it for publishing."""
+        self._fill_record()
+        self.finished.append(rec)
+
     def tick(self, now):
         """Process every step that is due at ``now``.
 
@@ -227,8 +232,7 @@ class RobotRuntime:
         due = self.due_step(now)
         if due <= self.agent.step:
             return [], []
-        self._fill_record()
-        self.finished.append(self.record)
+        self._finish(self.record)
         while self.agent.step < due:
             k = self.agent.step + 1
             self.agent.predict()
@@ -245,8 +249,7 @@ class RobotRuntime:
                     self.meas_counts["rejected:%s" % type(e).__name__] += len(use)
             self.record = rec
             if k < due:                  # a skipped step: no fusion phase
-                self._fill_record()
-                self.finished.append(rec)
+                self._finish(rec)
         outgoing = []
         if self.agent.rule.communicates:
             for nb in self.agent.links:
@@ -266,26 +269,35 @@ class RobotRuntime:
 
     def flush(self):
         """Finish the current step (at shutdown): its estimate goes to :attr:`finished`."""
-        self._fill_record()
-        self.finished.append(self.record)
+        self._finish(self.record)
 
     # -- fusion messages ---------------------------------------------------------------
     def _ack(self, msg, fused, reason, now):
         return Ack(self.robot, msg.sender, msg.step, msg.seq, fused, reason, now)
 
-    def on_fusion_message(self, msg, now):
-        """Handle a received engine :class:`FusionMessage`; returns the :class:`Ack` or None."""
-        c = self.links.get(msg.sender)
+    def _link_counters(self, sender):
+        """The counters of ``sender``'s link, or None (counted as unknown sender)."""
+        c = self.links.get(sender)
         if c is None:
             self.unknown_sender += 1
-            self.agent.reject(msg.sender, "unknown_sender")
+            self.agent.reject(sender, "unknown_sender")
+        return c
+
+    def _rejected(self, c, sender, reason, counted_by_engine=False):
+        c["rejected"] += 1
+        c["rejected_reasons"][reason] += 1
+        if not counted_by_engine:
+            self.agent.reject(sender, reason)
+
+    def on_fusion_message(self, msg, now):
+        """Handle a received engine :class:`FusionMessage`; returns the :class:`Ack` or None."""
+        c = self._link_counters(msg.sender)
+        if c is None:
             return None
         c["received"] += 1
         c["last_age"] = now - msg.stamp
         if msg.recipient != self.robot:
-            c["rejected"] += 1
-            c["rejected_reasons"]["wrong_recipient"] += 1
-            self.agent.reject(msg.sender, "wrong_recipient")
+            self._rejected(c, msg.sender, "wrong_recipient")
             return None
         if self.success_prob < 1.0 and not self.drop_rng[msg.sender].random() < self.success_prob:
             c["dropped"] += 1
@@ -309,15 +321,11 @@ class RobotRuntime:
 
     def on_undecodable(self, sender, recipient, step, seq, reason, now):
         """Count a fusion message that could not even be decoded; returns its negative Ack."""
-        c = self.links.get(sender)
+        c = self._link_counters(sender)
         if c is None:
-            self.unknown_sender += 1
-            self.agent.reject(sender, "unknown_sender")
             return None
         c["received"] += 1
-        c["rejected"] += 1
-        c["rejected_reasons"][reason] += 1
-        self.agent.reject(sender, reason)
+        self._rejected(c, sender, reason)
         return Ack(self.robot, sender, step, seq, False, reason, now)
 
     def _fuse(self, msg, now):
@@ -328,8 +336,7 @@ class RobotRuntime:
             if e.reason == "duplicate":
                 c["duplicate"] += 1
                 return None
-            c["rejected"] += 1
-            c["rejected_reasons"][e.reason] += 1
+            self._rejected(c, msg.sender, e.reason, counted_by_engine=True)
             return self._ack(msg, False, e.reason, now)
         c["fused"] += 1
         self.record.fused.append((msg.sender, msg.seq))

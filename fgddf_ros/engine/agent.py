@@ -40,12 +40,16 @@ _MEASURE, _FUSION = "measure", "fusion"
 class Link:
     """State of one link: common scope, channel filter, outbox and counters."""
 
-    def __init__(self, neighbour, common, scope):
+    def __init__(self, owner, neighbour, common, scope):
         self.neighbour = neighbour
         self.common = common
         self.block = scope.block(common)
-        self.rest = scope.block(scope.difference(common)) if len(scope.difference(common)) else \
-            scope.indices(())
+        rest = scope.difference(common)
+        self.rest = scope.block(rest) if len(rest) else scope.indices(())
+        b = self.block
+        #: start of the common block when it is the last block of the scope (marginal by Cholesky)
+        self.trailing = b.start if (b.__class__ is slice and b.stop == scope.dim) else None
+        self.label_rest = "%s: information of the variables not common with %s" % (owner, neighbour)
         self.channel = None
         self.seq = 0
         self.outbox = None
@@ -125,11 +129,7 @@ class Agent:
             common = Scope(sorted(set(common), key=lambda v: v.name))
             if not len(common):
                 raise InputError("%s: link to %s has no common variables" % (self.name, nb))
-            link = Link(nb, common, self.scope)
-            link.label_rest = "%s: information of the variables not common with %s" % (self.name, nb)
-            link.label_all = "%s: joint information" % self.name
-            b = link.block
-            link.trailing = b.start if (b.__class__ is slice and b.stop == self.scope.dim) else None
+            link = Link(self.name, nb, common, self.scope)
             if self.rule.uses_channel_filter:
                 link.channel = ChannelFilter(InformationFilter(
                     prior.marginal(common), {v: dynamics[v] for v in common},
@@ -231,8 +231,7 @@ class Agent:
         z, L = f.zeta, f.Lambda
         for link in self.links.values():
             if link.trailing is not None:   # common block last: read the marginal off the Cholesky factor
-                mz, mL, c = trailing_marginal(z, L, link.trailing, link.label_all, f._chol)
-                f._chol = c
+                mz, mL = trailing_marginal(z, f.cholesky(), link.trailing)
             else:
                 mz, mL = schur_marginal(z, L, link.block, link.rest, link.label_rest)
             link.marginal = (self.filter.version, mz, mL)
@@ -349,8 +348,7 @@ class Agent:
         state is then unchanged.
         """
         link, z_in, L_in = self.check_message(msg)
-        if self.phase != _FUSION:
-            self._open_fusion()
+        self._open_fusion()
         f = self.filter
         Z, Lam = f.zeta, f.Lambda
         b = link.block

@@ -77,7 +77,7 @@ def schur_marginal(zeta, Lam, keep, drop, what="marginal"):
     return z_bar, symmetrize_inplace(L_bar)
 
 
-def trailing_marginal(zeta, Lam, start, what="marginal", chol=None):
+def trailing_marginal(zeta, chol, start):
     """Marginal over the trailing block ``[start:]`` from the Cholesky factor of the joint.
 
     With :math:`\\Lambda = LL^T` ordered :math:`[R; K]` and :math:`Ly = \\zeta`,
@@ -85,18 +85,12 @@ def trailing_marginal(zeta, Lam, start, what="marginal", chol=None):
     .. math:: \\bar\\Lambda_K = L_{KK}L_{KK}^T,\\qquad \\bar\\zeta_K = L_{KK}\\,y_K
 
     which equals the Schur complement (A2): the trailing block of a Cholesky factor
-    factorizes the Schur complement of the leading block. Returns
-    ``(zeta_bar, Lambda_bar, L)`` so the factor of the joint can be reused.
+    factorizes the Schur complement of the leading block. ``chol`` is the lower factor
+    (entries above the diagonal are ignored).
     """
-    if chol is None:
-        chol, info = potrf(Lam, lower=1, clean=1)
-        if info != 0:
-            raise NotPositiveDefiniteError(what)
-        Lkk = chol[start:, start:]
-    else:
-        Lkk = np.tril(chol[start:, start:])   # a cached factor may hold garbage above the diagonal
+    Lkk = np.tril(chol[start:, start:])
     y, _ = trtrs(chol, zeta, lower=1)
-    return Lkk.dot(y[start:]), Lkk.dot(Lkk.T), chol
+    return Lkk.dot(y[start:]), Lkk.dot(Lkk.T)
 
 
 class InfoGaussian:

@@ -116,7 +116,6 @@ class InformationFilter:
                             if m.linear and not m.static and getattr(m, "G", None) is not None]
         self._Q = Q
         self._F_lin = F
-        self._F_lin_T = np.ascontiguousarray(F.T)
         self._F_identity = bool(np.array_equal(F, np.eye(n)))
         self._eye = eye(n)
         self._meas_cache = {}
@@ -145,15 +144,20 @@ class InformationFilter:
         self._changed()
         self._chol = chol
 
+    def cholesky(self):
+        """Lower Cholesky factor of the current information (cached; entries above the
+        diagonal are unspecified)."""
+        if self._chol is None:
+            c, info = potrf(self.Lambda, lower=1, clean=0)
+            if info != 0:
+                raise NotPositiveDefiniteError("%s: information" % self.label)
+            self._chol = c
+        return self._chol
+
     def moments(self):
         """``(mean, cov)`` of the joint (cached until the state changes)."""
         if self._moments is None:
-            c = self._chol
-            if c is None:
-                c, info = potrf(self.Lambda, lower=1, clean=0)
-                if info != 0:
-                    raise NotPositiveDefiniteError("%s: information" % self.label)
-            cov, _ = potrs(c, self._eye, lower=1)
+            cov, _ = potrs(self.cholesky(), self._eye, lower=1)
             self._moments = (cov.dot(self.zeta), cov)
         return self._moments
 
@@ -180,11 +184,7 @@ class InformationFilter:
         mu, cov = self.moments()
         if self._F_identity and not self._nonlinear:   # random walk / static: F = I
             mean = mu.copy()
-            if controls:
-                for v, s, m in self._controlled:
-                    u = controls.get(v)
-                    if u is not None:
-                        mean[s] += m.G.dot(_control(u, m.control_dim, self.label, v))
+            self._add_controls(mean, controls)
             pcov = cov + self._Q
             return Prediction(mu, cov, self._F_lin, self._Q, mean, pcov)
         if not self._nonlinear and not (controls and self._controlled):
@@ -202,14 +202,19 @@ class InformationFilter:
                 fx, Fv = m.propagate(mu[s], u)
                 mean[s] = fx
                 F[s, s] = Fv
-            if controls:
-                for v, s, m in self._controlled:
-                    u = controls.get(v)
-                    if u is not None:
-                        mean[s] += m.G.dot(_control(u, m.control_dim, self.label, v))
+            self._add_controls(mean, controls)
         pcov = F.dot(cov).dot(F.T)
         pcov += self._Q
         return Prediction(mu, cov, F, self._Q, mean, pcov)
+
+    def _add_controls(self, mean, controls):
+        """``mean += G u`` for the linear models that take a control input (in place)."""
+        if not controls:
+            return
+        for v, s, m in self._controlled:
+            u = controls.get(v)
+            if u is not None:
+                mean[s] += m.G.dot(_control(u, m.control_dim, self.label, v))
 
     def commit(self, prediction):
         """Commit a (possibly modified) prediction: :math:`\\Lambda=\\Sigma^{-1}`, :math:`\\zeta=\\Lambda\\mu`."""
