@@ -371,7 +371,7 @@ class Agent:
         else:
             newL[np.ix_(b, b)] += dL
         newz[b] += dz
-        c, bad = potrf(newL, lower=1, clean=0)
+        c, bad = potrf(newL, lower=1, clean=1)   # clean: cached as the filter's factor
         if bad:
             self._reject(msg.sender, "not_positive_definite",
                          "joint information not positive definite after fusion")

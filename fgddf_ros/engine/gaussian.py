@@ -86,9 +86,9 @@ def trailing_marginal(zeta, chol, start):
 
     which equals the Schur complement (A2): the trailing block of a Cholesky factor
     factorizes the Schur complement of the leading block. ``chol`` is the lower factor
-    (entries above the diagonal are ignored).
+    with zeros above the diagonal (:meth:`~.graph.InformationFilter.cholesky`).
     """
-    Lkk = np.tril(chol[start:, start:])
+    Lkk = chol[start:, start:]
     y, _ = trtrs(chol, zeta, lower=1)
     return Lkk.dot(y[start:]), Lkk.dot(Lkk.T)
 

@@ -136,8 +136,8 @@ class InformationFilter:
     def set_information(self, zeta, Lam, chol=None):
         """Replace the joint (used by fusion and conservative filtering).
 
-        ``chol``, if given, is the lower Cholesky factor of ``Lam`` (from a positive
-        definiteness check) and is reused by :meth:`moments`.
+        ``chol``, if given, is the lower Cholesky factor of ``Lam`` with zeros above the
+        diagonal (from a positive-definiteness check); :meth:`cholesky` returns it.
         """
         self.zeta = zeta
         self.Lambda = Lam
@@ -145,10 +145,9 @@ class InformationFilter:
         self._chol = chol
 
     def cholesky(self):
-        """Lower Cholesky factor of the current information (cached; entries above the
-        diagonal are unspecified)."""
+        """Lower Cholesky factor of the current information, zero above the diagonal (cached)."""
         if self._chol is None:
-            c, info = potrf(self.Lambda, lower=1, clean=0)
+            c, info = potrf(self.Lambda, lower=1, clean=1)
             if info != 0:
                 raise NotPositiveDefiniteError("%s: information" % self.label)
             self._chol = c
