@@ -7,7 +7,7 @@ DEVEL := catkin_ws/devel/setup.bash
 ROSENV := source $(DEVEL) >/dev/null 2>&1;
 PYTEST_ARGS ?=
 
-.PHONY: setup build test demo bench lint clean
+.PHONY: setup build test test-noetic test-debian demo bench lint clean
 
 setup:
 	@tools/setup.sh
@@ -18,8 +18,25 @@ build: setup
 lint: setup
 	@.venv/bin/vermin -q -t=3.8- --no-tips --violations --eval-annotations fgddf_ros nodes tests && echo "[lint] vermin: Python 3.8 compatible"
 
+# `make test`: the Noetic-stack run (tests that need no ROS, on Python 3.8 / numpy 1.17 /
+# scipy 1.3 / rosbags 0.9), then every test on this machine's stack with ROS; fails if either
+# fails. pytest's summary line of the full run comes last.
 test: build lint
-	@$(ROSENV) $(PY) -m pytest -W ignore::DeprecationWarning $(PYTEST_ARGS) tests
+	@st=0; $(MAKE) --no-print-directory test-noetic || st=$$?; \
+	$(MAKE) --no-print-directory test-debian || st=$$?; exit $$st
+
+test-debian:
+	@$(ROSENV) FGDDF_REQUIRE_ROS=1 $(PY) -m pytest -W ignore::DeprecationWarning $(PYTEST_ARGS) tests
+
+# the Jackal's stack (requirements-noetic.txt) in .venv-noetic, from any Python 3.8 on the machine
+test-noetic:
+	@rc=0; tools/setup_noetic.sh || rc=$$?; \
+	if [ $$rc -eq 3 ]; then echo "[noetic] skipped: no Python 3.8 (python3.8 on PATH or pyenv) on this machine"; \
+	elif [ $$rc -ne 0 ]; then exit $$rc; \
+	else start=$$(date +%s); \
+	  (cd tests && env -u ROS_MASTER_URI -u ROS_PACKAGE_PATH -u PYTHONPATH ../.venv-noetic/bin/python -m pytest \
+	    -p no:cacheprovider -q -W ignore::DeprecationWarning $(PYTEST_ARGS) .) || exit $$?; \
+	  echo "[noetic] Noetic-stack tests took $$(( $$(date +%s) - start )) s"; fi
 
 demo: build
 	@$(ROSENV) $(PY) -m fgddf_ros.demo $(DEMO_ARGS)

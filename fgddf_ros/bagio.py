@@ -51,6 +51,13 @@ class BagData:
         return sorted(self.estimates)
 
 
+def _msgdef_text(connection):
+    """The embedded message definition: a ``MessageDefinition`` with ``.data`` in rosbags
+    >= 0.10, a plain string in rosbags 0.9 (the Noetic stack)."""
+    d = connection.msgdef
+    return d if isinstance(d, str) else d.data
+
+
 def _typestore(connections):
     from rosbags.typesys import Stores, get_typestore, get_types_from_msg
     ts = get_typestore(Stores.EMPTY)
@@ -59,7 +66,7 @@ def _typestore(connections):
         if c.msgtype in types:
             continue
         try:
-            types.update(get_types_from_msg(c.msgdef.data, c.msgtype))
+            types.update(get_types_from_msg(_msgdef_text(c), c.msgtype))
         except Exception as e:   # a malformed definition in a foreign bag
             raise BagError("%s: cannot parse the definition of %s: %s" % (c.topic, c.msgtype, e))
     ts.register(types)

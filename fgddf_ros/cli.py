@@ -271,7 +271,7 @@ def cmd_evaluate(a):
 def cmd_replay(a):
     from .bagio import read_bag
     from .evaluate import evaluate_estimates, link_counts, scenario_of, write_outputs
-    from .replay import reconstruct, rerun
+    from .replay import REPLAY_RTOL, check_replay, rerun
     bag = read_bag(a.bag)
     sc = scenario_of(bag)
     if a.success_prob is not None and not 0.0 <= a.success_prob <= 1.0:
@@ -280,24 +280,23 @@ def cmd_replay(a):
         raise UsageError("--rule: unknown rule %r (known: %s)" % (a.rule, ", ".join(sorted(RULES))))
     same = a.rule is None and a.success_prob is None and a.seed is None and a.conservative is None
     if same:
-        worst = 0.0
-        for robot in bag.robots:
-            for rec, mu, cov in reconstruct(bag, sc, robot):
-                worst = max(worst, float(np.abs(mu - rec["mean"]).max()), float(np.abs(cov - rec["cov"]).max()))
-        print("replay with the recorded settings: %d robots, largest difference to the recorded estimates "
-              "%.3g (tolerance 1e-9): %s" % (len(bag.robots), worst, "equal" if worst <= 1e-9 else "DIFFERENT"))
+        checks = check_replay(bag, sc)
+        print("replay with the recorded settings (tolerance: scaled difference <= %.0e):" % REPLAY_RTOL)
+        for c in checks.values():
+            print("  " + c.line())
+        ok = all(c.ok for c in checks.values())
         estimates, settings = bag.estimates, bag.settings
     else:
         estimates, settings, _ = rerun(bag, sc, rule=a.rule, success_prob=a.success_prob, seed=a.seed,
                                        conservative=a.conservative)
-        worst = 0.0
+        ok = True
     summary, series = evaluate_estimates(bag, sc, estimates, settings)
     summary["bag"] = "%s (replay%s)" % (os.path.basename(a.bag), "" if same else
                                         ": rule %s, p %s, seed %s" % (a.rule, a.success_prob, a.seed))
     if same:
         summary["links"] = link_counts(bag)
     write_outputs([(summary, series, sc)], a.out)
-    return 0 if worst <= 1e-9 else 1
+    return 0 if ok else 1
 
 
 def build_parser():

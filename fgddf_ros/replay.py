@@ -38,12 +38,76 @@ def _fusion_index(bag, scope, sender, recipient):
     return out
 
 
-def reconstruct(bag, sc, robot):
+#: Replay tolerance: the largest difference between a recomputed and a recorded array,
+#: relative to the array's scale ``max(1, max|recorded|)``. Why 1e-9 holds on any machine
+#: (derivation in tests/test_bags.py::test_replay_equivalence and docs/ros.md): the CI
+#: weight is solved to machine precision and every other operation is backward stable, so
+#: recomputations on another CPU or BLAS differ by rounding amplified by the filter,
+#: measured below 1e-12 on both supported stacks.
+REPLAY_RTOL = 1e-9
+
+
+def scaled_difference(a, b):
+    """:math:`\\max|a-b| / \\max(1, \\max|b|)` (0 for empty arrays): the replay metric."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.shape != b.shape:
+        return float("inf")
+    if a.size == 0:
+        return 0.0
+    return float(np.abs(a - b).max() / max(1.0, float(np.abs(b).max())))
+
+
+class ReplayCheck:
+    """How far one robot's offline recomputation is from what its node recorded.
+
+    Attributes
+    ----------
+    robot : str
+    steps, messages : int
+        Estimates and outgoing fusion messages compared.
+    estimate_abs, message_abs : float
+        Largest absolute difference (mean and covariance; information vector and matrix).
+    scaled : float
+        Largest :func:`scaled_difference` of any compared array; the check passes when it is
+        at most :data:`REPLAY_RTOL`.
+    worst : str
+        Where ``scaled`` was reached (step and array).
+    """
+
+    def __init__(self, robot):
+        self.robot = robot
+        self.steps = self.messages = 0
+        self.estimate_abs = self.message_abs = self.scaled = 0.0
+        self.worst = ""
+
+    def compare(self, kind, step, what, computed, recorded):
+        d = float(np.abs(np.asarray(computed) - np.asarray(recorded)).max()) if np.size(recorded) else 0.0
+        if kind == "estimate":
+            self.estimate_abs = max(self.estimate_abs, d)
+        else:
+            self.message_abs = max(self.message_abs, d)
+        r = scaled_difference(computed, recorded)
+        if r > self.scaled:
+            self.scaled, self.worst = r, "step %d %s" % (step, what)
+
+    @property
+    def ok(self):
+        return self.scaled <= REPLAY_RTOL
+
+    def line(self):
+        return ("%s: %d estimates, %d messages; largest difference: estimates %.3g, messages %.3g "
+                "(scaled %.3g%s; tolerance %.0e): %s"
+                % (self.robot, self.steps, self.messages, self.estimate_abs, self.message_abs, self.scaled,
+                   ", at " + self.worst if self.worst else "", REPLAY_RTOL, "equal" if self.ok else "DIFFERENT"))
+
+
+def reconstruct(bag, sc, robot, check=None):
     """Offline estimates of ``robot`` from its recorded inputs.
 
     Returns a list of ``(recorded, offline_mean, offline_cov)`` in the scope order of the
-    recorded estimate, one per recorded step; also checks that every outgoing message
-    the engine builds equals the recorded one (raises ``AssertionError`` if not).
+    recorded estimate, one per recorded step. When a :class:`ReplayCheck` is given, every
+    estimate and every outgoing message the engine builds is compared with the recorded
+    one into it (nothing is asserted here: see :func:`check_replay`).
     """
     st = _settings(bag, robot)
     rt = RobotRuntime(sc, robot, rule=st["rule"], conservative=st["conservative"])
@@ -68,16 +132,32 @@ def reconstruct(bag, sc, robot):
                 if sent is None:
                     continue
                 m = agent.outgoing(nb, stamp=sent["stamp"])
-                np.testing.assert_allclose(m.zeta, sent["zeta"], rtol=1e-9, atol=1e-9)
-                np.testing.assert_allclose(m.Lambda, sent["Lambda"], rtol=1e-9, atol=1e-9)
+                if check is not None:
+                    check.messages += 1
+                    check.compare("message", k, "zeta to %s" % nb, m.zeta, sent["zeta"])
+                    check.compare("message", k, "Lambda to %s" % nb, m.Lambda, sent["Lambda"])
                 agent.confirm(m, acks[nb].get((k, m.seq), False))
             for sender, seq in rec["fused"]:
                 agent.receive(incoming[sender][seq])
         order = [agent.scope.by_name(n) for n in rec["variables"]]
         idx = agent.scope.indices(order)
         mu, cov = agent.filter.moments()
-        out.append((rec, mu[idx], cov[np.ix_(idx, idx)]))
+        mu, cov = mu[idx], cov[np.ix_(idx, idx)]
+        if check is not None:
+            check.steps += 1
+            check.compare("estimate", k, "mean", mu, rec["mean"])
+            check.compare("estimate", k, "covariance", cov, rec["cov"])
+        out.append((rec, mu, cov))
     return out
+
+
+def check_replay(bag, sc):
+    """A :class:`ReplayCheck` per robot of the bag (recorded settings)."""
+    checks = {}
+    for robot in bag.robots:
+        checks[robot] = ReplayCheck(robot)
+        reconstruct(bag, sc, robot, checks[robot])
+    return checks
 
 
 def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):

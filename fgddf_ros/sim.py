@@ -15,9 +15,13 @@ TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM = 0, 1, 2
 
 
 def streams(seed):
-    """``numpy`` generators (truth, measurements, drops) of run ``seed``."""
-    ss = np.random.SeedSequence(int(seed))
-    return [np.random.default_rng(s) for s in ss.spawn(3)]
+    """``numpy`` generators (truth, measurements, drops) of run ``seed``.
+
+    Seeded from the entropy list ``[seed, stream]``, which gives the same numbers on numpy
+    1.17 (ROS Noetic) and later; ``SeedSequence.spawn`` children do not (numpy 1.17 draws
+    from them as from the parent).
+    """
+    return [np.random.default_rng([int(seed), s]) for s in (TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM)]
 
 
 class Recording:
@@ -76,14 +80,20 @@ def _straight_then_turn(sc, variables, rng, steps):
     return out
 
 
-def _chol_psd(Q):
-    """A factor ``L`` with ``L L^T = Q`` for a PSD process noise (None if Q = 0)."""
+def _chol_psd(Q, what="process noise"):
+    """The symmetric square root :math:`Q^{1/2}` (:math:`L L^T = Q`) of a PSD matrix, None if Q = 0.
+
+    Unlike ``V sqrt(w)`` from ``eigh`` (eigenvector signs depend on the LAPACK build) or
+    ``Generator.multivariate_normal`` (an SVD), the symmetric root is unique, so a seed
+    draws the same sample on every machine.
+    """
     if not np.any(Q):
         return None
     w, V = np.linalg.eigh(Q)
     if w.min() < -1e-12 * max(1.0, w.max()):
-        raise ValueError("process noise is not positive semi-definite")
-    return V * np.sqrt(np.maximum(w, 0.0))
+        raise ValueError("%s is not positive semi-definite" % what)
+    w[w < 0.0] = 0.0   # round-off only: the check above rejected real negative eigenvalues
+    return (V * np.sqrt(w)) @ V.T
 
 
 def simulate(sc, seed, steps=None):
@@ -114,7 +124,8 @@ def simulate(sc, seed, steps=None):
         tv = sc.truth_values[v]
         if tv is None:
             mean, cov = sc.prior_moments[v]
-            tv = rng_t.multivariate_normal(mean, cov)
+            L0 = _chol_psd(np.asarray(cov, dtype=float), "prior covariance of %s" % v.name)
+            tv = np.array(mean, dtype=float) + (L0.dot(rng_t.standard_normal(v.dim)) if L0 is not None else 0.0)
             if sc.dynamics[v].angle_indices:
                 idx = list(sc.dynamics[v].angle_indices)
                 tv[idx] = wrap_angle(tv[idx])

@@ -8,6 +8,16 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(ROOT, "config")
 
 
+def require_ros():
+    """Import rospy for a ROS test module, or skip the module where ROS is absent (the Noetic-
+    stack venv of `make test-noetic` has no rospy). With FGDDF_REQUIRE_ROS=1 (`make test`)
+    a missing rospy is an error, so a broken ROS install never passes as skipped tests."""
+    if os.environ.get("FGDDF_REQUIRE_ROS") == "1":
+        import rospy  # noqa: F401  (ImportError here fails the run)
+        return rospy
+    return pytest.importorskip("rospy", reason="ROS 1 (rospy) is not installed in this Python")
+
+
 #: Python source that makes every import of a ROS module fail (prepend to a ``python -c`` script)
 NO_ROS_PRELUDE = r"""
 import sys

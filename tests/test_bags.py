@@ -29,7 +29,7 @@ from scipy.stats import chi2
 from fgddf_ros.bagio import BagError, read_bag
 from fgddf_ros.cli import main as fgddf
 from fgddf_ros.evaluate import _truth_at, evaluate_bag, scenario_of
-from fgddf_ros.replay import reconstruct, rerun
+from fgddf_ros.replay import REPLAY_RTOL, check_replay, rerun, scaled_difference
 
 from conftest import NO_ROS_PRELUDE, ROOT
 from test_hardware_scenario import OracleKF
@@ -118,19 +118,33 @@ def test_nees_is_not_overconfident(bag_case):
 
 
 def test_replay_equivalence(bag_case):
+    """The engine, fed a robot's recorded inputs, recomputes every recorded estimate and every
+    outgoing fusion message to REPLAY_RTOL = 1e-9 (scaled: max|a - b| / max(1, max|b|)), on a
+    machine, CPU or BLAS build that did not record the bag.
+
+    Why that tolerance holds. Let eps = 2.2e-16 and n <= 10 the state size. (1) Every linear-
+    algebra step (Cholesky, triangular solves, products) is backward stable: relative error
+    <= c n eps, c ~ 10, i.e. ~2e-14 per step. (2) The HS-CI weight is solved to machine
+    precision (CI_WEIGHT_TOL = 4 eps); its residual error is the rounding of J'(omega),
+    |d omega| <~ n eps sum|t_i| / sum t_i^2, and changes the fused information by
+    |d omega| * ||Lambda_in - Lambda_own|| <= 2 |d omega| ||Lambda|| (relative ~1e-14 for the
+    well-separated estimates here). (3) The filter forgets a perturbation geometrically
+    (stable prediction and update), so the accumulated relative deviation is the per-step
+    one times a gain G = 1 / (1 - rho) that stays below 1e3 for these 0.1 s steps. Bound:
+    (2e-14 + 2e-14) * 1e3 = 4e-11, a 25x margin under 1e-9. The old 1e-8 stopping rule on
+    omega broke (2): |d omega| up to 1e-8, i.e. differences of 5e-9 as measured on a second
+    machine. Measured with the machine-precision solver (both stacks): below 1e-12.
+    """
     path, bag, sc, summary, series, orc = bag_case
-    for robot in bag.robots:
-        res = reconstruct(bag, sc, robot)
-        assert len(res) > 150
-        for rec, mu, cov in res:
-            np.testing.assert_allclose(mu, rec["mean"], rtol=1e-9, atol=1e-9)
-            np.testing.assert_allclose(cov, rec["cov"], rtol=1e-9, atol=1e-9)
+    for robot, c in check_replay(bag, sc).items():
+        assert c.steps > 150 and c.messages > 150, c.line()
+        assert c.scaled <= REPLAY_RTOL, c.line()
     # the team re-run with the recorded settings (same drop seed) gives the same estimates
     est, _, _ = rerun(bag, sc)
     for robot in bag.robots:
         rec = {e["step"]: e for e in bag.estimates[robot]}
-        for e in est[robot]:
-            np.testing.assert_allclose(e["mean"], rec[e["step"]]["mean"], rtol=1e-9, atol=1e-9)
+        worst = max(scaled_difference(e["mean"], rec[e["step"]]["mean"]) for e in est[robot])
+        assert worst <= REPLAY_RTOL, (robot, worst)
 
 
 def test_recorded_settings_and_drops_match_the_file_name(bag_case):

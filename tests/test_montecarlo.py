@@ -5,7 +5,6 @@ import subprocess
 import sys
 
 import numpy as np
-from scipy.stats import chi2
 
 from fgddf_ros.cli import main as fgddf
 from fgddf_ros.montecarlo import aggregate, run_once
@@ -44,14 +43,21 @@ def linear_scenario(static=False):
 
 
 def test_centralized_nees_follows_its_chi_square_law():
+    """The centralized filter of a linear scenario is the exact Kalman filter, so each step's
+    NEES is chi-square with n = dim degrees of freedom (mean n). Steps of one run are
+    correlated, so the oracle tests the N independent run averages m_i (each with mean n)
+    with a Student-t interval, two-sided at 99.9 %."""
+    from scipy.stats import t as student_t
     sc = load_scenario(linear_scenario())
     runs = [run_once(sc, seed, ["centralized"]) for seed in range(40)]
     s = aggregate(sc, runs)["centralized"]
     for robot, rr in s["robots"].items():
-        n, N, K = rr["nees_dim"], len(runs), sc.steps
+        n, N = rr["nees_dim"], len(runs)
         assert rr["nees_two_sided"] >= 0.85, (robot, rr["nees_two_sided"])
-        lo, hi = chi2.ppf([0.0005, 0.9995], N * K * n) / (N * K)   # all samples pooled
-        assert lo <= rr["nees_mean"] <= hi, (robot, rr["nees_mean"], lo, hi)
+        m = np.array([run["centralized"]["errors"][(robot, None)]["nees"].mean() for run in runs])
+        half = student_t.ppf(0.9995, N - 1) * m.std(ddof=1) / np.sqrt(N)
+        assert abs(m.mean() - n) <= half, (robot, m.mean(), n, half)
+        assert abs(rr["nees_mean"] - m.mean()) < 1e-9 * n   # the summary pools the same samples
 
 
 def test_hs_cf_equals_centralized_on_a_static_tree_through_the_monte_carlo_path():

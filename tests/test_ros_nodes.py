@@ -14,10 +14,12 @@ import pytest
 from fgddf_ros import processes
 from fgddf_ros.bagio import read_bag
 from fgddf_ros.evaluate import scenario_of
-from fgddf_ros.replay import reconstruct
+from fgddf_ros.replay import REPLAY_RTOL, ReplayCheck, reconstruct
 from fgddf_ros.scenario import load_scenario
 
-from conftest import CONFIG, ROOT
+from conftest import CONFIG, ROOT, require_ros
+
+require_ros()
 
 HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
 LAUNCH = os.path.join(ROOT, "launch")
@@ -132,12 +134,11 @@ def test_replay_equivalence_hs_cf(hs_cf_bag):
     sc = scenario_of(bag)
     fused = 0
     for robot in ("robot1", "robot2"):
-        res = reconstruct(bag, sc, robot)
+        check = ReplayCheck(robot)
+        res = reconstruct(bag, sc, robot, check)
         assert len(res) >= 40
-        for rec, mu, cov in res:
-            np.testing.assert_allclose(mu, rec["mean"], rtol=1e-9, atol=1e-9)
-            np.testing.assert_allclose(cov, rec["cov"], rtol=1e-9, atol=1e-9)
-            fused += len(rec["fused"])
+        assert check.scaled <= REPLAY_RTOL, check.line()   # tolerance: tests/test_bags.py
+        fused += sum(len(rec["fused"]) for rec, _, _ in res)
         assert sum(1 for rec, _, _ in res if rec["measurements"]) >= 30
     assert fused >= 60
     # after a complete exchange both robots hold the same marginal of the common target

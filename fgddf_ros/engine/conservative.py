@@ -42,13 +42,12 @@ variable :math:`x_k` links every robot's local variables that depended on it, a
     Exact local filtering; over-confident after fusion (measured in the note).
 """
 import numpy as np
-import scipy.linalg
 from scipy.linalg import lapack
 
 from .errors import InputError
 from .gaussian import sub
 from .errors import NotPositiveDefiniteError
-from .linalg import eye, potrf, potrs, spd_inverse
+from .linalg import eye, potrf, potrs, smallest_generalized_eigenvalue, spd_inverse
 
 
 class ConservativeLayout:
@@ -133,9 +132,7 @@ class UniformDeflation(ConservativeScheme):
     @staticmethod
     def deflation_constant(Lam, Ls):
         """Smallest generalized eigenvalue of :math:`(\\Lambda, \\Lambda_s)` (``scipy.linalg.eigh``)."""
-        w = scipy.linalg.eigh(Lam, Ls, eigvals_only=True, check_finite=False,
-                              subset_by_index=[0, 0])
-        return float(w[0])
+        return smallest_generalized_eigenvalue(Lam, Ls)
 
     def apply(self, prediction, layout):
         if len(layout.groups) < 2:

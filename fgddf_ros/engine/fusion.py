@@ -21,9 +21,9 @@ block replaces the common marginal by the fused one and keeps the conditional
 ``isolated`` no fusion.
 """
 import numpy as np
-from scipy.linalg import lapack
 
 from .errors import InputError, NotPositiveDefiniteError
+from .linalg import generalized_eigh
 
 
 class FusionMessage:
@@ -76,15 +76,20 @@ class FusionMessage:
 # ---------------------------------------------------------------------------
 # Covariance intersection weight
 # ---------------------------------------------------------------------------
-def ci_weight(La, Lb, criterion="logdet", tol=1e-8):
+#: stopping rule of the CI weight: a Newton step or bracket this small is at the resolution of
+#: doubles on [0, 1] (4 eps), so omega is solved to machine precision; see :func:`ci_weight`
+CI_WEIGHT_TOL = 4.0 * np.finfo(float).eps
+
+
+def ci_weight(La, Lb, criterion="logdet", tol=CI_WEIGHT_TOL):
     """The CI weight :math:`\\omega^* = \\arg\\min_{\\omega\\in[0,1]} J(\\omega)`.
 
     .. math:: J(\\omega) = \\log\\det\\big((\\omega\\Lambda_a+(1-\\omega)\\Lambda_b)^{-1}\\big)
               \\ \\text{or}\\ \\operatorname{tr}\\big((\\omega\\Lambda_a+(1-\\omega)\\Lambda_b)^{-1}\\big)
 
-    Both criteria are convex in :math:`\\omega` (theory notes 4.1). With the generalized
-    eigenpairs :math:`\\Lambda_a z_i = \\mu_i \\Lambda_b z_i`, :math:`Z^T\\Lambda_b Z = I`
-    (LAPACK ``dsygv``) and :math:`a_i = \\mu_i - 1`,
+    Both criteria are convex in :math:`\\omega` (docs/theory.md, "Covariance intersection").
+    With the generalized eigenpairs :math:`\\Lambda_a z_i = \\mu_i \\Lambda_b z_i`,
+    :math:`Z^T\\Lambda_b Z = I` (LAPACK ``dsygv``) and :math:`a_i = \\mu_i - 1`,
 
     .. math:: J_{\\log\\det}(\\omega) = -\\log\\det\\Lambda_b - \\sum_i\\log(1+\\omega a_i),\\qquad
               J_{tr}(\\omega) = \\sum_i \\frac{\\|z_i\\|^2}{1+\\omega a_i}
@@ -92,13 +97,23 @@ def ci_weight(La, Lb, criterion="logdet", tol=1e-8):
     so the bounded scalar problem is solved exactly on these n scalars: an endpoint
     when the derivative does not change sign on [0, 1] (endpoints are allowed), else
     Newton's method on :math:`J'(\\omega)=0` safeguarded by bisection, started from the
-    improved fast-CI weight and stopped when a step is below ``tol``.
+    improved fast-CI weight (Franken & Hupper 2005).
+
+    Precision. The iteration stops when a Newton step or the bracket is below ``tol``
+    (default :data:`CI_WEIGHT_TOL` = 4 eps), i.e. at the resolution of doubles on [0, 1].
+    What is left is the rounding of :math:`J'` itself: with :math:`t_i = a_i/(1+\\omega a_i)`,
+    :math:`|\\delta\\omega| \\lesssim n\\,\\varepsilon\\,\\sum_i|t_i| / \\sum_i t_i^2`, the conditioning
+    of the root, so two machines whose BLAS round differently agree on :math:`\\omega` to
+    that, not to an arbitrary solver tolerance (a 1e-8 stopping rule made recorded HS-CI
+    messages irreproducible at the 5e-9 level).
 
     Parameters
     ----------
     La, Lb : ndarray
         Information matrices of the two estimates (positive definite).
     criterion : {"logdet", "trace"}
+    tol : float
+        Stopping threshold on the Newton step and the bracket width.
 
     Returns
     -------
@@ -107,7 +122,7 @@ def ci_weight(La, Lb, criterion="logdet", tol=1e-8):
     """
     if criterion not in ("logdet", "trace"):
         raise InputError("unknown CI criterion %r (known: logdet, trace)" % (criterion,))
-    w, Z, info = lapack.dsygv(La, Lb, jobz="V" if criterion == "trace" else "N")
+    w, Z, info = generalized_eigh(La, Lb, vectors=criterion == "trace")
     if info != 0:
         raise NotPositiveDefiniteError("CI: information of the received estimate")
     a = [x - 1.0 for x in w.tolist()]
@@ -135,7 +150,7 @@ def ci_weight(La, Lb, criterion="logdet", tol=1e-8):
         return 0.0
     if derivs(1.0)[0] >= 0.0:      # J non-increasing at 1: the minimum is at omega = 1
         return 1.0
-    # start from the "improved fast CI" weight (Franken & Hupper 2005) in eigenvalue form:
+    # start from the "improved fast CI" weight in eigenvalue form:
     # (det(La + Lb) - det Lb + det La) / (2 det(La + Lb))
     p1 = pm = 1.0
     for ai in a:
@@ -144,8 +159,10 @@ def ci_weight(La, Lb, criterion="logdet", tol=1e-8):
     lo, hi, x = 0.0, 1.0, (p1 - 1.0 + pm) / (2.0 * p1)
     if not 0.0 < x < 1.0:
         x = 0.5
-    for _ in range(100):
+    for _ in range(200):           # Newton converges in ~5 steps; bisection alone needs < 60
         g, h = derivs(x)
+        if g == 0.0:
+            return x
         if g > 0.0:
             lo = x
         else:
@@ -153,7 +170,7 @@ def ci_weight(La, Lb, criterion="logdet", tol=1e-8):
         nx = x + g / h
         if not lo < nx < hi:
             nx = 0.5 * (lo + hi)
-        if abs(nx - x) < tol:
+        if abs(nx - x) <= tol or hi - lo <= tol:
             return nx
         x = nx
     return x

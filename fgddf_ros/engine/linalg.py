@@ -5,7 +5,10 @@ matrices of a robot these calls cost 1-3 microseconds, several times less than t
 ``numpy.linalg`` wrappers. Nothing here repairs a bad matrix: a failed Cholesky is a
 :class:`~fgddf_ros.engine.errors.NotPositiveDefiniteError` naming the matrix.
 """
+import inspect
+
 import numpy as np
+import scipy.linalg
 from scipy.linalg import lapack
 
 from .errors import NonFiniteError, NotPositiveDefiniteError, NotSymmetricError, ShapeError
@@ -13,12 +16,42 @@ from .errors import NonFiniteError, NotPositiveDefiniteError, NotSymmetricError,
 #: Relative tolerance of the symmetry check, scaled by the matrix's largest entry.
 SYMMETRY_RTOL = 1e-9
 
+#: whether ``scipy.linalg.eigh`` takes ``subset_by_index`` (scipy >= 1.5)
+_EIGH_SUBSET = "subset_by_index" in inspect.signature(scipy.linalg.eigh).parameters
+
 #: raw LAPACK routines for the hot path (lower triangle; callers check ``info``)
 potrf = lapack.dpotrf
 potrs = lapack.dpotrs
 trtrs = lapack.dtrtrs
 
 _EYE = {}
+
+
+def generalized_eigh(A, B, vectors=False):
+    """Eigenpairs of the symmetric-definite pencil :math:`A z = \\mu B z`, :math:`Z^T B Z = I`.
+
+    LAPACK ``dsygv`` (ascending :math:`\\mu`). The scipy wrapper changed its outputs between
+    the two supported stacks: scipy 1.3 (ROS Noetic) returns ``(a, w, info)``, scipy >= 1.5
+    ``(w, v, info)``; the eigenvalue array is told apart by its shape. Returns ``(w, Z, info)``
+    with ``Z`` None unless ``vectors``; ``info != 0`` means ``B`` is not positive definite
+    (the caller raises naming the matrix).
+    """
+    r0, r1, info = lapack.dsygv(A, B, jobz="V" if vectors else "N")
+    w, Z = (r0, r1) if r0.ndim == 1 else (r1, r0)
+    return w, (Z if vectors else None), info
+
+
+def smallest_generalized_eigenvalue(A, B):
+    """:math:`\\mu_{\\min}` of :math:`A z = \\mu B z` (``B`` positive definite).
+
+    ``scipy.linalg.eigh`` selects a subset with ``subset_by_index`` from scipy 1.5 and with
+    ``eigvals`` before (scipy 1.3 on ROS Noetic); both call LAPACK ``dsygvx`` for one value.
+    """
+    if _EIGH_SUBSET:
+        w = scipy.linalg.eigh(A, B, eigvals_only=True, check_finite=False, subset_by_index=[0, 0])
+    else:  # pragma: no cover - scipy < 1.5
+        w = scipy.linalg.eigh(A, B, eigvals_only=True, check_finite=False, eigvals=(0, 0))
+    return float(w[0])
 
 
 def eye(n):
