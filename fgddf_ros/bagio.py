@@ -73,8 +73,11 @@ def _typestore(connections):
     return ts
 
 
-def read_bag(path, require_estimates=True):
-    """Decode an fgddf_ros bag; raises :class:`BagError` for missing, truncated or foreign bags."""
+def read_bag(path, require_estimates=True, require_fgddf=True):
+    """Decode an fgddf_ros bag; raises :class:`BagError` for missing, truncated or foreign bags.
+
+    ``require_fgddf=False`` reads any ROS 1 bag (e.g. a motion-capture recording used as truth).
+    """
     if not os.path.exists(path):
         raise BagError("bag %s does not exist" % path)
     if os.path.getsize(path) == 0:
@@ -89,7 +92,7 @@ def read_bag(path, require_estimates=True):
             conns = list(r.connections)
             ts = _typestore(conns)
             out.topics = {c.topic: c.msgtype for c in conns}
-            if not any(t in FGDDF_TYPES for t in out.topics.values()):
+            if require_fgddf and not any(t in FGDDF_TYPES for t in out.topics.values()):
                 raise BagError("bag %s holds no fgddf_ros topics (topics: %s)"
                                % (path, ", ".join(sorted(out.topics)) or "none"))
             for conn, _, raw in r.messages(connections=conns):
@@ -100,7 +103,7 @@ def read_bag(path, require_estimates=True):
     except Exception as e:
         raise BagError("cannot read bag %s (truncated or not a ROS 1 bag?): %s: %s"
                        % (path, type(e).__name__, e))
-    if require_estimates and not out.estimates:
+    if require_fgddf and require_estimates and not out.estimates:
         raise BagError("bag %s has fgddf_ros topics but no /<robot>/estimate messages" % path)
     for body, rows in list(out.mocap.items()):
         rows.sort()

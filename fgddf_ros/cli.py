@@ -263,7 +263,8 @@ def cmd_scaling(a):
 # ---------------------------------------------------------------------------
 def cmd_evaluate(a):
     from .evaluate import evaluate
-    evaluate(a.bags, a.out)
+    from .truth import load_truth
+    evaluate(a.bags, a.out, truth=load_truth(a.truth) if a.truth else None)
     print("\nwrote %s/{summary.json, errors.png, lambda_omega.png}" % a.out)
     return 0
 
@@ -329,6 +330,9 @@ def build_parser():
     e = sub.add_parser("evaluate", help="evaluate recorded bags against the motion-capture truth")
     e.add_argument("bags", nargs="+", help="bags recorded by launch/experiment.launch (or the robots)")
     e.add_argument("--out", default="out/evaluate", help="output directory (default %(default)s)")
+    e.add_argument("--truth", default=None, metavar="FILE",
+                   help="ground truth of the targets: CSV or JSON of (time, name, x, y) with name a body or "
+                        "variable, or a bag with the motion-capture topics (default: the bag's own)")
     e.set_defaults(func=cmd_evaluate)
     r = sub.add_parser("replay", help="re-run the engine on a bag's recorded measurements")
     r.add_argument("bag")

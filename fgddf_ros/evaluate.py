@@ -16,6 +16,7 @@ from .bagio import BagError, read_bag
 from .metrics import nees
 from .report import fmt, text_table
 from .scenario import load_scenario
+from .truth import from_bag_data
 
 
 def scenario_of(bag):
@@ -28,36 +29,26 @@ def scenario_of(bag):
     raise BagError("bag %s has no /<robot>/settings message with the scenario" % bag.path)
 
 
-def _truth_at(bag, sc, v, stamps):
-    """True position of ``v`` at ``stamps`` (NaN where no motion-capture pose is within 1 ms)."""
-    if v.kind.value == "bias":
-        tv = sc.truth_values.get(v)
-        return np.tile(tv, (len(stamps), 1)) if tv is not None else None
-    body = sc.vicon["bodies"].get(v)
-    if body not in bag.mocap:
-        return None
-    t, xy = bag.mocap[body]
-    idx = np.clip(np.searchsorted(t, stamps), 1, len(t) - 1)
-    near = np.where(np.abs(t[idx - 1] - stamps) < np.abs(t[idx] - stamps), idx - 1, idx)
-    out = xy[near].astype(float)
-    out[np.abs(t[near] - stamps) > 1e-3] = np.nan
-    return out
+def evaluate_bag(path, alpha=0.05, truth=None):
+    """Summary dict and per-step series of one bag (see the module docstring).
 
-
-def evaluate_bag(path, alpha=0.05):
-    """Summary dict and per-step series of one bag (see the module docstring)."""
+    ``truth``: a :class:`~fgddf_ros.truth.Truth` (default: the bag's own motion capture).
+    """
     bag = read_bag(path)
     sc = scenario_of(bag)
-    summary, series = evaluate_estimates(bag, sc, bag.estimates, bag.settings, alpha)
+    summary, series = evaluate_estimates(bag, sc, bag.estimates, bag.settings, alpha, truth)
     summary["bag"] = os.path.basename(path)
     summary["links"] = link_counts(bag)
     summary["diagnostics"] = bag.diagnostics
     return summary, series, sc
 
 
-def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05):
-    """Errors of ``estimates`` (``BagData.estimates``-shaped) against the bag's truth."""
-    summary = {"bag": os.path.basename(bag.path), "scenario": sc.name, "robots": {}, "links": {}}
+def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05, truth=None):
+    """Errors of ``estimates`` (``BagData.estimates``-shaped) against ``truth`` (default: the
+    bag's motion capture). Targets without truth are listed in ``summary["no_truth"]``."""
+    truth = from_bag_data(bag) if truth is None else truth
+    summary = {"bag": os.path.basename(bag.path), "scenario": sc.name, "robots": {}, "links": {},
+               "truth": truth.source, "no_truth": [], "truth_out_of_time": []}
     series = {}
     for robot, ests in estimates.items():
         st = settings.get(robot, {})
@@ -75,11 +66,15 @@ def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05):
             sl = slice(offs[i], offs[i + 1])
             mu = np.array([e["mean"][sl][pos] for e in ests])
             P = np.array([e["cov"][sl, sl][np.ix_(pos, pos)] for e in ests])
-            truth = _truth_at(bag, sc, v, stamps)
-            if truth is None:
+            tv = truth.at(sc, v, stamps)
+            if tv is None:
+                if name not in summary["no_truth"]:
+                    summary["no_truth"].append(name)
                 continue
-            ok = np.isfinite(truth).all(axis=1)
-            err = truth - mu
+            ok = np.isfinite(tv).all(axis=1)
+            if not ok.any() and name not in summary["truth_out_of_time"]:
+                summary["truth_out_of_time"].append(name)
+            err = tv - mu
             ne = np.full(len(ests), np.nan)
             ne[ok] = nees(err[ok], P[ok])
             n_ok = int(ok.sum())
@@ -139,6 +134,13 @@ def print_summary(summary):
     print("(position NEES; the bounds of the run average assume independent steps, which correlated "
           "errors - a bias above all - are not: compare with chi2 97.5 %% = %.2f for one sample)"
           % chi2.ppf(0.975, 2))
+    if summary.get("no_truth"):
+        print("no truth for %s in %s: targets are evaluated only against motion capture; pass "
+              "--truth FILE (CSV/JSON time,name,x,y or a bag with <prefix>/<body>/pose topics)"
+              % (", ".join(summary["no_truth"]), summary.get("truth", "the bag")))
+    if summary.get("truth_out_of_time"):
+        print("truth for %s has no sample within 1 ms of any estimate stamp (%s): check that truth and "
+              "bag use the same clock" % (", ".join(summary["truth_out_of_time"]), summary.get("truth")))
     lrows = [[k, v["messages"], v["floats_sent"], v["fused"], sum(v["not_fused"].values()),
               ", ".join("%s %d" % kv for kv in sorted(v["not_fused"].items())) or "-"]
              for k, v in summary.get("links", {}).items()]
@@ -222,8 +224,8 @@ def write_outputs(results, out_dir):
     lambda_omega_plot(results, os.path.join(out_dir, "lambda_omega.png"))
 
 
-def evaluate(paths, out_dir):
+def evaluate(paths, out_dir, truth=None):
     """Evaluate bags, print tables, write ``summary.json`` and plots into ``out_dir``."""
-    results = [evaluate_bag(p) for p in paths]
+    results = [evaluate_bag(p, truth=truth) for p in paths]
     write_outputs(results, out_dir)
     return results

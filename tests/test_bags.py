@@ -28,7 +28,8 @@ from scipy.stats import chi2
 
 from fgddf_ros.bagio import BagError, read_bag
 from fgddf_ros.cli import main as fgddf
-from fgddf_ros.evaluate import _truth_at, evaluate_bag, scenario_of
+from fgddf_ros.evaluate import evaluate_bag, scenario_of
+from fgddf_ros.truth import from_bag_data
 from fgddf_ros.replay import REPLAY_RTOL, check_replay, rerun, scaled_difference
 
 from conftest import NO_ROS_PRELUDE, ROOT
@@ -59,6 +60,7 @@ def oracle_rmse(bag, sc):
     meas = {r: {(m["source"], m["seq"]): m for m in bag.measurements[r]} for r in bag.robots}
     recs = {r: {e["step"]: e for e in bag.estimates[r]} for r in bag.robots}
     steps = sorted(set.intersection(*[set(v) for v in recs.values()]))
+    truth = from_bag_data(bag)
     cen = OracleKF(raw, list(raw["variables"]))
     iso = {r: OracleKF(raw, raw["robots"][r]["variables"]) for r in bag.robots}
     sq = {}
@@ -76,7 +78,7 @@ def oracle_rmse(bag, sc):
         for r in bag.robots:
             for name in raw["robots"][r]["variables"]:
                 v = sc.variable(name)
-                t = _truth_at(bag, sc, v, np.array([recs[r][k]["stamp"]]))[0]
+                t = truth.at(sc, v, np.array([recs[r][k]["stamp"]]))[0]
                 if not np.isfinite(t).all():
                     continue
                 pos = list(sc.position_indices[v])
@@ -207,3 +209,58 @@ sys.exit(rc)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "hardware_hs_ci_p0.5.bag" in out.stdout and "RMSE" in out.stdout
     assert (tmp_path / "errors.png").stat().st_size > 0 and (tmp_path / "lambda_omega.png").stat().st_size > 0
+
+
+def _copy_without(src, dst, drop_prefix):
+    """A copy of bag ``src`` without the topics under ``drop_prefix`` (as recorded by a robot
+    without the motion-capture topics)."""
+    from rosbags.rosbag1 import Reader, Writer
+    from fgddf_ros.bagio import _msgdef_text
+    with Reader(src) as r, Writer(dst) as w:
+        out = {}
+        for c in r.connections:
+            if not c.topic.startswith(drop_prefix):
+                out[c.id] = w.add_connection(c.topic, c.msgtype, msgdef=_msgdef_text(c), md5sum=c.digest,
+                                             callerid=c.ext.callerid, latching=c.ext.latching)
+        for c, t, raw in r.messages():
+            if c.id in out:
+                w.write(out[c.id], t, raw)
+
+
+def test_evaluate_with_an_external_truth_file(tmp_path, capsys):
+    """A bag recorded without the motion-capture topics: evaluate says in one line that the
+    targets have no truth; --truth (CSV by body name, JSON by variable name, or the original
+    bag) restores exactly the RMSE computed from the bag's own motion capture."""
+    import json
+    src = [b for b in BAGS if "hs_cf_p1.0" in b][0]
+    bare = str(tmp_path / "bare.bag")
+    _copy_without(src, bare, "/vrpn_client_node/")
+    full, _, sc = evaluate_bag(src)
+    assert fgddf(["evaluate", bare, "--out", str(tmp_path / "o0")]) == 0
+    out = capsys.readouterr().out
+    lines = [ln for ln in out.splitlines() if ln.startswith("no truth for")]
+    assert len(lines) == 1 and "T3" in lines[0] and "--truth" in lines[0], out
+    s0 = json.loads((tmp_path / "o0" / "summary.json").read_text())[0]
+    assert "T3" in s0["no_truth"] and "T3" not in s0["robots"]["robot1"]["variables"]
+    bag = read_bag(src)
+    body_of = {body: v.name for v, body in sc.vicon["bodies"].items()}
+    with open(tmp_path / "truth.csv", "w") as f:
+        f.write("time,name,x,y\n")
+        for body, (t, xy) in bag.mocap.items():
+            for ti, p in zip(t, xy):
+                f.write("%.9f,%s,%.17g,%.17g\n" % (ti, body, p[0], p[1]))
+    by_var = {body_of[b]: [[float(ti), float(p[0]), float(p[1])] for ti, p in zip(t, xy)]
+              for b, (t, xy) in bag.mocap.items() if b in body_of}
+    (tmp_path / "truth.json").write_text(json.dumps(by_var))
+    for name in ("truth.csv", "truth.json", src):
+        od = tmp_path / ("o_" + os.path.basename(name))
+        assert fgddf(["evaluate", bare, "--truth", str(tmp_path / name), "--out", str(od)]) == 0
+        assert "no truth for" not in capsys.readouterr().out
+        s = json.loads((od / "summary.json").read_text())[0]
+        for r, rr in full["robots"].items():
+            for v, d in rr["variables"].items():
+                assert abs(s["robots"][r]["variables"][v]["rmse"] - d["rmse"]) <= 1e-9 * d["rmse"], (name, r, v)
+    (tmp_path / "bad.csv").write_text("t,body,x,y\n1,a,2,3\n")
+    assert fgddf(["evaluate", bare, "--truth", str(tmp_path / "bad.csv"), "--out", str(tmp_path / "ob")]) == 2
+    err = capsys.readouterr().err
+    assert "missing time, name" in err and "Traceback" not in err
