@@ -136,6 +136,7 @@ class RobotRuntime:
         self.record = StepRecord(0, self.step_time(0), self.agent.scope)
         self._fill_record()
         self.finished = []                     # StepRecords waiting to be published
+        self.steps_without_fusion = 0          # steps caught up after a stall (no fusion phase)
 
     # -- time --------------------------------------------------------------------------
     def step_time(self, k):
@@ -249,6 +250,7 @@ class RobotRuntime:
                     self.meas_counts["rejected:%s" % type(e).__name__] += len(use)
             self.record = rec
             if k < due:                  # a skipped step: no fusion phase
+                self.steps_without_fusion += 1
                 self._finish(rec)
         outgoing = []
         if self.agent.rule.communicates:
@@ -266,6 +268,15 @@ class RobotRuntime:
                     self.links[nb]["stale"] += 1
                     acks.append(self._ack(msg, False, "stale", now))
         return outgoing, acks
+
+    def take_finished(self):
+        """The finished step records to publish (oldest first); clears the list."""
+        out, self.finished = self.finished, []
+        return out
+
+    def newest_pending_stamp(self):
+        """Stamp of the latest queued measurement, None if none is queued."""
+        return max((p[0] for p in self.pending), default=None)
 
     def flush(self):
         """Finish the current step (at shutdown): its estimate goes to :attr:`finished`."""
@@ -369,4 +380,5 @@ class RobotRuntime:
                               for nb, c in self.links.items()}
         d["measurements"] = dict(self.meas_counts)
         d["unknown_sender"] = self.unknown_sender
+        d["steps_without_fusion"] = self.steps_without_fusion
         return d

@@ -206,7 +206,7 @@ def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
             now = rt.step_time(k) + rt.latency
             rt.pending = [(rt.step_time(k), key[0], key[1], m) for key, m in meas[r].get(k, [])]
             msgs, _ = rt.tick(now)
-            rt.finished = []
+            rt.take_finished()
             outbox += msgs
         for m in outbox:
             if m.recipient not in rts:

@@ -8,10 +8,14 @@
   <arg name="success_prob" default="-1" doc="probability a received fusion message is kept (-1: the scenario's)"/>
   <arg name="seed" default="0" doc="seeds message drops and synthetic measurement noise"/>
   <arg name="start_time" default="0" doc="ROS time [s] of step 0, the same on every robot (0: next multiple of dt)"/>
+  <arg name="use_sim_time" default="false" doc="true: run on /clock (rosbag play --clock); then set it on every robot"/>
+  <arg name="max_catchup" default="30.0" doc="largest clock gap [s] the node catches up; a start time further back is an error"/>
   <arg name="vicon" default="true" doc="run the Vicon measurement node"/>
   <arg name="vicon_prefix" default="/vrpn_client_node" doc="vrpn_client_ros topic prefix"/>
   <arg name="output" default="screen"/>
 
+  <!-- set only when true, so that a replay.launch on the same master is not overridden -->
+  <param if="$(arg use_sim_time)" name="/use_sim_time" value="true"/>
   <group ns="$(arg robot)">
     <node pkg="fgddf_ros" type="fusion_node" name="fusion" output="$(arg output)">
       <param name="scenario" value="$(arg config)"/>
@@ -21,6 +25,7 @@
       <param name="success_prob" type="double" value="$(arg success_prob)" if="$(eval float(arg('success_prob')) != -1)"/>
       <param name="seed" type="int" value="$(arg seed)"/>
       <param name="start_time" type="double" value="$(arg start_time)"/>
+      <param name="max_catchup" type="double" value="$(arg max_catchup)"/>
     </node>
     <node if="$(arg vicon)" pkg="fgddf_ros" type="vicon_measurement_node" name="vicon" output="$(arg output)">
       <param name="scenario" value="$(arg config)"/>

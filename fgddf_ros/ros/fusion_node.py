@@ -13,7 +13,20 @@ Private parameters (``~name``, type, default):
 * ``~latency`` (float s, 0.3 dt): a step is processed this long after its time.
 * ``~late_margin`` (float s, 0.3 dt): fusion messages of step k are fused until
   ``t_{k+1} - late_margin`` so that their acks reach the sender within the step.
+* ``~max_catchup`` (float s, 30): the largest gap between the node's clock and the step
+  due that the node catches up (after a stall, step by step, with the queued measurements).
+  A start time further in the past, or a clock jump larger than this, ends the node with an
+  error naming ``~start_time``, the clock (wall or sim) and both times: no silent busy loop.
+* ``~max_start_wait`` (float s, 600): a start time further in the future of the clock is an
+  error (nearer ones are waited for, logged once).
+* ``~shutdown_grace`` (float s, 0.3): on SIGINT/SIGTERM the node finishes the current step,
+  publishes its estimate and diagnostics and waits this long (wall) before leaving ROS, so
+  that a recorder still running gets them.
 * ``~frame_id`` (str, ``world``); ``~diagnostics_period`` (float s, 1.0).
+
+Clock. With ``/use_sim_time`` (``robot.launch use_sim_time:=true``) the node waits for
+the first ``/clock`` message before it looks at the time, so robots may be started before
+``rosbag play --clock``.
 
 Topics (relative to the robot namespace ``/<robot>``): subscribes ``measurements``
 (fgddf_ros/Measurement), ``/<peer>/fusion/to_<robot>`` and ``/<peer>/fusion/ack_to_<robot>``;
@@ -23,7 +36,9 @@ publishes ``fusion/to_<peer>``, ``fusion/ack_to_<peer>``, ``estimate`` (fgddf_ro
 (visualization_msgs/MarkerArray, 2-sigma) and ``/diagnostics``.
 """
 import math
+import signal
 import threading
+import time
 
 import numpy as np
 import rospy
@@ -63,6 +78,12 @@ class FusionNode:
         latency = params.number("latency", 0.3 * sc.dt, 0.0, sc.dt)
         late = params.number("late_margin", 0.3 * sc.dt, 0.0, sc.dt)
         self.diag_period = params.number("diagnostics_period", 1.0, 0.01)
+        self.max_catchup = params.number("max_catchup", 30.0, sc.dt)
+        self.max_start_wait = params.number("max_start_wait", 600.0, 0.0)
+        self.grace = params.number("shutdown_grace", 0.3, 0.0, 5.0)
+        self.start_param = start
+        self.stop = threading.Event()
+        self.last_intake = time.monotonic()
         if not start:   # (with ~start_time set, nothing waits: topics come up before /clock does)
             start = math.ceil(self._wait_for_time() / sc.dt) * sc.dt
             rospy.logwarn("%s: ~start_time not set; step 0 is at %.3f (set the same ~start_time on every "
@@ -77,7 +98,10 @@ class FusionNode:
         self.pub_targets = {v: rospy.Publisher("targets/%s" % v.name, PoseWithCovarianceStamped, queue_size=5)
                             for v in self.rt.agent.scope if v.kind.value == "target"}
         self.pub_fusion, self.pub_ack = {}, {}
-        self.subs = [rospy.Subscriber("measurements", MeasurementMsg, self.on_measurement, queue_size=200)]
+        # queue sizes: measurements arrive at ~10-100 Hz; 2000 holds a 20 s stall at 100 Hz (rospy
+        # trims a read batch to queue_size); fusion messages and acks: one per step and link
+        self.subs = [rospy.Subscriber("measurements", MeasurementMsg, self.on_measurement, queue_size=2000,
+                                      buff_size=1 << 20)]
         for nb in self.rt.agent.links:
             self.pub_fusion[nb] = rospy.Publisher("fusion/to_%s" % nb, FusionMsg, queue_size=10)
             self.pub_ack[nb] = rospy.Publisher("fusion/ack_to_%s" % nb, AckMsg, queue_size=10)
@@ -96,18 +120,59 @@ class FusionNode:
                       % (robot, sc.name, rule, cons, p, seed, start, sc.dt, latency, late,
                          ", ".join(self.rt.agent.links)))
 
-    @staticmethod
-    def _wait_for_time():
+    def _running(self):
+        return not self.stop.is_set() and not rospy.is_shutdown()
+
+    def _wait_for_time(self):
         """Wait until ROS time is non-zero (sim time starts at 0 until /clock arrives)."""
-        while not rospy.is_shutdown():
+        while self._running():
             t = rospy.get_rostime().to_sec()
             if t > 0:
                 return t
-            rospy.sleep(0.01)
+            self.stop.wait(0.01)
         return 0.0
+
+    def _wait_until(self, t):
+        """Wait until ROS time ``t`` or a stop request; wall waits are short so SIGINT acts at once."""
+        wall = rospy.rostime.is_wallclock()
+        while self._running():
+            now = rospy.get_rostime().to_sec()
+            if now >= t:
+                return now
+            # sim time may run faster than the wall: poll it at 100 Hz; wall time: sleep the rest
+            self.stop.wait(min(t - now, 0.25) if wall else 0.01)
+        return rospy.get_rostime().to_sec()
+
+    def clock_name(self):
+        return "wall time" if rospy.rostime.is_wallclock() else "sim time (/clock)"
+
+    def check_start(self, now):
+        """Refuse a start time the node cannot reach without a busy loop or an endless wait."""
+        first = self.rt.next_tick()
+        name = rospy.resolve_name("~start_time")
+        behind = now - first
+        if behind > self.max_catchup:
+            raise params.ParamError(
+                "parameter %s = %.3f is %.3g s in the past of the node's clock (%s = %.3f), more than "
+                "~max_catchup = %.1f s. Playing a recorded bag? Start the robots with use_sim_time:=true and "
+                "play it with `rosbag play --clock`; otherwise pass a start time a few seconds ahead of now"
+                % (name, self.rt.start_time, behind, self.clock_name(), now, self.max_catchup))
+        if -behind > self.max_start_wait:
+            raise params.ParamError(
+                "parameter %s = %.3f is %.3g s in the future of the node's clock (%s = %.3f), more than "
+                "~max_start_wait = %.0f s" % (name, self.rt.start_time, -behind, self.clock_name(), now,
+                                               self.max_start_wait))
+        if -behind > 2 * self.rt.dt:
+            rospy.loginfo("%s: waiting %.1f s (%s) for step 0 at %.3f" % (self.robot, -behind, self.clock_name(),
+                                                                        self.rt.start_time))
+
+    def request_stop(self, *_):
+        """SIGINT/SIGTERM handler: the spin loop finishes the step, publishes and leaves."""
+        self.stop.set()
 
     # -- callbacks ---------------------------------------------------------------------------
     def on_measurement(self, m):
+        self.last_intake = time.monotonic()
         with self.lock:
             status = self.rt.on_measurement(m.header.stamp.to_sec(), m.source, m.seq, m.sensor,
                                             list(m.variables), m.landmark, list(m.value), list(m.covariance))
@@ -189,7 +254,8 @@ class FusionNode:
             d = self.rt.diagnostics()
         st = DiagnosticStatus(name="fgddf/%s" % self.robot, hardware_id=self.robot)
         kv = [("step", d["step"]), ("rule", d["rule"]), ("conservative", d["conservative"]),
-              ("lambda", "%.6f" % d["lambda"]), ("unknown_sender", d["unknown_sender"])]
+              ("lambda", "%.6f" % d["lambda"]), ("unknown_sender", d["unknown_sender"]),
+              ("steps_without_fusion", d["steps_without_fusion"])]
         kv += [("measurements/%s" % k, v) for k, v in sorted(d["measurements"].items())]
         warn = False
         for nb, c in d["links_runtime"].items():
@@ -212,18 +278,48 @@ class FusionNode:
         self.pub_diag.publish(arr)
 
     # -- main loop -----------------------------------------------------------------------------
+    def _drain(self, due):
+        """Before catching up several steps (after a stall: SIGSTOP, swap, a blocked disk), let the
+        subscriber threads hand over the measurements queued meanwhile, so that the skipped steps
+        are processed with them instead of counting them stale. Waits until the intake has been
+        quiet for 50 ms or a measurement stamped at the due step arrived, at most 1 s (wall)."""
+        t_due = self.rt.step_time(due)
+        t0 = time.monotonic()
+        while self._running() and time.monotonic() - t0 < 1.0:
+            with self.lock:
+                newest = self.rt.newest_pending_stamp()
+            if newest is not None and newest >= t_due - 1e-4:
+                return
+            if time.monotonic() - self.last_intake > 0.05:
+                return
+            self.stop.wait(0.01)
+
     def spin(self):
-        last = rospy.get_rostime().to_sec()
-        next_diag = last + self.diag_period
-        while not rospy.is_shutdown():
+        now = self._wait_for_time()
+        if not self._running():
+            return self.shutdown()
+        self.check_start(now)
+        last = now
+        next_diag = now + self.diag_period
+        while self._running():
             now = rospy.get_rostime().to_sec()
             if now + 1e-6 < last:
-                rospy.logwarn("%s: ROS time moved backwards (%.3f -> %.3f); stopping" % (self.robot, last, now))
+                rospy.logerr("%s: ROS time moved backwards (%.3f -> %.3f); stopping (restart the node, e.g. "
+                             "after restarting rosbag play)" % (self.robot, last, now))
                 break
             last = now
+            due = self.rt.due_step(now)
+            gap = (due - self.rt.agent.step) * self.rt.dt
+            if gap > self.max_catchup:
+                rospy.logerr("%s: the clock (%s) jumped to %.3f, %.3g s past step %d, more than ~max_catchup = "
+                             "%.1f s; stopping" % (self.robot, self.clock_name(), now, gap, self.rt.agent.step,
+                                                   self.max_catchup))
+                break
+            if due > self.rt.agent.step + 1:
+                self._drain(due)
             with self.lock:
                 outgoing, acks = self.rt.tick(now)
-                records, self.rt.finished = self.rt.finished, []
+                records = self.rt.take_finished()
             for msg in outgoing:
                 self.pub_fusion[msg.recipient].publish(convert.fusion_to_msg(msg, self.frame))
             for a in acks:
@@ -232,27 +328,33 @@ class FusionNode:
             if now >= next_diag:
                 self.publish_diagnostics()
                 next_diag = now + self.diag_period
-            try:
-                rospy.sleep(max(0.0, min(self.rt.next_tick(), next_diag) - rospy.get_rostime().to_sec()))
-            except rospy.ROSInterruptException:
-                break
-            except rospy.ROSTimeMovedBackwardsException:
-                rospy.logwarn("%s: ROS time moved backwards; stopping" % self.robot)
-                break
+            self._wait_until(min(self.rt.next_tick(), next_diag))
+        self.shutdown()
+
+    def shutdown(self):
+        """Publish the current step's estimate and the final diagnostics, give subscribers
+        ``~shutdown_grace`` seconds (wall) to receive them, then leave ROS."""
         with self.lock:
             self.rt.flush()
-            records, self.rt.finished = self.rt.finished, []
-        try:   # publishers may already be closed when ROS is shutting down
+            records = self.rt.take_finished()
+        if not rospy.is_shutdown():
             self.publish_records(records)
             self.publish_diagnostics()
-        except rospy.ROSException:
-            pass
+            time.sleep(self.grace)
+            rospy.signal_shutdown("%s: stopped" % self.robot)
 
 
 def main():
-    rospy.init_node(NODE)
+    # rospy's own SIGINT handler would close the publishers before the last estimate is out:
+    # the node handles SIGINT/SIGTERM itself (FusionNode.request_stop, then FusionNode.shutdown)
+    rospy.init_node(NODE, disable_signals=True)
     try:
         node = FusionNode()
+        signal.signal(signal.SIGINT, node.request_stop)
+        signal.signal(signal.SIGTERM, node.request_stop)
+        node.spin()
     except (params.ParamError, FgddfError) as e:
         params.fail(rospy.get_name(), e)
-    node.spin()
+    finally:
+        if not rospy.is_shutdown():
+            rospy.signal_shutdown("fusion node done")

@@ -10,12 +10,18 @@ publishes on ``measurements`` (fgddf_ros/Measurement), stamped with the pose tim
   robot's own body (``robots.<robot>.vicon_body``), or every dt if it has none.
 
 ``s`` is the robot's true bias (``variables.<S>.truth`` in the scenario) and
-:math:`v \\sim \\mathcal N(0, R)` with the sensor's R (seeded).
+:math:`v \\sim \\mathcal N(0, R)` with the sensor's R. The noise is a function of
+(seed, robot, sensor, stamp): each draw comes from a generator seeded with
+``[seed, robot index, sensor index, stamp sec, stamp nsec]``, so two runs with the same
+seed give the same value for the same sensor and stamp whatever the order in which the
+subscriber threads run, and whichever poses the rate limit skipped.
 
 Private parameters: ``~scenario`` (required), ``~robot`` (required), ``~seed`` (int, 0),
 ``~topic_prefix`` (scenario's ``vicon.topic_prefix``), ``~min_period`` (float s, 0.5 dt:
 per sensor, poses closer than this to the previous measurement are skipped).
 """
+import threading
+
 import numpy as np
 import rospy
 from geometry_msgs.msg import PoseStamped
@@ -35,15 +41,18 @@ class ViconNode:
         prefix = params.get("topic_prefix", sc.vicon["topic_prefix"])
         self.min_period = params.number("min_period", 0.5 * sc.dt, 0.0)
         self.frame = sc.vicon["frame_id"]
-        self.rng = np.random.default_rng([seed, list(sc.robots).index(robot), 7])
+        self.seed, self.robot_index = seed, list(sc.robots).index(robot)
         self.pub = rospy.Publisher("measurements", MeasurementMsg, queue_size=100)
+        self.lock = threading.Lock()   # seq and the rate limiter are shared by subscriber threads
         self.seq = 0
         self.last = {}
         self.subs = []
         bias_sensors = []
         rb = sc.robots[robot]
-        for sensor in rb.sensors:
+        self.sensor_index = {}
+        for i, sensor in enumerate(rb.sensors):
             m = sensor.models[0]
+            self.sensor_index[m.name] = i
             if sensor.kind == "biased_position":
                 t, s = m.variables
                 truth = self._truth(s)
@@ -62,7 +71,7 @@ class ViconNode:
                                                   queue_size=20))
             else:
                 self.timer = rospy.Timer(rospy.Duration(sc.dt), lambda e: self._bias(bias_sensors,
-                                                                                     rospy.Time.now().to_sec()))
+                                                                                     rospy.Time.now()))
 
     def _truth(self, s):
         v = self.sc.truth_values.get(s)
@@ -71,12 +80,11 @@ class ViconNode:
                                     "motion-capture data)" % (rospy.resolve_name("~scenario"), s.name))
         return v
 
-    def _publish(self, sensor, model, stamp, z):
-        self.seq += 1
+    def _publish(self, sensor, model, stamp, z, seq):
         msg = MeasurementMsg()
         msg.header = convert.header(stamp, self.frame)
         msg.source = "%s/vicon" % self.robot
-        msg.seq = self.seq
+        msg.seq = seq
         msg.sensor = sensor.kind
         msg.variables = [v.name for v in model.variables]
         msg.landmark = -1
@@ -84,31 +92,39 @@ class ViconNode:
         msg.covariance = model.R.ravel().tolist()
         self.pub.publish(msg)
 
-    def _due(self, key, stamp):
-        last = self.last.get(key)
-        if last is not None and stamp - last < self.min_period - 1e-9:
-            return False
-        self.last[key] = stamp
-        return True
+    def _take(self, key, stamp):
+        """The next seq if a measurement of sensor ``key`` is due at ``stamp`` (rate limit), else None."""
+        with self.lock:
+            last = self.last.get(key)
+            if last is not None and stamp - last < self.min_period - 1e-9:
+                return None
+            self.last[key] = stamp
+            self.seq += 1
+            return self.seq
 
-    def _noise(self, model):
-        return np.linalg.cholesky(model.R) @ self.rng.standard_normal(model.dim)
+    def _noise(self, model, stamp):
+        """:math:`v = L e`, :math:`LL^T = R`, :math:`e \\sim N(0, I)` drawn from (seed, robot, sensor, stamp)."""
+        rng = np.random.default_rng([self.seed, self.robot_index, self.sensor_index[model.name],
+                                     int(stamp.secs), int(stamp.nsecs)])
+        return np.linalg.cholesky(model.R) @ rng.standard_normal(model.dim)
 
     def _target_cb(self, pose, args):
         sensor, model, bias = args
-        stamp = pose.header.stamp.to_sec()
-        if not self._due(model.name, stamp):
+        st = pose.header.stamp
+        seq = self._take(model.name, st.to_sec())
+        if seq is None:
             return
         p = np.array([pose.pose.position.x, pose.pose.position.y])
-        self._publish(sensor, model, stamp, p + bias + self._noise(model))
+        self._publish(sensor, model, st.to_sec(), p + bias + self._noise(model, st), seq)
 
     def _own_cb(self, pose, sensors):
-        self._bias(sensors, pose.header.stamp.to_sec())
+        self._bias(sensors, pose.header.stamp)
 
-    def _bias(self, sensors, stamp):
+    def _bias(self, sensors, st):
         for sensor, model, bias in sensors:
-            if self._due(model.name, stamp):
-                self._publish(sensor, model, stamp, bias + self._noise(model))
+            seq = self._take(model.name, st.to_sec())
+            if seq is not None:
+                self._publish(sensor, model, st.to_sec(), bias + self._noise(model, st), seq)
 
 
 def main():
