@@ -42,7 +42,8 @@ class ViconNode:
         self.min_period = params.number("min_period", 0.5 * sc.dt, 0.0)
         self.frame = sc.vicon["frame_id"]
         self.seed, self.robot_index = seed, list(sc.robots).index(robot)
-        self.pub = rospy.Publisher("measurements", MeasurementMsg, queue_size=100)
+        # queue: ~20-100 measurements/s; 1000 keeps 10 s of them for a subscriber that stalls
+        self.pub = rospy.Publisher("measurements", MeasurementMsg, queue_size=1000)
         self.lock = threading.Lock()   # seq and the rate limiter are shared by subscriber threads
         self.seq = 0
         self.last = {}

@@ -1,0 +1,283 @@
+"""Operating the robots as a field engineer does (real roscore, roslaunch, rosbag play):
+
+* two ``robot.launch`` on a recorded, vrpn_client_ros-shaped motion-capture bag with
+  epoch stamps and a foreign body, on sim time, started before ``rosbag play --clock``
+  exactly as the README says: every step after the first pose fuses, none is late;
+* the same twice with the same seeds: identical measurement noise per (sensor, stamp),
+  identical estimates where the message timing is the same;
+* a fusion node stopped (SIGSTOP) for 5 s: the queued measurements are used, not dropped;
+* SIGINT: the last step's estimate and the final diagnostics still reach a subscriber, and
+  the node is gone within 1 s;
+* a start time far from the node's clock: a clear error naming ~start_time and the clock.
+
+Every process is stopped by ``Managed.stop`` (process groups); every wait is bounded.
+"""
+import math
+import os
+import signal
+import subprocess
+import time
+import xmlrpc.client
+
+import numpy as np
+import pytest
+
+from fgddf_ros import processes
+
+from conftest import CONFIG, ROOT, require_ros
+
+require_ros()
+
+HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
+LAUNCH = os.path.join(ROOT, "launch")
+NODE = os.path.join(ROOT, "catkin_ws", "devel", "lib", "fgddf_ros", "fusion_node")
+DT = 0.1
+#: an epoch-sized first stamp that is not a multiple of dt (as a real mocap recording)
+T0 = 1765900000.037
+ROBOTS = ("robot1", "robot2")
+
+
+def wait_until(pred, timeout, what):
+    t_end = time.time() + timeout
+    while time.time() < t_end:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError("timed out after %.0f s waiting for %s" % (timeout, what))
+
+
+def write_mocap_bag(path, duration, rate=100.0):
+    """A vrpn_client_ros-shaped bag: ``/vrpn_client_node/<body>/pose`` (PoseStamped) at ``rate`` Hz
+    for the scenario's five targets, both Jackals and a body the scenario does not know."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    T = ts.types
+    PoseStamped, Header, Time = T["geometry_msgs/msg/PoseStamped"], T["std_msgs/msg/Header"], \
+        T["builtin_interfaces/msg/Time"]
+    Pose, Point, Quat = T["geometry_msgs/msg/Pose"], T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]
+    bodies = ["target%d" % i for i in range(1, 6)] + ["jackal1", "jackal2", "wand"]
+    n = int(round(duration * rate))
+    with Writer(path) as w:
+        conns = {b: w.add_connection("/vrpn_client_node/%s/pose" % b, "geometry_msgs/msg/PoseStamped",
+                                     typestore=ts) for b in bodies}
+        for k in range(n):
+            ns = int(round(T0 * 1e9)) + int(round(k * 1e9 / rate))
+            t = (ns - int(round(T0 * 1e9))) * 1e-9
+            for i, b in enumerate(bodies):
+                x, y = -4.0 + 0.5 * t + i, 2.0 * math.sin(0.3 * t + i)
+                msg = PoseStamped(header=Header(seq=k, stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9),
+                                                frame_id="world"),
+                                  pose=Pose(position=Point(x=x, y=y, z=0.0), orientation=Quat(x=0.0, y=0.0, z=0.0,
+                                                                                               w=1.0)))
+                w.write(conns[b], ns, ts.serialize_ros1(msg, "geometry_msgs/msg/PoseStamped"))
+    return [c for c in ("/vrpn_client_node/%s/pose" % b for b in bodies)]
+
+
+class Collector:
+    """Subscriptions of the test process to both robots' estimates and measurements and to /diagnostics."""
+
+    def __init__(self, rospy):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from fgddf_ros.msg import Estimate, Measurement
+        self.est = {r: [] for r in ROBOTS}
+        self.meas = {r: [] for r in ROBOTS}
+        self.diag = {r: [] for r in ROBOTS}
+        self.subs = []
+        for r in ROBOTS:
+            self.subs.append(rospy.Subscriber("/%s/estimate" % r, Estimate, self.est[r].append, queue_size=1000))
+            self.subs.append(rospy.Subscriber("/%s/measurements" % r, Measurement, self.meas[r].append,
+                                              queue_size=1000))
+        self.subs.append(rospy.Subscriber("/diagnostics", DiagnosticArray, self._diag, queue_size=100))
+
+    def _diag(self, arr):
+        for st in arr.status:
+            r = st.hardware_id
+            if r in self.diag:
+                self.diag[r].append((time.time(), {kv.key: kv.value for kv in st.values}))
+
+    def connected(self):
+        return all(s.get_num_connections() > 0 for s in self.subs)
+
+    def close(self):
+        for s in self.subs:
+            s.unregister()
+
+
+def node_pid(uri_of_master, name):
+    code, _, uri = xmlrpc.client.ServerProxy(uri_of_master).lookupNode("/fgddf_tests", name)
+    assert code == 1, name
+    return xmlrpc.client.ServerProxy(uri).getPid("/fgddf_tests")[2]
+
+
+def subscribed(master, topic, node):
+    _, subs, _ = master.getSystemState()
+    return any(t == topic and node in nodes for t, nodes in subs)
+
+
+def run_on_mocap_bag(env, d, rospy, name, duration=8.0, seed=5, stall=None):
+    """README procedure: robots (use_sim_time) first, then ``rosbag play --clock`` of a mocap bag.
+
+    ``stall=(after, seconds)`` SIGSTOPs robot1's fusion node ``after`` s into the playback.
+    Returns the Collector (after SIGINT to the robots, so the last estimates are in)."""
+    import rosgraph
+    bag = os.path.join(d, name + ".bag")
+    topics = write_mocap_bag(bag, duration)
+    master = rosgraph.Master("/fgddf_tests")
+    col = Collector(rospy)
+    robots = []
+    play = None
+    try:
+        for r in ROBOTS:
+            robots.append(processes.roslaunch(
+                os.path.join(LAUNCH, "robot.launch"),
+                {"robot": r, "config": HW, "rule": "hs_cf", "seed": seed, "use_sim_time": "true",
+                 "start_time": "%.3f" % T0}, env, os.path.join(d, "%s_%s.log" % (name, r))))
+        for r in ROBOTS:
+            wait_until(lambda: subscribed(master, "/vrpn_client_node/target3/pose", "/%s/vicon" % r), 40,
+                       "%s's Vicon node" % r)
+            wait_until(lambda: subscribed(master, "/%s/measurements" % r, "/%s/fusion" % r), 40,
+                       "%s's fusion node" % r)
+        wait_until(col.connected, 20, "the test's subscriptions")
+        wanted = [t for t in topics if not t.endswith("/wand/pose")]
+        play = processes.Managed(["rosbag", "play", "--clock", "-q", "--wait-for-subscribers", bag, "--topics"]
+                                 + wanted, env, os.path.join(d, name + "_play.log"))
+        if stall:
+            after, seconds = stall
+            wait_until(lambda: any(e.step >= int(after / DT) for e in col.est["robot1"]), 30, "the stall point")
+            pid = node_pid(env["ROS_MASTER_URI"], "/robot1/fusion")
+            os.kill(pid, signal.SIGSTOP)
+            try:
+                time.sleep(seconds)
+            finally:
+                os.kill(pid, signal.SIGCONT)
+        wait_until(lambda: play.proc.poll() is not None, duration + 40, "rosbag play to finish")
+        # the last step the clock reaches is published only when the node stops (SIGINT flush)
+        last = int(duration / DT) - 2
+        wait_until(lambda: all(any(e.step >= last for e in col.est[r]) for r in ROBOTS), 10, "the last steps")
+    finally:
+        col.t_stop = time.time()
+        for p in robots:
+            assert p.stop() is not None
+        if play is not None:
+            play.stop()
+        master.setParam("/use_sim_time", False)
+        time.sleep(0.3)
+        col.close()
+    return col
+
+
+def by_step(ests):
+    out = {}
+    for e in ests:
+        out[e.step] = e   # a step is published once; the flush at shutdown repeats the current one
+    return out
+
+
+def final_counts(col, robot):
+    assert col.diag[robot], "no diagnostics of %s" % robot
+    return col.diag[robot][-1][1]
+
+
+@pytest.fixture(scope="module")
+def two_runs(ros_master, rospy_node):
+    env, d = ros_master
+    return [run_on_mocap_bag(env, d, rospy_node, "mocap_run%d" % i) for i in (1, 2)]
+
+
+def test_robots_on_a_recorded_mocap_bag_fuse_every_step(two_runs):
+    col = two_runs[0]
+    nb = {"robot1": "robot2", "robot2": "robot1"}
+    for r in ROBOTS:
+        steps = by_step(col.est[r])
+        assert 0 in steps or min(steps) <= 1, sorted(steps)[:5]
+        last = max(steps)
+        assert last >= 78, last
+        # every step after the first pose (at T0 = step 0) has measurements and fuses its neighbour
+        for k in range(1, last + 1):
+            e = steps.get(k)
+            assert e is not None, "%s: step %d not published" % (r, k)
+            assert abs(e.header.stamp.to_sec() - (T0 + k * DT)) < 1e-3   # bag time, not wall time
+            assert list(e.fused_senders) == [nb[r]], (r, k, list(e.fused_senders))
+            assert len(e.measurement_seqs) > 0, (r, k)
+        c = final_counts(col, r)
+        assert c["%s/late" % nb[r]] == "0" and c["%s/stale" % nb[r]] == "0", c
+        assert c["measurements/stale"] == "0" if "measurements/stale" in c else True
+        assert int(c["%s/fused" % nb[r]]) >= last
+
+
+def test_same_seeds_give_identical_measurements_and_estimates(two_runs):
+    a, b = two_runs
+    for r in ROBOTS:
+        ma = {(tuple(m.variables), m.header.stamp.to_nsec()): tuple(m.value) for m in a.meas[r]}
+        mb = {(tuple(m.variables), m.header.stamp.to_nsec()): tuple(m.value) for m in b.meas[r]}
+        common = set(ma) & set(mb)
+        assert len(common) >= 0.95 * max(len(ma), len(mb)) and len(common) > 300, (len(ma), len(mb), len(common))
+        assert all(ma[k] == mb[k] for k in common)   # bit-identical noise per (sensor, stamp)
+        ea, eb = by_step(a.est[r]), by_step(b.est[r])
+        same = 0
+        for k in sorted(set(ea) & set(eb)):
+            x, y = ea[k], eb[k]
+            if list(x.measurement_seqs) == list(y.measurement_seqs) and \
+                    list(x.fused_senders) == list(y.fused_senders) and len(x.fused_seqs) == len(y.fused_seqs):
+                d = np.abs(np.array(x.mean) - np.array(y.mean)).max()
+                assert d <= 1e-9 * max(1.0, np.abs(x.mean).max()), (r, k, d)
+                same += 1
+            else:
+                break   # after a timing difference the two runs may differ legitimately
+        assert same >= 70, (r, same)
+
+
+def test_last_estimate_and_diagnostics_survive_sigint(two_runs):
+    """The bag's clock ends at T0 + 7.99 s: step 79 is processed (at T0 + 7.93) but its estimate
+    is published only by the shutdown flush, and the final diagnostics come after SIGINT."""
+    col = two_runs[0]
+    for r in ROBOTS:
+        steps = by_step(col.est[r])
+        assert max(steps) == 79, (r, max(steps))
+        after = [c for t, c in col.diag[r] if t >= col.t_stop]
+        assert after and after[-1]["step"] == "79", (r, after[-1:] and after[-1]["step"])
+
+
+def test_a_stalled_node_uses_the_measurements_queued_meanwhile(ros_master, rospy_node):
+    env, d = ros_master
+    col = run_on_mocap_bag(env, d, rospy_node, "stall", duration=12.0, stall=(3.0, 5.0))
+    steps = by_step(col.est["robot1"])
+    c = final_counts(col, "robot1")
+    assert int(c["steps_without_fusion"]) >= 30, c        # the stall really skipped fusion phases
+    assert c.get("measurements/stale", "0") == "0", c       # ... but no measurement was thrown away
+    missing = [k for k in range(1, max(steps) + 1) if k in steps and not steps[k].measurement_seqs]
+    assert not missing, missing
+    assert all(k in steps for k in range(1, max(steps) + 1))
+
+
+def _fusion_node(env, d, name, **params):
+    cmd = [NODE, "__name:=%s" % name, "_scenario:=%s" % HW, "_robot:=robot1"] + \
+        ["_%s:=%s" % kv for kv in params.items()]
+    return processes.Managed(cmd, env, os.path.join(d, name + ".log"))
+
+
+def test_sigint_ends_a_waiting_node_within_one_second(ros_master):
+    env, d = ros_master
+    node = _fusion_node(env, d, "sigint_node", start_time="%.3f" % (time.time() + 60))
+    try:
+        wait_until(lambda: "waiting" in node.output(), 30, "the node to wait for step 0")
+        t = time.time()
+        os.killpg(node.proc.pid, signal.SIGINT)
+        node.proc.wait(5)
+        assert time.time() - t <= 1.0, time.time() - t
+        assert node.proc.returncode == 0, node.output()[-2000:]
+    finally:
+        node.stop()
+
+
+@pytest.mark.parametrize("offset, words", [(-1e6, "in the past"), (1e6, "in the future")])
+def test_unreachable_start_time_is_a_clear_error(ros_master, offset, words):
+    env, d = ros_master
+    name = "far_start_%d" % (offset > 0)
+    cmd = [NODE, "__name:=%s" % name, "_scenario:=%s" % HW, "_robot:=robot1",
+           "_start_time:=%.3f" % (time.time() + offset)]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stdout[-2000:] + out.stderr[-2000:]
+    assert "/%s/start_time" % name in out.stderr and words in out.stderr and "wall time" in out.stderr, out.stderr
