@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from fgddf_ros import processes
+from fgddf_ros.scenario import load_scenario
 
 from conftest import CONFIG, ROOT, require_ros
 
@@ -203,7 +204,10 @@ def test_robots_on_a_recorded_mocap_bag_fuse_every_step(two_runs):
             assert len(e.measurement_seqs) > 0, (r, k)
         c = final_counts(col, r)
         assert c["%s/late" % nb[r]] == "0" and c["%s/stale" % nb[r]] == "0", c
-        assert c["measurements/stale"] == "0" if "measurements/stale" in c else True
+        # only the measurements of the very first pose (stamped T0 = step 0, the prior) are stale
+        at_t0 = sum(1 for m in col.meas[r] if m.header.stamp.to_sec() <= T0 + 1e-4)
+        n_sensors = len(load_scenario(HW).robots[r].sensors)
+        assert int(c.get("measurements/stale", "0")) == at_t0 <= n_sensors, (c.get("measurements/stale"), at_t0)
         assert int(c["%s/fused" % nb[r]]) >= last
 
 
@@ -245,8 +249,11 @@ def test_a_stalled_node_uses_the_measurements_queued_meanwhile(ros_master, rospy
     col = run_on_mocap_bag(env, d, rospy_node, "stall", duration=12.0, stall=(3.0, 5.0))
     steps = by_step(col.est["robot1"])
     c = final_counts(col, "robot1")
+    print("stall: steps_without_fusion %s, catchups %s, measurements/stale %s, accepted %s" % (
+        c["steps_without_fusion"], c["catchups"], c.get("measurements/stale"), c["measurements/accepted"]))
     assert int(c["steps_without_fusion"]) >= 30, c        # the stall really skipped fusion phases
-    assert c.get("measurements/stale", "0") == "0", c       # ... but no measurement was thrown away
+    at_t0 = sum(1 for m in col.meas["robot1"] if m.header.stamp.to_sec() <= T0 + 1e-4)
+    assert int(c.get("measurements/stale", "0")) == at_t0, c   # ... but no measurement was thrown away
     missing = [k for k in range(1, max(steps) + 1) if k in steps and not steps[k].measurement_seqs]
     assert not missing, missing
     assert all(k in steps for k in range(1, max(steps) + 1))
@@ -266,6 +273,7 @@ def test_sigint_ends_a_waiting_node_within_one_second(ros_master):
         t = time.time()
         os.killpg(node.proc.pid, signal.SIGINT)
         node.proc.wait(5)
+        print("SIGINT to exit: %.3f s" % (time.time() - t))
         assert time.time() - t <= 1.0, time.time() - t
         assert node.proc.returncode == 0, node.output()[-2000:]
     finally:

@@ -84,6 +84,8 @@ class FusionNode:
         self.start_param = start
         self.stop = threading.Event()
         self.last_intake = time.monotonic()
+        self.newest_intake = None   # stamp of the newest measurement received (any status)
+        self.catchups = 0           # times the loop caught up several steps (stall, late start)
         if not start:   # (with ~start_time set, nothing waits: topics come up before /clock does)
             start = math.ceil(self._wait_for_time() / sc.dt) * sc.dt
             rospy.logwarn("%s: ~start_time not set; step 0 is at %.3f (set the same ~start_time on every "
@@ -140,7 +142,7 @@ class FusionNode:
             if now >= t:
                 return now
             # sim time may run faster than the wall: poll it at 100 Hz; wall time: sleep the rest
-            self.stop.wait(min(t - now, 0.25) if wall else 0.01)
+            self.stop.wait(min(t - now, 0.1) if wall else 0.01)
         return rospy.get_rostime().to_sec()
 
     def clock_name(self):
@@ -173,6 +175,9 @@ class FusionNode:
     # -- callbacks ---------------------------------------------------------------------------
     def on_measurement(self, m):
         self.last_intake = time.monotonic()
+        t = m.header.stamp.to_sec()
+        if self.newest_intake is None or t > self.newest_intake:
+            self.newest_intake = t
         with self.lock:
             status = self.rt.on_measurement(m.header.stamp.to_sec(), m.source, m.seq, m.sensor,
                                             list(m.variables), m.landmark, list(m.value), list(m.covariance))
@@ -255,7 +260,7 @@ class FusionNode:
         st = DiagnosticStatus(name="fgddf/%s" % self.robot, hardware_id=self.robot)
         kv = [("step", d["step"]), ("rule", d["rule"]), ("conservative", d["conservative"]),
               ("lambda", "%.6f" % d["lambda"]), ("unknown_sender", d["unknown_sender"]),
-              ("steps_without_fusion", d["steps_without_fusion"])]
+              ("steps_without_fusion", d["steps_without_fusion"]), ("catchups", self.catchups)]
         kv += [("measurements/%s" % k, v) for k, v in sorted(d["measurements"].items())]
         warn = False
         for nb, c in d["links_runtime"].items():
@@ -278,17 +283,16 @@ class FusionNode:
         self.pub_diag.publish(arr)
 
     # -- main loop -----------------------------------------------------------------------------
-    def _drain(self, due):
-        """Before catching up several steps (after a stall: SIGSTOP, swap, a blocked disk), let the
-        subscriber threads hand over the measurements queued meanwhile, so that the skipped steps
-        are processed with them instead of counting them stale. Waits until the intake has been
-        quiet for 50 ms or a measurement stamped at the due step arrived, at most 1 s (wall)."""
-        t_due = self.rt.step_time(due)
+    def _drain(self):
+        """After a stall (SIGSTOP, swap, a blocked disk: the loop was not running), let the
+        subscriber threads hand over the measurements (and /clock messages) queued meanwhile,
+        so that the skipped steps are processed with them instead of counting them stale.
+        Waits until the newest measurement received is within 2 dt of the clock, or the intake
+        has been quiet for 50 ms (a silent sensor), at most 1 s (wall)."""
         t0 = time.monotonic()
         while self._running() and time.monotonic() - t0 < 1.0:
-            with self.lock:
-                newest = self.rt.newest_pending_stamp()
-            if newest is not None and newest >= t_due - 1e-4:
+            now = rospy.get_rostime().to_sec()
+            if self.newest_intake is not None and self.newest_intake >= now - 2.0 * self.rt.dt:
                 return
             if time.monotonic() - self.last_intake > 0.05:
                 return
@@ -299,6 +303,7 @@ class FusionNode:
         if not self._running():
             return self.shutdown()
         self.check_start(now)
+        self.loop_wall = time.monotonic()
         last = now
         next_diag = now + self.diag_period
         while self._running():
@@ -315,8 +320,14 @@ class FusionNode:
                              "%.1f s; stopping" % (self.robot, self.clock_name(), now, gap, self.rt.agent.step,
                                                    self.max_catchup))
                 break
-            if due > self.rt.agent.step + 1:
-                self._drain(due)
+            wall = time.monotonic()
+            stalled = wall - self.loop_wall > 0.5   # the loop never waits that long (see _wait_until)
+            self.loop_wall = wall
+            if stalled or due > self.rt.agent.step + 1:   # catching up: take the queued inputs first
+                self.catchups += 1
+                self._drain()
+                self.loop_wall = time.monotonic()
+                now = max(now, rospy.get_rostime().to_sec())
             with self.lock:
                 outgoing, acks = self.rt.tick(now)
                 records = self.rt.take_finished()
@@ -340,7 +351,8 @@ class FusionNode:
         if not rospy.is_shutdown():
             self.publish_records(records)
             self.publish_diagnostics()
-            time.sleep(self.grace)
+            if self.pub_est.get_num_connections() or self.pub_diag.get_num_connections():
+                time.sleep(self.grace)   # publishing is asynchronous: let the queues drain
             rospy.signal_shutdown("%s: stopped" % self.robot)
 
 
