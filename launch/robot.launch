@@ -17,7 +17,9 @@
   <!-- set only when true, so that a replay.launch on the same master is not overridden -->
   <param if="$(arg use_sim_time)" name="/use_sim_time" value="true"/>
   <group ns="$(arg robot)">
-    <node pkg="fgddf_ros" type="fusion_node" name="fusion" output="$(arg output)">
+    <!-- clear_params: private parameters outlive a node on the master; a relaunch with fewer
+         arguments must not inherit the previous run's rule or success probability -->
+    <node pkg="fgddf_ros" type="fusion_node" name="fusion" output="$(arg output)" clear_params="true">
       <param name="scenario" value="$(arg config)"/>
       <param name="robot" value="$(arg robot)"/>
       <param name="rule" value="$(arg rule)" if="$(eval arg('rule') != '')"/>
@@ -27,7 +29,8 @@
       <param name="start_time" type="double" value="$(arg start_time)"/>
       <param name="max_catchup" type="double" value="$(arg max_catchup)"/>
     </node>
-    <node if="$(arg vicon)" pkg="fgddf_ros" type="vicon_measurement_node" name="vicon" output="$(arg output)">
+    <node if="$(arg vicon)" pkg="fgddf_ros" type="vicon_measurement_node" name="vicon" output="$(arg output)"
+          clear_params="true">
       <param name="scenario" value="$(arg config)"/>
       <param name="robot" value="$(arg robot)"/>
       <param name="seed" type="int" value="$(arg seed)"/>

@@ -289,3 +289,28 @@ def test_unreachable_start_time_is_a_clear_error(ros_master, offset, words):
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2, out.stdout[-2000:] + out.stderr[-2000:]
     assert "/%s/start_time" % name in out.stderr and words in out.stderr and "wall time" in out.stderr, out.stderr
+
+
+def test_a_relaunched_robot_does_not_inherit_the_previous_parameters(ros_master, rospy_node):
+    """Private parameters outlive a node on the master; robot.launch clears them, so a second
+    launch without ``rule``/``success_prob`` gets the scenario's, not the first launch's."""
+    import rosgraph
+    import yaml
+    from std_msgs.msg import String
+    env, d = ros_master
+    master = rosgraph.Master("/fgddf_tests")
+    got = []
+    for i, extra in enumerate(({"rule": "isolated", "success_prob": "0.0"}, {})):
+        args = {"robot": "robot2", "config": HW, "vicon": "false", "start_time": "%.3f" % (time.time() + 60)}
+        args.update(extra)
+        launch = processes.roslaunch(os.path.join(LAUNCH, "robot.launch"), args, env,
+                                     os.path.join(d, "relaunch%d.log" % i))
+        try:
+            wait_until(lambda: master.hasParam("/robot2/fusion/start_time"), 30, "the node's parameters")
+            msg = rospy_node.wait_for_message("/robot2/settings", String, timeout=30)
+            got.append(yaml.safe_load(msg.data))
+        finally:
+            launch.stop()
+    sc = load_scenario(HW)
+    assert got[0]["rule"] == "isolated" and got[0]["success_prob"] == 0.0
+    assert got[1]["rule"] == sc.rule and got[1]["success_prob"] == sc.success_prob, got[1]

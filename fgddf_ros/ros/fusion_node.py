@@ -285,16 +285,19 @@ class FusionNode:
     # -- main loop -----------------------------------------------------------------------------
     def _drain(self):
         """After a stall (SIGSTOP, swap, a blocked disk: the loop was not running), let the
-        subscriber threads hand over the measurements (and /clock messages) queued meanwhile,
-        so that the skipped steps are processed with them instead of counting them stale.
-        Waits until the newest measurement received is within 2 dt of the clock, or the intake
-        has been quiet for 50 ms (a silent sensor), at most 1 s (wall)."""
+        subscriber threads hand over the measurements and /clock messages queued meanwhile, so
+        that the skipped steps are processed with them instead of counting them stale.
+
+        All threads resume together, so the node first yields 0.2 s (wall) to the subscriber
+        threads, then waits until the newest measurement received is within 2 dt of the
+        (re-read) clock, or no measurement came for 0.1 s (a silent sensor); 1 s at most."""
         t0 = time.monotonic()
+        self.stop.wait(0.2)
         while self._running() and time.monotonic() - t0 < 1.0:
             now = rospy.get_rostime().to_sec()
             if self.newest_intake is not None and self.newest_intake >= now - 2.0 * self.rt.dt:
                 return
-            if time.monotonic() - self.last_intake > 0.05:
+            if time.monotonic() - max(self.last_intake, t0 + 0.2) > 0.1:
                 return
             self.stop.wait(0.01)
 
