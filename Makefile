@@ -39,10 +39,10 @@ test-noetic:
 	  echo "[noetic] Noetic-stack tests took $$(( $$(date +%s) - start )) s"; fi
 
 demo: build
-	@$(ROSENV) $(PY) -m fgddf_ros.demo $(DEMO_ARGS)
+	@$(ROSENV) $(PY) -m fgddf_ros.programs.demo $(DEMO_ARGS)
 
 bench: build
-	@$(PY) -m fgddf_ros.bench $(BENCH_ARGS)
+	@$(PY) -m fgddf_ros.programs.bench $(BENCH_ARGS)
 
 clean:
 	rm -rf catkin_ws/build catkin_ws/devel catkin_ws/src/CMakeLists.txt .pytest_cache out

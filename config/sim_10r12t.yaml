@@ -1,7 +1,7 @@
 # fgddf_ros scenario: sim_10r12t - the paper's nonlinear simulation study (Section IV-A).
 # A chain network robot1 - robot2 - ...; robot i estimates its pose r_i = [x, y, theta]
 # (local) and the targets of Table II (2-D positions, shared with neighbours).
-# Written by `python -m fgddf_ros.chain`; the schema is that of config/hardware_2r5t.yaml.
+# Written by `python -m fgddf_ros.scenario.chain`; the schema is that of config/hardware_2r5t.yaml.
 # Units: m, s, rad. Covariances: a number (times I), a list (diagonal) or a full matrix.
 
 scenario:

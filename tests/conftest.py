@@ -53,7 +53,7 @@ def ros_master(tmp_path_factory):
     Sets ROS_MASTER_URI/ROS_IP for this process (rospy) and returns (env, tmpdir) for
     subprocesses (roslaunch, nodes).
     """
-    from fgddf_ros import processes
+    from fgddf_ros.ros import processes
     d = str(tmp_path_factory.mktemp("ros"))
     port = processes.free_port()
     env = processes.ros_env(port, os.path.join(d, "ros_home"))

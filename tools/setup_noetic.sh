@@ -46,7 +46,7 @@ echo "$PWD" > "$site/fgddf_ros_src.pth"
 cat > "$VENV/bin/fgddf" <<EOS
 #!$PWD/$VENV/bin/python
 import sys
-from fgddf_ros.cli import main
+from fgddf_ros.programs.cli import main
 sys.exit(main())
 EOS
 chmod +x "$VENV/bin/fgddf"

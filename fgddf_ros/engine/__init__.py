@@ -10,7 +10,7 @@ from .errors import (DuplicateVariableError, FgddfError, InputError, MessageErro
                      ShapeError, UnknownVariableError)
 from .fusion import RULES, FusionMessage, ci_weight, make_rule, message_floats
 from .gaussian import InfoGaussian, product_of
-from .graph import InformationFilter
+from .information_filter import InformationFilter
 from .models import (Bicycle, LinearDynamics, LinearMeasurement, Measurement, RangeBearing, Static,
                      constant_velocity, controlled_position, wrap_angle)
 from .variables import Key, Kind, Scope, Variable

@@ -25,7 +25,7 @@ from .conservative import ConservativeLayout, make_scheme
 from .errors import InputError, MessageError, PhaseError, UnknownVariableError
 from .fusion import ChannelFilter, FusionMessage, make_rule
 from .gaussian import schur_marginal, trailing_marginal
-from .graph import InformationFilter
+from .information_filter import InformationFilter
 from .linalg import SYMMETRY_RTOL, potrf
 from .variables import Scope, Variable
 

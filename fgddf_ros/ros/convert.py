@@ -13,7 +13,7 @@ from ..engine import FusionMessage, MessageError
 from ..msg import Estimate as EstimateMsg
 from ..msg import FusionAck as AckMsg
 from ..msg import FusionMessage as FusionMsg
-from ..protocol import Ack
+from ..runtime.robot import Ack
 
 
 def header(stamp, frame_id):
@@ -70,7 +70,7 @@ def ack_from_msg(m):
 
 
 def estimate_to_msg(robot, rule, rec, frame_id="world"):
-    """A :class:`~fgddf_ros.protocol.StepRecord` as ``fgddf_ros/Estimate``."""
+    """A :class:`~fgddf_ros.runtime.robot.StepRecord` as ``fgddf_ros/Estimate``."""
     out = EstimateMsg()
     out.header = header(rec.stamp, frame_id)
     out.robot, out.step, out.rule = robot, rec.step, rule

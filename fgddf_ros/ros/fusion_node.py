@@ -54,14 +54,14 @@ from ..msg import Estimate as EstimateMsg
 from ..msg import FusionAck as AckMsg
 from ..msg import FusionMessage as FusionMsg
 from ..msg import Measurement as MeasurementMsg
-from ..protocol import RobotRuntime
+from ..runtime.robot import RobotRuntime
 from . import convert, params
 
 NODE = "fgddf_fusion"
 
 
 class FusionNode:
-    """Wires a :class:`~fgddf_ros.protocol.RobotRuntime` to ROS topics under a lock."""
+    """Wires a :class:`~fgddf_ros.runtime.robot.RobotRuntime` to ROS topics under a lock."""
 
     def __init__(self):
         sc, robot = params.common()

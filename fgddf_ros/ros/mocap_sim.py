@@ -17,9 +17,9 @@ from geometry_msgs.msg import PoseStamped
 
 from ..engine import Kind
 from ..engine.errors import FgddfError
-from ..schema import ScenarioError
-from ..scenario import load_scenario
-from ..sim import simulate
+from ..scenario.yaml_nodes import ScenarioError
+from ..scenario.loader import load_scenario
+from ..sim.recording import simulate
 from . import convert, params
 
 NODE = "fgddf_mocap_sim"

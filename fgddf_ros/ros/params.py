@@ -5,8 +5,8 @@ import rospy
 
 from ..engine.conservative import SCHEMES
 from ..engine.fusion import RULES
-from ..schema import ScenarioError
-from ..scenario import load_scenario
+from ..scenario.yaml_nodes import ScenarioError
+from ..scenario.loader import load_scenario
 
 
 class ParamError(Exception):

@@ -7,11 +7,11 @@ import pytest
 import scipy.linalg
 
 from fgddf_ros.engine.conservative import ConditionalInflation, ConservativeLayout, UniformDeflation
-from fgddf_ros.engine.graph import Prediction
+from fgddf_ros.engine.information_filter import Prediction
 from fgddf_ros.engine import Scope, Variable
-from fgddf_ros.run import run_centralized, run_team
-from fgddf_ros.scenario import load_scenario
-from fgddf_ros.sim import simulate
+from fgddf_ros.sim.team import run_centralized, run_team
+from fgddf_ros.scenario.loader import load_scenario
+from fgddf_ros.sim.recording import simulate
 
 from conftest import CONFIG, random_spd
 

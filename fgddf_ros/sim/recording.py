@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from .engine import Kind, Measurement, wrap_angle
+from ..engine import Kind, Measurement, wrap_angle
 
 #: stream indices spawned from a run's seed
 TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM = 0, 1, 2

@@ -5,7 +5,7 @@ for a chain of robots ``1 - 2 - ... - n``: Dubins/bicycle robots (wheelbase 0.6 
 that localize with range and bearing to known landmarks and track their targets
 (2-D positions with a known control input) with range and bearing. ``write_yaml``
 renders it as a commented template; ``config/sim_5r6t.yaml`` and
-``config/sim_10r12t.yaml`` were written by ``python -m fgddf_ros.chain``.
+``config/sim_10r12t.yaml`` were written by ``python -m fgddf_ros.scenario.chain``.
 """
 import os
 import sys
@@ -99,7 +99,7 @@ def write_yaml(d, path):
     L = ["# fgddf_ros scenario: %s - the paper's nonlinear simulation study (Section IV-A)." % s["name"],
          "# A chain network robot1 - robot2 - ...; robot i estimates its pose r_i = [x, y, theta]",
          "# (local) and the targets of Table II (2-D positions, shared with neighbours).",
-         "# Written by `python -m fgddf_ros.chain`; the schema is that of config/hardware_2r5t.yaml.",
+         "# Written by `python -m fgddf_ros.scenario.chain`; the schema is that of config/hardware_2r5t.yaml.",
          "# Units: m, s, rad. Covariances: a number (times I), a list (diagonal) or a full matrix.",
          "", "scenario:",
          "  name: %s" % s["name"],

@@ -19,10 +19,10 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .demo import DEFAULT_CONFIG  # noqa: E402
-from .report import text_table  # noqa: E402
-from .run import run_centralized, run_team  # noqa: E402
-from .scenario import load_scenario  # noqa: E402
-from .sim import simulate  # noqa: E402
+from ..analysis.report import text_table  # noqa: E402
+from ..sim.team import run_centralized, run_team  # noqa: E402
+from ..scenario.loader import load_scenario  # noqa: E402
+from ..sim.recording import simulate  # noqa: E402
 
 REFERENCE_MS = 17.0
 

@@ -6,9 +6,9 @@ import sys
 
 import numpy as np
 
-from fgddf_ros.cli import main as fgddf
-from fgddf_ros.montecarlo import aggregate, run_once
-from fgddf_ros.scenario import load_scenario
+from fgddf_ros.programs.cli import main as fgddf
+from fgddf_ros.sim.montecarlo import aggregate, run_once
+from fgddf_ros.scenario.loader import load_scenario
 
 from conftest import CONFIG
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from fgddf_ros.engine import FusionMessage, MessageError, PhaseError
-from fgddf_ros.scenario import load_scenario
-from fgddf_ros.sim import simulate
+from fgddf_ros.scenario.loader import load_scenario
+from fgddf_ros.sim.recording import simulate
 
 from conftest import CONFIG, NO_ROS_PRELUDE, ROOT
 
@@ -126,10 +126,10 @@ def test_predict_several_steps_at_once(pair):
 def test_engine_imports_and_runs_without_rospy():
     """Import the engine, scenario and simulation while any import of ROS modules fails."""
     code = NO_ROS_PRELUDE + r"""
-import fgddf_ros.engine, fgddf_ros.scenario, fgddf_ros.sim, fgddf_ros.run
-from fgddf_ros.scenario import load_scenario
-from fgddf_ros.sim import simulate
-from fgddf_ros.run import run_team
+import fgddf_ros.engine, fgddf_ros.scenario.loader, fgddf_ros.sim.recording, fgddf_ros.sim.team
+from fgddf_ros.scenario.loader import load_scenario
+from fgddf_ros.sim.recording import simulate
+from fgddf_ros.sim.team import run_team
 sc = load_scenario(sys.argv[1])
 res = run_team(sc, simulate(sc, 0, steps=5))
 assert not [m for m in sys.modules if m.split('.')[0] in ('rospy', 'genpy', 'rosgraph')]

@@ -1,7 +1,7 @@
 """Tiny helpers to validate nested YAML data with errors that name the key path."""
 import numpy as np
 
-from .engine.errors import FgddfError
+from ..engine.errors import FgddfError
 
 
 class ScenarioError(FgddfError, ValueError):

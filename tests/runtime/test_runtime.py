@@ -1,13 +1,13 @@
-"""The fusion node's schedule without ROS (fgddf_ros.protocol.RobotRuntime): steps on a
+"""The fusion node's schedule without ROS (fgddf_ros.runtime.robot.RobotRuntime): steps on a
 shared clock, measurement windows, early/late/stale/duplicate messages, acks, drops."""
 import os
 
 import numpy as np
 import pytest
 
-from fgddf_ros.protocol import RobotRuntime
-from fgddf_ros.scenario import load_scenario
-from fgddf_ros.sim import simulate
+from fgddf_ros.runtime.robot import RobotRuntime
+from fgddf_ros.scenario.loader import load_scenario
+from fgddf_ros.sim.recording import simulate
 
 from conftest import CONFIG
 

@@ -19,11 +19,11 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from .engine.errors import FgddfError  # noqa: E402
-from .engine.fusion import RULES  # noqa: E402
-from .montecarlo import CENTRAL, aggregate, run_once  # noqa: E402
-from .report import fmt, markdown_table, progress, text_table  # noqa: E402
-from .scenario import load_scenario  # noqa: E402
+from ..engine.errors import FgddfError  # noqa: E402
+from ..engine.fusion import RULES  # noqa: E402
+from ..sim.montecarlo import CENTRAL, aggregate, run_once  # noqa: E402
+from ..analysis.report import fmt, markdown_table, progress, text_table  # noqa: E402
+from ..scenario.loader import load_scenario  # noqa: E402
 
 #: the paper's Table III (5 robots, mean RMSE +- spread [m]), for side-by-side reports
 PAPER_TABLE_III = {
@@ -204,7 +204,7 @@ def cmd_montecarlo(a):
                   n * (n + 3) // 2)]
     with open(os.path.join(a.out, "table.md"), "w") as f:
         f.write("\n".join(md) + "\n")
-    from .plots import error_figure, lambda_figure
+    from ..analysis.plots import error_figure, lambda_figure
     robot = a.plot_robot or ("robot6" if "robot6" in sc.robots else list(sc.robots)[len(sc.robots) // 2])
     if robot not in sc.robots:
         raise UsageError("--plot-robot: unknown robot %r (known: %s)" % (robot, ", ".join(sc.robots)))
@@ -221,10 +221,10 @@ def cmd_montecarlo(a):
 # scaling
 # ---------------------------------------------------------------------------
 def cmd_scaling(a):
-    from .chain import chain_scenario
-    from .plots import line_figure
-    from .run import run_centralized, run_team
-    from .sim import simulate
+    from ..scenario.chain import chain_scenario
+    from ..analysis.plots import line_figure
+    from ..sim.team import run_centralized, run_team
+    from ..sim.recording import simulate
     sizes = [int(x) for x in _floats(a.sizes, "sizes", 2, 10000)]
     os.makedirs(a.out, exist_ok=True)
     res = {"sizes": sizes, "steps": a.steps, "per_robot_ms": {}, "centralized_ms": []}
@@ -262,17 +262,17 @@ def cmd_scaling(a):
 # evaluate, replay
 # ---------------------------------------------------------------------------
 def cmd_evaluate(a):
-    from .evaluate import evaluate
-    from .truth import load_truth
+    from ..analysis.evaluate import evaluate
+    from ..analysis.truth import load_truth
     evaluate(a.bags, a.out, truth=load_truth(a.truth) if a.truth else None)
     print("\nwrote %s/{summary.json, errors.png, lambda_omega.png}" % a.out)
     return 0
 
 
 def cmd_replay(a):
-    from .bagio import read_bag
-    from .evaluate import evaluate_estimates, link_counts, scenario_of, write_outputs
-    from .replay import REPLAY_RTOL, check_replay, rerun
+    from ..analysis.bagio import read_bag
+    from ..analysis.evaluate import evaluate_estimates, link_counts, scenario_of, write_outputs
+    from ..analysis.replay import REPLAY_RTOL, check_replay, rerun
     bag = read_bag(a.bag)
     sc = scenario_of(bag)
     if a.success_prob is not None and not 0.0 <= a.success_prob <= 1.0:

@@ -26,14 +26,14 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from fgddf_ros.bagio import BagError, read_bag
-from fgddf_ros.cli import main as fgddf
-from fgddf_ros.evaluate import evaluate_bag, scenario_of
-from fgddf_ros.truth import from_bag_data
-from fgddf_ros.replay import REPLAY_RTOL, check_replay, rerun, scaled_difference
+from fgddf_ros.analysis.bagio import BagError, read_bag
+from fgddf_ros.programs.cli import main as fgddf
+from fgddf_ros.analysis.evaluate import evaluate_bag, scenario_of
+from fgddf_ros.analysis.truth import from_bag_data
+from fgddf_ros.analysis.replay import REPLAY_RTOL, check_replay, rerun, scaled_difference
 
 from conftest import NO_ROS_PRELUDE, ROOT
-from test_hardware_scenario import OracleKF
+from oracles import OracleKF
 
 BAGS = sorted(glob.glob(os.path.join(ROOT, "bags", "*.bag")))
 
@@ -199,7 +199,7 @@ def test_truncated_empty_and_foreign_bags_give_clear_errors(tmp_path, capsys):
 
 def test_evaluation_runs_where_rospy_cannot_be_imported(tmp_path):
     code = NO_ROS_PRELUDE + r"""
-from fgddf_ros.cli import main
+from fgddf_ros.programs.cli import main
 rc = main(['evaluate'] + sys.argv[2:] + ['--out', sys.argv[1]])
 assert not [m for m in sys.modules if m.split('.')[0] in ('rospy', 'rosbag', 'genpy')]
 sys.exit(rc)
@@ -215,7 +215,7 @@ def _copy_without(src, dst, drop_prefix):
     """A copy of bag ``src`` without the topics under ``drop_prefix`` (as recorded by a robot
     without the motion-capture topics)."""
     from rosbags.rosbag1 import Reader, Writer
-    from fgddf_ros.bagio import _msgdef_text
+    from fgddf_ros.analysis.bagio import _msgdef_text
     with Reader(src) as r, Writer(dst) as w:
         out = {}
         for c in r.connections:

@@ -9,7 +9,7 @@ import os
 import numpy as np
 import yaml
 
-from .engine.errors import FgddfError
+from ..engine.errors import FgddfError
 
 FGDDF_TYPES = ("fgddf_ros/msg/Estimate", "fgddf_ros/msg/FusionMessage", "fgddf_ros/msg/FusionAck",
                "fgddf_ros/msg/Measurement")

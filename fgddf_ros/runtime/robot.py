@@ -33,9 +33,9 @@ from collections import defaultdict
 
 import numpy as np
 
-from .engine import Measurement, MessageError
-from .engine.errors import FgddfError, InputError
-from .engine.models import LinearMeasurement, RangeBearing
+from ..engine import Measurement, MessageError
+from ..engine.errors import FgddfError, InputError
+from ..engine.models import LinearMeasurement, RangeBearing
 
 #: time tolerance [s]: ROS stamps are integer nanoseconds and epoch-sized doubles resolve ~0.2 us,
 #: so a stamp "at t_k" may differ from start_time + k dt by that much

@@ -11,11 +11,11 @@ import os
 import numpy as np
 import yaml
 
-from .engine import (Agent, Bicycle, InfoGaussian, Kind, LinearMeasurement, RangeBearing, Static,
+from ..engine import (Agent, Bicycle, InfoGaussian, Kind, LinearMeasurement, RangeBearing, Static,
                      Variable, centralized, constant_velocity, controlled_position, product_of)
-from .engine.conservative import SCHEMES
-from .engine.fusion import RULES
-from .schema import Node, ScenarioError, join, matrix, vector
+from ..engine.conservative import SCHEMES
+from ..engine.fusion import RULES
+from .yaml_nodes import Node, ScenarioError, join, matrix, vector
 
 #: dynamics types: dimension, position components (for RMSE and range-bearing), angle components
 DYNAMICS = {

@@ -9,9 +9,9 @@ compute figures.
 """
 import numpy as np
 
-from .metrics import consistency, nees, nees_bounds
-from .run import run_rule
-from .sim import simulate
+from ..analysis.metrics import consistency, nees, nees_bounds
+from .team import run_rule
+from .recording import simulate
 
 CENTRAL = "centralized"
 

@@ -22,8 +22,8 @@ import xmlrpc.client
 import numpy as np
 import pytest
 
-from fgddf_ros import processes
-from fgddf_ros.scenario import load_scenario
+from fgddf_ros.ros import processes
+from fgddf_ros.scenario.loader import load_scenario
 
 from conftest import CONFIG, ROOT, require_ros
 

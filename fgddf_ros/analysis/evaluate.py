@@ -15,7 +15,7 @@ from scipy.stats import chi2
 from .bagio import BagError, read_bag
 from .metrics import nees
 from .report import fmt, text_table
-from .scenario import load_scenario
+from ..scenario.loader import load_scenario
 from .truth import from_bag_data
 
 
@@ -32,7 +32,7 @@ def scenario_of(bag):
 def evaluate_bag(path, alpha=0.05, truth=None):
     """Summary dict and per-step series of one bag (see the module docstring).
 
-    ``truth``: a :class:`~fgddf_ros.truth.Truth` (default: the bag's own motion capture).
+    ``truth``: a :class:`~fgddf_ros.analysis.truth.Truth` (default: the bag's own motion capture).
     """
     bag = read_bag(path)
     sc = scenario_of(bag)

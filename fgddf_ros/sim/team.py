@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from .sim import streams
+from .recording import streams
 
 
 class RunResult:

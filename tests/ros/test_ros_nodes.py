@@ -11,11 +11,11 @@ import time
 import numpy as np
 import pytest
 
-from fgddf_ros import processes
-from fgddf_ros.bagio import read_bag
-from fgddf_ros.evaluate import scenario_of
-from fgddf_ros.replay import REPLAY_RTOL, ReplayCheck, reconstruct
-from fgddf_ros.scenario import load_scenario
+from fgddf_ros.ros import processes
+from fgddf_ros.analysis.bagio import read_bag
+from fgddf_ros.analysis.evaluate import scenario_of
+from fgddf_ros.analysis.replay import REPLAY_RTOL, ReplayCheck, reconstruct
+from fgddf_ros.scenario.loader import load_scenario
 
 from conftest import CONFIG, ROOT, require_ros
 
@@ -158,7 +158,7 @@ def test_replay_equivalence_hs_cf(hs_cf_bag):
 def test_success_prob_zero_equals_the_isolated_filter(p0_bag):
     bag = read_bag(p0_bag)
     sc = scenario_of(bag)
-    from fgddf_ros.protocol import RobotRuntime
+    from fgddf_ros.runtime.robot import RobotRuntime
     for robot in ("robot1", "robot2"):
         rt = RobotRuntime(sc, robot, rule="isolated", conservative="none")
         meas = {(m["source"], m["seq"]): rt.measurement(m["sensor"], m["variables"], m["landmark"], m["value"],
@@ -258,7 +258,7 @@ def test_fusion_node_runs_on_sim_time_from_a_played_bag(ros_master, rospy_node):
     import rosgraph
     rospy = rospy_node
     from fgddf_ros.msg import Estimate
-    from fgddf_ros.protocol import RobotRuntime
+    from fgddf_ros.runtime.robot import RobotRuntime
     env, d = ros_master
     src = [b for b in glob.glob(os.path.join(ROOT, "bags", "*.bag")) if "hs_cf_p1.0" in b][0]
     bag = read_bag(src)

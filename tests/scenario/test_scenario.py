@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import yaml
 
-from fgddf_ros.schema import ScenarioError
-from fgddf_ros.scenario import load_scenario
+from fgddf_ros.scenario.yaml_nodes import ScenarioError
+from fgddf_ros.scenario.loader import load_scenario
 
 from conftest import CONFIG
 

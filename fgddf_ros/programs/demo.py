@@ -15,9 +15,9 @@ import os
 import sys
 import time
 
-from .montecarlo import aggregate, run_once
-from .report import fmt, per_state_rows, progress, text_table
-from .scenario import load_scenario
+from ..sim.montecarlo import aggregate, run_once
+from ..analysis.report import fmt, per_state_rows, progress, text_table
+from ..scenario.loader import load_scenario
 
 DEFAULT_CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                               "config", "hardware_2r5t.yaml")
@@ -47,8 +47,8 @@ def offline(args):
 
 
 def ros_demo(args):
-    from . import processes
-    from .evaluate import evaluate
+    from ..ros import processes
+    from ..analysis.evaluate import evaluate
     sc = load_scenario(args.config)
     out = os.path.abspath(args.out)
     os.makedirs(out, exist_ok=True)

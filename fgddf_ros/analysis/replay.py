@@ -5,13 +5,13 @@ at each step - the measurements listed in each ``Estimate`` message, its own fus
 messages with the neighbours' acks, and the neighbours' messages it fused, in order -
 and returns the estimates it then computes, to compare with the recorded ones (replay
 equivalence). :func:`rerun` replays a whole team on the recorded measurements with
-another rule or success probability (see :mod:`fgddf_ros.cli`).
+another rule or success probability (see :mod:`fgddf_ros.programs.cli`).
 """
 import numpy as np
 
 from .bagio import BagError
-from .engine import FusionMessage
-from .protocol import RobotRuntime
+from ..engine import FusionMessage
+from ..runtime.robot import RobotRuntime
 
 
 def _settings(bag, robot):
@@ -162,7 +162,7 @@ def check_replay(bag, sc):
 
 def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
     """Replay the whole team on the bag's recorded measurements through the same
-    :class:`~fgddf_ros.protocol.RobotRuntime` the nodes use, on an ideal network clock.
+    :class:`~fgddf_ros.runtime.robot.RobotRuntime` the nodes use, on an ideal network clock.
 
     Each robot gets, at each step, the measurements its node used at that step; fusion
     messages are delivered within the step, the success probability is drawn per
