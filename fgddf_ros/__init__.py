@@ -6,7 +6,9 @@ __version__ = "0.1.0"
 # (sourcing catkin_ws/devel/setup.bash does the same through the devel __init__).
 import os as _os
 
-_devel = _os.path.join(_os.path.dirname(_os.path.dirname(_os.path.abspath(__file__))), "catkin_ws", "devel",
-                       "lib", "python3", "dist-packages", "fgddf_ros")
+#: the repository root (= the catkin package): config/, launch/, bags/, catkin_ws/
+ROOT = _os.path.dirname(_os.path.dirname(_os.path.abspath(__file__)))
+
+_devel = _os.path.join(ROOT, "catkin_ws", "devel", "lib", "python3", "dist-packages", "fgddf_ros")
 if _os.path.isdir(_os.path.join(_devel, "msg")) and _devel not in __path__:
     __path__.append(_devel)

@@ -10,6 +10,7 @@ import numpy as np
 import yaml
 
 from ..engine.errors import FgddfError
+from ..runtime import wire
 
 FGDDF_TYPES = ("fgddf_ros/msg/Estimate", "fgddf_ros/msg/FusionMessage", "fgddf_ros/msg/FusionAck",
                "fgddf_ros/msg/Measurement")
@@ -19,9 +20,7 @@ class BagError(FgddfError, ValueError):
     """A bag cannot be read or holds no fgddf_ros data; the message says which."""
 
 
-def stamp(h):
-    """Seconds of a ``std_msgs/Header`` stamp."""
-    return h.stamp.sec + 1e-9 * h.stamp.nanosec
+stamp = wire.stamp_of
 
 
 class BagData:
@@ -30,11 +29,10 @@ class BagData:
     Attributes
     ----------
     path : str
-    estimates : dict robot -> list of dict(step, stamp, variables, dims, mean, cov, deflation,
-        fused, measurements)
-    fusion : dict (sender, recipient) -> list of dict(step, seq, stamp, rule, variables, dims, zeta, Lambda)
-    acks : dict (sender, recipient) -> list of dict(step, seq, fused, reason, stamp)
-    measurements : dict robot -> list of dict(stamp, source, seq, sensor, variables, landmark, value, cov)
+    estimates : dict robot -> list of EstimateRecord (sorted by step)
+    fusion : dict (sender, recipient) -> list of FusionMessage (variables as names)
+    acks : dict (sender, recipient) -> list of Ack
+    measurements : dict robot -> list of MeasurementRecord
     mocap : dict body -> (stamps, xy) arrays
     settings : dict robot -> dict (the fusion node's latched settings)
     diagnostics : dict status name -> dict key -> value (last message)
@@ -109,37 +107,23 @@ def read_bag(path, require_estimates=True, require_fgddf=True):
         rows.sort()
         out.mocap[body] = (np.array([r[0] for r in rows]), np.array([r[1:] for r in rows]))
     for r in out.estimates.values():
-        r.sort(key=lambda e: e["step"])
+        r.sort(key=lambda e: e.step)
     return out
 
 
 def _collect(out, topic, msgtype, m):
     if msgtype == "fgddf_ros/msg/Estimate":
-        n = int(np.sum(m.dims))
-        out.estimates.setdefault(m.robot, []).append({
-            "step": int(m.step), "stamp": stamp(m.header), "rule": m.rule, "variables": list(m.variables),
-            "dims": [int(d) for d in m.dims], "mean": np.array(m.mean, dtype=float),
-            "cov": np.array(m.covariance, dtype=float).reshape(n, n), "deflation": float(m.deflation),
-            "fused": list(zip(m.fused_senders, [int(x) for x in m.fused_seqs])),
-            "fused_omegas": [float(x) for x in getattr(m, "fused_omegas", [])],
-            "measurements": list(zip(m.measurement_sources, [int(x) for x in m.measurement_seqs]))})
+        rec = wire.decode_estimate(m)
+        out.estimates.setdefault(rec.robot, []).append(rec)
     elif msgtype == "fgddf_ros/msg/FusionMessage":
-        n = int(np.sum(m.dims))
-        out.fusion.setdefault((m.sender, m.recipient), []).append({
-            "step": int(m.step), "seq": int(m.seq), "stamp": stamp(m.header), "rule": m.rule,
-            "variables": list(m.variables), "dims": [int(d) for d in m.dims],
-            "zeta": np.array(m.information_vector, dtype=float),
-            "Lambda": np.array(m.information_matrix, dtype=float).reshape(n, n) if n else np.zeros((0, 0))})
+        f = wire.decode_fusion(m)          # variables stay names: resolved against a scope by replay
+        out.fusion.setdefault((f.sender, f.recipient), []).append(f)
     elif msgtype == "fgddf_ros/msg/FusionAck":
-        out.acks.setdefault((m.sender, m.recipient), []).append({
-            "step": int(m.step), "seq": int(m.seq), "fused": bool(m.fused), "reason": m.reason,
-            "stamp": stamp(m.header)})
+        a = wire.decode_ack(m)
+        out.acks.setdefault((a.sender, a.recipient), []).append(a)
     elif msgtype == "fgddf_ros/msg/Measurement":
         robot = topic.strip("/").split("/")[0]
-        out.measurements.setdefault(robot, []).append({
-            "stamp": stamp(m.header), "source": m.source, "seq": int(m.seq), "sensor": m.sensor,
-            "variables": list(m.variables), "landmark": int(m.landmark), "value": np.array(m.value, dtype=float),
-            "cov": np.array(m.covariance, dtype=float)})
+        out.measurements.setdefault(robot, []).append(wire.decode_measurement(m, robot))
     elif msgtype == "geometry_msgs/msg/PoseStamped":
         parts = topic.strip("/").split("/")
         if len(parts) >= 2 and parts[-1] == "pose":

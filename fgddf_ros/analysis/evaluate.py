@@ -52,20 +52,20 @@ def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05, truth=None):
     series = {}
     for robot, ests in estimates.items():
         st = settings.get(robot, {})
-        stamps = np.array([e["stamp"] for e in ests])
-        names = ests[0]["variables"]
-        dims = ests[0]["dims"]
+        stamps = np.array([e.stamp for e in ests])
+        names = ests[0].variables
+        dims = ests[0].dims
         offs = np.concatenate([[0], np.cumsum(dims)])
-        rr = {"rule": st.get("rule", ests[0]["rule"]), "success_prob": st.get("success_prob"),
-              "steps": len(ests), "lambda_mean": float(np.mean([e["deflation"] for e in ests])),
+        rr = {"rule": st.get("rule", ests[0].rule), "success_prob": st.get("success_prob"),
+              "steps": len(ests), "lambda_mean": float(np.mean([e.deflation for e in ests])),
               "variables": {}}
-        series[robot] = {"stamps": stamps, "lambda": np.array([e["deflation"] for e in ests]), "variables": {}}
+        series[robot] = {"stamps": stamps, "lambda": np.array([e.deflation for e in ests]), "variables": {}}
         for i, name in enumerate(names):
             v = sc.variable(name)
             pos = list(sc.position_indices.get(v, range(v.dim)))
             sl = slice(offs[i], offs[i + 1])
-            mu = np.array([e["mean"][sl][pos] for e in ests])
-            P = np.array([e["cov"][sl, sl][np.ix_(pos, pos)] for e in ests])
+            mu = np.array([e.mean[sl][pos] for e in ests])
+            P = np.array([e.cov[sl, sl][np.ix_(pos, pos)] for e in ests])
             tv = truth.at(sc, v, stamps)
             if tv is None:
                 if name not in summary["no_truth"]:
@@ -94,10 +94,10 @@ def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05, truth=None):
             rr["variables"][name] = d
             series[robot]["variables"][name] = {"err": err, "sigma": np.sqrt(np.diagonal(P, axis1=1, axis2=2)),
                                                  "ok": ok, "nees": ne}
-        om = [w for e in ests for w in e.get("fused_omegas", []) if np.isfinite(w)]
+        om = [w for e in ests for w in e.fused_omegas if np.isfinite(w)]
         rr["omega_mean"] = float(np.mean(om)) if om else None
-        series[robot]["omega"] = np.array([np.nanmean(e["fused_omegas"]) if e.get("fused_omegas") and
-                                           np.isfinite(e["fused_omegas"]).any() else np.nan for e in ests])
+        series[robot]["omega"] = np.array([np.nanmean(e.fused_omegas) if e.fused_omegas and
+                                           np.isfinite(e.fused_omegas).any() else np.nan for e in ests])
         summary["robots"][robot] = rr
     return summary, series
 
@@ -109,13 +109,13 @@ def link_counts(bag):
         acks = bag.acks.get((r, s), [])
         reasons = {}
         for a in acks:
-            if not a["fused"]:
-                reasons[a["reason"]] = reasons.get(a["reason"], 0) + 1
-        floats = sum(len(m["zeta"]) * (len(m["zeta"]) + 3) // 2 for m in msgs)
+            if not a.fused:
+                reasons[a.reason] = reasons.get(a.reason, 0) + 1
+        floats = sum(len(m.zeta) * (len(m.zeta) + 3) // 2 for m in msgs)
         links["%s->%s" % (s, r)] = {
             "messages": len(msgs), "floats_sent": floats,
-            "bytes_payload": 8 * sum(len(m["zeta"]) + m["Lambda"].size for m in msgs),
-            "acked": len(acks), "fused": sum(a["fused"] for a in acks), "not_fused": reasons}
+            "bytes_payload": 8 * sum(len(m.zeta) + m.Lambda.size for m in msgs),
+            "acked": len(acks), "fused": sum(a.fused for a in acks), "not_fused": reasons}
     return links
 
 

@@ -7,7 +7,7 @@ satisfies :math:`N\\bar\\epsilon_k \\sim \\chi^2_{Nn}`, so the two-sided
 
 .. math:: r_{1,2} = F^{-1}_{\\chi^2_{Nn}}(\\alpha/2,\\ 1-\\alpha/2) / N
 
-(Bar-Shalom, Li & Kirubarajan 2001, 5.4; theory notes 6).
+(Bar-Shalom, Li & Kirubarajan 2001, 5.4; docs/theory.md §10).
 """
 import numpy as np
 from scipy.stats import chi2

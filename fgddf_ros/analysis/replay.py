@@ -22,25 +22,21 @@ def _settings(bag, robot):
 
 
 def _measurement_index(bag, rt, robot):
-    idx = {}
-    for m in bag.measurements.get(robot, []):
-        idx[(m["source"], m["seq"])] = rt.measurement(m["sensor"], m["variables"], m["landmark"], m["value"],
-                                                      m["cov"])
-    return idx
+    """Engine measurements of ``robot`` by ``(source, seq)``, built by the runtime's intake."""
+    return {m.key: rt.measurement(m.sensor, m.variables, m.landmark, m.value, m.cov)
+            for m in bag.measurements.get(robot, [])}
 
 
 def _fusion_index(bag, scope, sender, recipient):
-    out = {}
-    for m in bag.fusion.get((sender, recipient), []):
-        variables = [scope.by_name(n) for n in m["variables"]] if scope is not None else m["variables"]
-        out[m["seq"]] = FusionMessage(sender, recipient, m["step"], m["rule"], variables, m["zeta"], m["Lambda"],
-                                      seq=m["seq"], stamp=m["stamp"])
-    return out
+    """Recorded messages ``sender -> recipient`` by seq, variables resolved in ``scope`` (exact names)."""
+    return {m.seq: FusionMessage(m.sender, m.recipient, m.step, m.rule, [scope.by_name(n) for n in m.variables],
+                                 m.zeta, m.Lambda, seq=m.seq, stamp=m.stamp)
+            for m in bag.fusion.get((sender, recipient), [])}
 
 
 #: Replay tolerance: the largest difference between a recomputed and a recorded array,
 #: relative to the array's scale ``max(1, max|recorded|)``. Why 1e-9 holds on any machine
-#: (derivation in tests/test_bags.py::test_replay_equivalence and docs/ros.md): the CI
+#: (derivation in tests/analysis/test_bags.py::test_replay_equivalence and docs/ros.md): the CI
 #: weight is solved to machine precision and every other operation is backward stable, so
 #: recomputations on another CPU or BLAS differ by rounding amplified by the filter,
 #: measured below 1e-12 on both supported stacks.
@@ -114,39 +110,39 @@ def reconstruct(bag, sc, robot, check=None):
     agent = rt.agent
     meas = _measurement_index(bag, rt, robot)
     incoming = {nb: _fusion_index(bag, agent.scope, nb, robot) for nb in agent.links}
-    mine = {nb: {m["step"]: m for m in bag.fusion.get((robot, nb), [])} for nb in agent.links}
-    acks = {nb: {(a["step"], a["seq"]): a["fused"] for a in bag.acks.get((nb, robot), [])} for nb in agent.links}
+    mine = {nb: {m.step: m for m in bag.fusion.get((robot, nb), [])} for nb in agent.links}
+    acks = {nb: {(a.step, a.seq): a.fused for a in bag.acks.get((nb, robot), [])} for nb in agent.links}
     out = []
     for rec in bag.estimates[robot]:
-        k = rec["step"]
+        k = rec.step
         if k > agent.step:
             if k != agent.step + 1:
                 raise BagError("%s: estimate for step %d follows step %d; the bag is missing steps"
                                % (robot, k, agent.step))
             agent.predict()
-            ms = [meas[key] for key in rec["measurements"]]
+            ms = [meas[key] for key in rec.measurements]
             if ms:
                 agent.update(ms)
             for nb in agent.links:
                 sent = mine[nb].get(k)
                 if sent is None:
                     continue
-                m = agent.outgoing(nb, stamp=sent["stamp"])
+                m = agent.outgoing(nb, stamp=sent.stamp)
                 if check is not None:
                     check.messages += 1
-                    check.compare("message", k, "zeta to %s" % nb, m.zeta, sent["zeta"])
-                    check.compare("message", k, "Lambda to %s" % nb, m.Lambda, sent["Lambda"])
+                    check.compare("message", k, "zeta to %s" % nb, m.zeta, sent.zeta)
+                    check.compare("message", k, "Lambda to %s" % nb, m.Lambda, sent.Lambda)
                 agent.confirm(m, acks[nb].get((k, m.seq), False))
-            for sender, seq in rec["fused"]:
+            for sender, seq in rec.fused:
                 agent.receive(incoming[sender][seq])
-        order = [agent.scope.by_name(n) for n in rec["variables"]]
+        order = [agent.scope.by_name(n) for n in rec.variables]
         idx = agent.scope.indices(order)
-        mu, cov = agent.filter.moments()
+        mu, cov = agent.moments()
         mu, cov = mu[idx], cov[np.ix_(idx, idx)]
         if check is not None:
             check.steps += 1
-            check.compare("estimate", k, "mean", mu, rec["mean"])
-            check.compare("estimate", k, "covariance", cov, rec["cov"])
+            check.compare("estimate", k, "mean", mu, rec.mean)
+            check.compare("estimate", k, "covariance", cov, rec.cov)
         out.append((rec, mu, cov))
     return out
 
@@ -167,8 +163,8 @@ def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
     Each robot gets, at each step, the measurements its node used at that step; fusion
     messages are delivered within the step, the success probability is drawn per
     message as online. Defaults: the recorded settings. Returns
-    ``(estimates, settings)`` shaped like :attr:`BagData.estimates` and
-    :attr:`BagData.settings`.
+    ``(estimates, settings, diagnostics)``: :class:`~fgddf_ros.runtime.records.EstimateRecord`
+    lists shaped like :attr:`BagData.estimates`, and settings like :attr:`BagData.settings`.
     """
     robots = [r for r in sc.robots if r in bag.estimates]
     rts, meas, settings = {}, {}, {}
@@ -183,30 +179,18 @@ def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
                               success_prob=st["success_prob"], seed=st["seed"], start_time=st["start_time"],
                               latency=st.get("latency"), late_margin=st.get("late_margin"))
         idx = _measurement_index(bag, rts[r], r)
-        meas[r] = {rec["step"]: [(key, idx[key]) for key in rec["measurements"]] for rec in bag.estimates[r]}
-    last = min(bag.estimates[r][-1]["step"] for r in robots)
+        meas[r] = {rec.step: [(key, idx[key]) for key in rec.measurements] for rec in bag.estimates[r]}
+    last = min(bag.estimates[r][-1].step for r in robots)
     out = {r: [] for r in robots}
-
-    def record(r):
-        rt = rts[r]
-        mu, cov = rt.agent.filter.moments()
-        names = [v.name for v in rt.agent.scope]
-        out[r].append({"step": rt.agent.step, "stamp": rt.step_time(rt.agent.step), "rule": rt.agent.rule.name,
-                       "variables": names, "dims": [v.dim for v in rt.agent.scope], "mean": mu.copy(),
-                       "cov": cov.copy(), "deflation": rt.agent.lam, "fused": list(rt.record.fused),
-                       "fused_omegas": list(rt.record.fused_omegas),
-                       "measurements": [k for k, _ in meas[r].get(rt.agent.step, [])]})
-
-    for r in robots:
-        record(r)
     for k in range(1, last + 1):
         outbox = []
         for r in robots:
             rt = rts[r]
             now = rt.step_time(k) + rt.latency
-            rt.pending = [(rt.step_time(k), key[0], key[1], m) for key, m in meas[r].get(k, [])]
+            for key, m in meas[r].get(k, []):
+                rt.queue_measurement(rt.step_time(k), key[0], key[1], m)
             msgs, _ = rt.tick(now)
-            rt.take_finished()
+            out[r] += rt.take_finished()
             outbox += msgs
         for m in outbox:
             if m.recipient not in rts:
@@ -215,6 +199,7 @@ def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
             ack = rcv.on_fusion_message(m, rcv.step_time(k) + rcv.latency)
             if ack is not None:
                 rts[m.sender].on_ack(ack, rts[m.sender].step_time(k) + rts[m.sender].latency)
-        for r in robots:
-            record(r)
+    for r in robots:
+        rts[r].flush()
+        out[r] += rts[r].take_finished()
     return out, settings, {r: rts[r].diagnostics() for r in robots}

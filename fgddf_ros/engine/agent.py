@@ -248,12 +248,10 @@ class Agent:
         """
         link = self._link(neighbour)
         self._open_fusion()
-        msg = link.outbox
-        msg.stamp = float(stamp)
         if not link.outbox_counted:
             link.sent += 1
             link.outbox_counted = True
-        return msg
+        return link.outbox.with_stamp(stamp)   # a new object: the cached outbox is never changed
 
     def outgoing_all(self, stamp=0.0):
         """Messages for every neighbour, in neighbour order."""
@@ -266,7 +264,8 @@ class Agent:
         delivered message to the link's channel filter; a lost one leaves it as is.
         """
         link = self._link(message.recipient)
-        if link.outbox is None or message is not link.outbox:
+        out = link.outbox
+        if out is None or (message.step, message.seq) != (out.step, out.seq):
             raise PhaseError("%s: confirm() of a message that is not the current outgoing "
                              "message to %s (step %d)" % (self.name, message.recipient, message.step))
         if link.confirmed:
@@ -274,8 +273,21 @@ class Agent:
                              % (self.name, message.recipient, message.step))
         link.confirmed = True
         if delivered:
-            self.rule.delivered(link, message.zeta, message.Lambda)
+            self.rule.delivered(link, out.zeta, out.Lambda)
             link.delivered += 1
+
+    def acknowledge(self, neighbour, step, seq, delivered):
+        """Confirm the outgoing message to ``neighbour`` identified by ``(step, seq)`` (an ack).
+
+        Returns True if it is the current, not yet confirmed message and was confirmed;
+        False (and nothing changes) for an ack of an older step or a second ack.
+        """
+        link = self._link(neighbour)
+        out = link.outbox
+        if out is None or link.confirmed or (step, seq) != (out.step, out.seq) or out.step != self.step:
+            return False
+        self.confirm(out, delivered)
+        return True
 
     def reject(self, sender, reason):
         """Count a rejection decided outside the engine (e.g. by a ROS decoder)."""
@@ -395,10 +407,13 @@ class Agent:
         """``{name: (mean, cov)}`` for every variable of the robot."""
         return {v.name: self.filter.estimate(v) for v in self.scope}
 
-    def moments(self):
-        """``(mean, cov)`` of the robot's whole joint (scope order)."""
+    def moments(self, copy=True):
+        """``(mean, cov)`` of the robot's whole joint (scope order).
+
+        ``copy=False`` returns the filter's cached arrays, valid until the next change of
+        the estimate; the caller must not modify them (for callers that copy anyway)."""
         mu, cov = self.filter.moments()
-        return mu.copy(), cov.copy()
+        return (mu.copy(), cov.copy()) if copy else (mu, cov)
 
     def information(self):
         """The robot's joint in information form (a copy)."""

@@ -2,7 +2,7 @@
 
 Filtering (eliminating the past state) couples variables that the heterogeneous
 fusion rule needs conditionally independent given the common variables
-(Dagan & Ahmed, IROS 2022; theory notes 2.2): marginalizing a common dynamic
+(Dagan & Ahmed, IROS 2022; docs/theory.md §6.1): marginalizing a common dynamic
 variable :math:`x_k` links every robot's local variables that depended on it, a
 *hidden* dependency no single robot holds. Two remedies are offered, chosen by name:
 

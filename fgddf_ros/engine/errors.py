@@ -7,15 +7,25 @@ No error is ever repaired silently: the engine validates before it changes state
 
 
 class FgddfError(Exception):
-    """Base class of every error raised by :mod:`fgddf_ros`."""
+    """Base class of every error raised by :mod:`fgddf_ros`.
+
+    :attr:`reason` is the short key under which a rejection caused by this error is
+    counted (diagnostics, acks); each subclass names its own.
+    """
+
+    reason = "error"
 
 
 class InputError(FgddfError, ValueError):
     """Bad numerical or structural input; the engine's state is unchanged."""
 
+    reason = "invalid"
+
 
 class ShapeError(InputError):
     """An array has the wrong shape for the variables it belongs to."""
+
+    reason = "wrong_dims"
 
     def __init__(self, what, expected, got):
         self.what = what
@@ -27,6 +37,8 @@ class ShapeError(InputError):
 class NonFiniteError(InputError):
     """An array holds NaN or infinite values."""
 
+    reason = "non_finite"
+
     def __init__(self, what):
         self.what = what
         super().__init__("%s: contains NaN or infinite values" % what)
@@ -34,6 +46,8 @@ class NonFiniteError(InputError):
 
 class NotSymmetricError(InputError):
     """A matrix that must be symmetric is not (beyond round-off)."""
+
+    reason = "not_symmetric"
 
     def __init__(self, what, asymmetry):
         self.what = what
@@ -44,6 +58,8 @@ class NotSymmetricError(InputError):
 class NotPositiveDefiniteError(InputError):
     """A matrix that must be positive definite is not (Cholesky failed)."""
 
+    reason = "not_positive_definite"
+
     def __init__(self, what):
         self.what = what
         super().__init__("%s: matrix is not positive definite" % what)
@@ -51,6 +67,8 @@ class NotPositiveDefiniteError(InputError):
 
 class UnknownVariableError(InputError, KeyError):
     """A variable is not part of the scope it was looked up in."""
+
+    reason = "unknown_variable"
 
     def __init__(self, variable, where):
         self.variable = variable
@@ -64,6 +82,8 @@ class UnknownVariableError(InputError, KeyError):
 class DuplicateVariableError(InputError):
     """A scope lists the same variable (or the same name) twice."""
 
+    reason = "duplicate_variable"
+
     def __init__(self, name):
         self.name = name
         super().__init__("variable %r appears more than once in a scope" % (name,))
@@ -72,9 +92,13 @@ class DuplicateVariableError(InputError):
 class ModelError(InputError):
     """A dynamics or measurement model is inconsistent with its variables."""
 
+    reason = "model_error"
+
 
 class PhaseError(FgddfError, RuntimeError):
     """An agent method was called out of its documented order within a step."""
+
+    reason = "phase_error"
 
 
 class MessageError(InputError):

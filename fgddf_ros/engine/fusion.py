@@ -2,18 +2,18 @@
 
 For a link :math:`ij` with common variables :math:`\\chi_C^{ij}`, robot :math:`i`
 sends information over :math:`\\chi_C^{ij}` only, and the receiver adds a fusion
-factor on its common block. By identity (A4) of the theory notes, adding
+factor on its common block. By identity (A4) of docs/theory.md §3, adding
 :math:`(\\bar\\zeta_C^f-\\bar\\zeta_C, \\bar\\Lambda_C^f-\\bar\\Lambda_C)` to the common
 block replaces the common marginal by the fused one and keeps the conditional
 :math:`p^i(\\chi^{i\\setminus j}\\mid\\chi_C^{ij})` exactly: the heterogeneous rule
 (paper, eq. 1).
 
-``hs_cf``  channel filter per link (Grime & Durrant-Whyte 1994; paper eq. 2):
+``hs_cf``  channel filter per link (Grime & Durrant-Whyte 1994; paper eq. 3):
            message :math:`\\delta^i = \\bar{\\mathcal N}^i_C / p_c^{ij}`, fused
            :math:`\\bar\\Lambda_f = \\bar\\Lambda^i_C + \\bar\\Lambda^j_C - \\Lambda_c^{ij}`.
            The channel filter is updated only with information that was actually
            delivered (the sender's own message when confirmed, the peer's on receipt).
-``hs_ci``  covariance intersection on the common states only (paper eqs. 3-4):
+``hs_ci``  covariance intersection on the common states only (paper eqs. 4-5):
            :math:`\\bar\\Lambda_f = \\omega\\bar\\Lambda^i_C + (1-\\omega)\\bar\\Lambda^j_C`, with
            :math:`\\omega\\in[0,1]` minimizing log det or trace of the fused covariance.
 ``naive``  adds the peer's marginal without removing common information (a
@@ -61,6 +61,11 @@ class FusionMessage:
         self.Lambda = Lambda
         self.seq = int(seq)
         self.stamp = float(stamp)
+
+    def with_stamp(self, stamp):
+        """The same message (arrays shared, not copied) with another :attr:`stamp`."""
+        return FusionMessage(self.sender, self.recipient, self.step, self.rule, self.variables, self.zeta,
+                             self.Lambda, self.seq, stamp)
 
     def __repr__(self):
         return ("FusionMessage(%s->%s, step=%d, rule=%s, vars=%s)"

@@ -45,7 +45,7 @@ def schur_marginal(zeta, Lam, keep, drop, what="marginal"):
         \\bar\\Lambda_K = \\Lambda_{KK} - \\Lambda_{KD}\\Lambda_{DD}^{-1}\\Lambda_{DK},\\qquad
         \\bar\\zeta_K = \\zeta_K - \\Lambda_{KD}\\Lambda_{DD}^{-1}\\zeta_D
 
-    (theory notes, eq. A2). :math:`\\Lambda_{DD}` is factorized by Cholesky; the
+    (docs/theory.md §2, eq. A2). :math:`\\Lambda_{DD}` is factorized by Cholesky; the
     result is symmetrized.
 
     Parameters

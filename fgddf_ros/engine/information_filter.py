@@ -7,7 +7,7 @@ paper's Fig. 1 (a)-(c):
 
 * **Prediction and marginalization of the past state.** Adding the prediction factor
   :math:`f(x_{k+1}, x_k)` and eliminating :math:`x_k` gives, in closed form
-  (Eustice et al. 2006; theory notes 5.2),
+  (Eustice et al. 2006; docs/theory.md §4),
 
   .. math:: \\bar\\Lambda = (F\\Lambda_k^{-1}F^T + Q)^{-1},\\qquad \\bar\\zeta = \\bar\\Lambda\\,f(\\mu_k, u)
 

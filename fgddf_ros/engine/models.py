@@ -139,7 +139,7 @@ def constant_velocity(dt, Q, name="constant velocity"):
         F=\\begin{bmatrix}1&dt&0&0\\\\0&1&0&0\\\\0&0&1&dt\\\\0&0&0&1\\end{bmatrix},\\quad
         G=\\begin{bmatrix}dt^2/2&0\\\\dt&0\\\\0&dt^2/2\\\\0&dt\\end{bmatrix}
 
-    ``Q`` is the full additive covariance per step (reference experiments, Table 1:
+    ``Q`` is the full additive covariance per step (the paper's hardware experiment, Section V:
     ``Q = 0.08 I4``); a scalar is read as ``Q * I4``.
     """
     dt = float(dt)
@@ -174,7 +174,7 @@ class Bicycle(Dynamics):
         \\theta^+ = \\theta + \\frac{v}{L}\\tan\\phi\\,dt
 
     with control :math:`u=[v, \\phi]` (speed in m/s, steering angle in rad) and
-    additive noise :math:`Q` (paper, Section IV-A; theory notes, 7.2).
+    additive noise :math:`Q` (paper, Section IV-A; docs/theory.md §11.2).
 
     .. math::
         F = \\begin{bmatrix}1&0&-v\\sin\\theta\\,dt\\\\0&1&v\\cos\\theta\\,dt\\\\0&0&1\\end{bmatrix}
@@ -206,7 +206,7 @@ class Bicycle(Dynamics):
         return fx, F
 
     def control_jacobian(self, x, u):
-        """:math:`G_u=\\partial f/\\partial[v,\\phi]` (theory notes 7.2), for checks."""
+        """:math:`G_u=\\partial f/\\partial[v,\\phi]` (docs/theory.md §11.2), for checks."""
         v, phi = float(u[0]), float(u[1])
         th = float(x[2])
         dt = self.dt
@@ -331,7 +331,7 @@ class RangeBearing(MeasurementModel):
         H_{p} = \\begin{bmatrix}\\delta_x/\\sqrt q & \\delta_y/\\sqrt q\\\\
         -\\delta_y/q & \\delta_x/q\\end{bmatrix}
 
-    (Thrun et al., eq. 7.14; theory notes 7.1). The bearing residual is wrapped.
+    (Thrun et al., eq. 7.14; docs/theory.md §11.1). The bearing residual is wrapped.
 
     Raises :class:`ModelError` if the predicted range is below ``min_range`` (the
     Jacobian is undefined there; the measurement is rejected, not clamped).

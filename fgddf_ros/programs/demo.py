@@ -15,12 +15,12 @@ import os
 import sys
 import time
 
+from .. import ROOT
 from ..sim.montecarlo import aggregate, run_once
 from ..analysis.report import fmt, per_state_rows, progress, text_table
 from ..scenario.loader import load_scenario
 
-DEFAULT_CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                              "config", "hardware_2r5t.yaml")
+DEFAULT_CONFIG = os.path.join(ROOT, "config", "hardware_2r5t.yaml")
 
 
 def offline(args):

@@ -1,19 +1,19 @@
 """Conversions between fgddf_ros ROS messages and engine objects (row-major matrices).
 
 Matrices travel row-major in ``float64[]`` fields; variable order is explicit in
-``variables`` and ``dims``. Decoding never guesses: a message whose names are unknown
-or whose sizes disagree raises :class:`~fgddf_ros.engine.MessageError` with a reason.
+``variables`` and ``dims``. Decoding is :mod:`fgddf_ros.runtime.wire` (shared with bag
+reading): a message whose names are unknown or whose sizes disagree raises
+:class:`~fgddf_ros.engine.MessageError` with a reason.
 """
 import numpy as np
 import rospy
 from geometry_msgs.msg import PoseWithCovarianceStamped
 from std_msgs.msg import Header
 
-from ..engine import FusionMessage, MessageError
 from ..msg import Estimate as EstimateMsg
 from ..msg import FusionAck as AckMsg
 from ..msg import FusionMessage as FusionMsg
-from ..runtime.robot import Ack
+from ..runtime import wire
 
 
 def header(stamp, frame_id):
@@ -38,23 +38,7 @@ def fusion_to_msg(m, frame_id="world"):
 
 def fusion_from_msg(msg, scope):
     """Decode a ``fgddf_ros/FusionMessage`` against the receiver's scope (exact names)."""
-    if len(msg.variables) != len(msg.dims):
-        raise MessageError("wrong_dims", "%d variable names but %d dims" % (len(msg.variables), len(msg.dims)))
-    variables = []
-    for name, dim in zip(msg.variables, msg.dims):
-        if name not in scope.names:
-            raise MessageError("unknown_variable", "variable %r is not estimated here" % (name,))
-        v = scope.by_name(name)
-        if v.dim != dim:
-            raise MessageError("wrong_dims", "variable %r has dim %d, message says %d" % (name, v.dim, dim))
-        variables.append(v)
-    n = sum(msg.dims)
-    z = np.asarray(msg.information_vector, dtype=float)
-    L = np.asarray(msg.information_matrix, dtype=float)
-    if z.size != n or L.size != n * n:
-        raise MessageError("wrong_dims", "vector %d and matrix %d values for dimension %d" % (z.size, L.size, n))
-    return FusionMessage(msg.sender, msg.recipient, msg.step, msg.rule, variables, z, L.reshape(n, n),
-                         seq=msg.seq, stamp=msg.header.stamp.to_sec())
+    return wire.decode_fusion(msg, scope)
 
 
 def ack_to_msg(a, frame_id="world"):
@@ -66,16 +50,16 @@ def ack_to_msg(a, frame_id="world"):
 
 
 def ack_from_msg(m):
-    return Ack(m.sender, m.recipient, m.step, m.seq, m.fused, m.reason, m.header.stamp.to_sec())
+    return wire.decode_ack(m)
 
 
-def estimate_to_msg(robot, rule, rec, frame_id="world"):
-    """A :class:`~fgddf_ros.runtime.robot.StepRecord` as ``fgddf_ros/Estimate``."""
+def estimate_to_msg(rec, frame_id="world"):
+    """An :class:`~fgddf_ros.runtime.records.EstimateRecord` as ``fgddf_ros/Estimate``."""
     out = EstimateMsg()
     out.header = header(rec.stamp, frame_id)
-    out.robot, out.step, out.rule = robot, rec.step, rule
-    out.variables = [v.name for v in rec.variables]
-    out.dims = [v.dim for v in rec.variables]
+    out.robot, out.step, out.rule = rec.robot, rec.step, rec.rule
+    out.variables = list(rec.variables)
+    out.dims = list(rec.dims)
     out.mean = rec.mean.tolist()
     out.covariance = rec.cov.ravel().tolist()
     out.deflation = float(rec.deflation)

@@ -220,15 +220,15 @@ class FusionNode:
     # -- publishing --------------------------------------------------------------------------
     def publish_records(self, records):
         for rec in records:
-            self.pub_est.publish(convert.estimate_to_msg(self.robot, self.rt.agent.rule.name, rec, self.frame))
+            self.pub_est.publish(convert.estimate_to_msg(rec, self.frame))
         if not records:
             return
         rec = records[-1]
         markers = MarkerArray()
-        for i, v in enumerate(rec.variables):
+        for i, v in enumerate(self.rt.agent.scope):
             if v.kind.value != "target":
                 continue
-            s = rec.variables.slice(v)
+            s = rec.block(v.name)
             pos = list(self.sc.position_indices[v])
             mu = rec.mean[s][pos]
             P = rec.cov[s, s][np.ix_(pos, pos)]

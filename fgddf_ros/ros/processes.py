@@ -11,7 +11,8 @@ import subprocess
 import time
 import xmlrpc.client
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from .. import ROOT
+
 DEVEL_SETUP = os.path.join(ROOT, "catkin_ws", "devel", "setup.bash")
 
 
@@ -31,7 +32,9 @@ def workspace_env():
     out = subprocess.run(["bash", "-c", "source %s >/dev/null 2>&1 && env -0" % DEVEL_SETUP],
                          capture_output=True, check=True, timeout=60).stdout
     env = dict(kv.split("=", 1) for kv in out.decode().split("\0") if "=" in kv)
-    env["PATH"] = "/usr/bin:" + env.get("PATH", "")   # Debian's python3 for ROS tools (ros_notes 1.5)
+    # /usr/bin first: ROS tools (and scripts starting `#!/usr/bin/env python3`) must run on
+    # Debian's /usr/bin/python3, which has rospy, not on a pyenv or venv python3.
+    env["PATH"] = "/usr/bin:" + env.get("PATH", "")
     return env
 
 

@@ -59,7 +59,7 @@ def _alloc(res, name, scope, steps):
 
 
 def _store(res, name, agent, k):
-    mu, cov = agent.filter.moments()
+    mu, cov = agent.moments(copy=False)   # copied into the result arrays below
     res.joint_mean[name][k] = mu
     res.joint_cov[name][k] = cov
     res.lam[name][k] = agent.lam

@@ -1,7 +1,7 @@
 """Committed bags (bags/): regression against oracles computed here from each bag's own
 measurements, replay equivalence, error handling, and evaluation without ROS.
 
-Oracles: covariance-form Kalman filters (tests/test_hardware_scenario.OracleKF), one
+Oracles: covariance-form Kalman filters (tests/oracles.OracleKF), one
 isolated per robot and one centralized, fed exactly the measurements the nodes used at
 each step (as listed in the recorded Estimate messages); truth = the recorded motion
 capture (targets) and the scenario's true biases.
@@ -49,16 +49,16 @@ def test_the_committed_bags_are_there():
 def _sensor(raw, robot, m):
     for s in raw["robots"][robot]["sensors"]:
         names = ([s["target"]] if s["type"] == "biased_position" else []) + [s["bias"]]
-        if s["type"] == m["sensor"] and names == m["variables"]:
+        if s["type"] == m.sensor and names == list(m.variables):
             return s
-    raise KeyError(m["sensor"])
+    raise KeyError(m.sensor)
 
 
 def oracle_rmse(bag, sc):
     """RMSE of the isolated and centralized oracles per (robot, state), on the bag's steps."""
     raw = sc.raw
-    meas = {r: {(m["source"], m["seq"]): m for m in bag.measurements[r]} for r in bag.robots}
-    recs = {r: {e["step"]: e for e in bag.estimates[r]} for r in bag.robots}
+    meas = {r: {m.key: m for m in bag.measurements[r]} for r in bag.robots}
+    recs = {r: {e.step: e for e in bag.estimates[r]} for r in bag.robots}
     steps = sorted(set.intersection(*[set(v) for v in recs.values()]))
     truth = from_bag_data(bag)
     cen = OracleKF(raw, list(raw["variables"]))
@@ -69,16 +69,16 @@ def oracle_rmse(bag, sc):
         for f in iso.values():
             f.predict()
         for r in bag.robots:
-            for key in recs[r][k]["measurements"]:
+            for key in recs[r][k].measurements:
                 m = meas[r][key]
                 s = dict(_sensor(raw, r, m))
-                s["R"] = np.diag(np.asarray(m["cov"]).reshape(2, 2)).tolist()
-                iso[r].update(s, m["value"])
-                cen.update(s, m["value"])
+                s["R"] = np.diag(np.asarray(m.cov).reshape(2, 2)).tolist()
+                iso[r].update(s, m.value)
+                cen.update(s, m.value)
         for r in bag.robots:
             for name in raw["robots"][r]["variables"]:
                 v = sc.variable(name)
-                t = truth.at(sc, v, np.array([recs[r][k]["stamp"]]))[0]
+                t = truth.at(sc, v, np.array([recs[r][k].stamp]))[0]
                 if not np.isfinite(t).all():
                     continue
                 pos = list(sc.position_indices[v])
@@ -144,8 +144,9 @@ def test_replay_equivalence(bag_case):
     # the team re-run with the recorded settings (same drop seed) gives the same estimates
     est, _, _ = rerun(bag, sc)
     for robot in bag.robots:
-        rec = {e["step"]: e for e in bag.estimates[robot]}
-        worst = max(scaled_difference(e["mean"], rec[e["step"]]["mean"]) for e in est[robot])
+        rec = {e.step: e for e in bag.estimates[robot]}
+        assert [e.step for e in est[robot]] == sorted(rec)
+        worst = max(scaled_difference(e.mean, rec[e.step].mean) for e in est[robot])
         assert worst <= REPLAY_RTOL, (robot, worst)
 
 

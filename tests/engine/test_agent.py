@@ -81,7 +81,9 @@ def test_bad_messages_are_rejected_counted_and_change_nothing(pair):
 def test_phases_are_enforced(pair):
     sc, a, b = pair
     m = a.outgoing("robot2")
-    assert a.outgoing("robot2") is m                  # same message within a step
+    m2 = a.outgoing("robot2", stamp=5.0)               # same message within a step (another stamp:
+    assert (m2.step, m2.seq) == (m.step, m.seq) and m2.zeta is m.zeta and m2.Lambda is m.Lambda
+    assert m.stamp == 0.0 and m2.stamp == 5.0         # a new object, the first one is unchanged)
     with pytest.raises(PhaseError):
         a.update(simulate(sc, 3, steps=1).measurements["robot1"][0])
     a.confirm(m, True)

@@ -96,7 +96,7 @@ def test_without_conservative_filtering_hs_cf_is_over_confident():
 
 
 def test_paper_uniform_deflation_is_not_conservative_in_early_steps():
-    """Characterizes the paper's scheme here (theory notes 2.4): over-confident at first."""
+    """Characterizes the paper's scheme here (docs/theory.md §6.3): over-confident at first."""
     gaps = _information_gaps("hs_cf", "uniform")
     assert gaps[:5].max() > 1.0 + 1e-6
 

@@ -68,7 +68,7 @@ def test_prediction_equals_factor_augmentation_and_schur_marginalization(rng):
     u = np.array([0.3, -0.2])
     f = InformationFilter(prior, {T: lin})
     f.predict({T: u})
-    # explicit: scope (T_{k+1}, T_k) with the prediction factor of the theory notes (5.2)
+    # explicit: scope (T_{k+1}, T_k) with the prediction factor of docs/theory.md §4
     Tn = Variable("T_next", 4, "target")  # a separate node for x_{k+1}
     Qi = np.linalg.inv(cv.Q)
     Fm = cv.F

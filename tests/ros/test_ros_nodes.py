@@ -137,20 +137,20 @@ def test_replay_equivalence_hs_cf(hs_cf_bag):
         check = ReplayCheck(robot)
         res = reconstruct(bag, sc, robot, check)
         assert len(res) >= 40
-        assert check.scaled <= REPLAY_RTOL, check.line()   # tolerance: tests/test_bags.py
-        fused += sum(len(rec["fused"]) for rec, _, _ in res)
-        assert sum(1 for rec, _, _ in res if rec["measurements"]) >= 30
+        assert check.scaled <= REPLAY_RTOL, check.line()   # tolerance: tests/analysis/test_bags.py
+        fused += sum(len(rec.fused) for rec, _, _ in res)
+        assert sum(1 for rec, _, _ in res if rec.measurements) >= 30
     assert fused >= 60
     # after a complete exchange both robots hold the same marginal of the common target
-    e1 = {e["step"]: e for e in bag.estimates["robot1"]}
-    e2 = {e["step"]: e for e in bag.estimates["robot2"]}
-    both = [k for k in e1 if k in e2 and e1[k]["fused"] and e2[k]["fused"]]
+    e1 = {e.step: e for e in bag.estimates["robot1"]}
+    e2 = {e.step: e for e in bag.estimates["robot2"]}
+    both = [k for k in e1 if k in e2 and e1[k].fused and e2[k].fused]
     assert both
     k = both[len(both) // 2]
 
     def t3(e):
-        o = int(np.sum(e["dims"][:e["variables"].index("T3")]))
-        return e["mean"][o:o + 4], e["cov"][o:o + 4, o:o + 4]
+        s = e.block("T3")
+        return e.mean[s], e.cov[s, s]
     np.testing.assert_allclose(t3(e1[k])[1], t3(e2[k])[1], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(t3(e1[k])[0], t3(e2[k])[0], rtol=1e-9, atol=1e-9)
 
@@ -161,23 +161,23 @@ def test_success_prob_zero_equals_the_isolated_filter(p0_bag):
     from fgddf_ros.runtime.robot import RobotRuntime
     for robot in ("robot1", "robot2"):
         rt = RobotRuntime(sc, robot, rule="isolated", conservative="none")
-        meas = {(m["source"], m["seq"]): rt.measurement(m["sensor"], m["variables"], m["landmark"], m["value"],
-                                                         m["cov"]) for m in bag.measurements[robot]}
+        meas = {m.key: rt.measurement(m.sensor, m.variables, m.landmark, m.value, m.cov)
+                for m in bag.measurements[robot]}
         used = 0
         for rec in bag.estimates[robot]:
-            assert rec["fused"] == []
-            if rec["step"] > rt.agent.step:
+            assert rec.fused == []
+            if rec.step > rt.agent.step:
                 rt.agent.predict()
-                ms = [meas[k] for k in rec["measurements"]]
+                ms = [meas[k] for k in rec.measurements]
                 used += len(ms)
                 rt.agent.update(ms) if ms else None
-            order = rt.agent.scope.indices([rt.agent.scope.by_name(n) for n in rec["variables"]])
-            mu, cov = rt.agent.filter.moments()
-            np.testing.assert_allclose(mu[order], rec["mean"], rtol=1e-9, atol=1e-9)
-            np.testing.assert_allclose(cov[np.ix_(order, order)], rec["cov"], rtol=1e-9, atol=1e-9)
+            order = rt.agent.scope.indices([rt.agent.scope.by_name(n) for n in rec.variables])
+            mu, cov = rt.agent.moments()
+            np.testing.assert_allclose(mu[order], rec.mean, rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(cov[np.ix_(order, order)], rec.cov, rtol=1e-9, atol=1e-9)
         assert used > 100
         acks = bag.acks[("robot2" if robot == "robot1" else "robot1", robot)]
-        assert acks and all(not a["fused"] and a["reason"] == "dropped" for a in acks)
+        assert acks and all(not a.fused and a.reason == "dropped" for a in acks)
 
 
 def _fusion_msg(FusionMsg, step, **kw):
@@ -238,7 +238,7 @@ def test_bad_fusion_messages_are_rejected_counted_and_change_nothing(ros_master,
         last = ests[-1]
         a.predict(to_step=last.step)
         order = a.scope.indices([a.scope.by_name(n) for n in last.variables])
-        mu, cov = a.filter.moments()
+        mu, cov = a.moments()
         np.testing.assert_allclose(np.array(last.mean), mu[order], rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(np.array(last.covariance).reshape(len(order), -1), cov[np.ix_(order, order)],
                                    rtol=1e-9, atol=1e-9)
@@ -290,8 +290,8 @@ def test_fusion_node_runs_on_sim_time_from_a_played_bag(ros_master, rospy_node):
     assert all(abs(e.header.stamp.to_sec() - (start + e.step * 0.1)) < 1e-3 for e in ests)   # bag time, not wall
     sc = load_scenario(HW)
     rt = RobotRuntime(sc, "robot1", rule="isolated", conservative="none")
-    meas = {(m["source"], m["seq"]): rt.measurement(m["sensor"], m["variables"], m["landmark"], m["value"],
-                                                     m["cov"]) for m in bag.measurements["robot1"]}
+    meas = {m.key: rt.measurement(m.sensor, m.variables, m.landmark, m.value, m.cov)
+            for m in bag.measurements["robot1"]}
     assert ests[0].step == 0 or not any(e.measurement_seqs for e in ests[:1])
     checked = 0
     for e in ests:
@@ -303,7 +303,7 @@ def test_fusion_node_runs_on_sim_time_from_a_played_bag(ros_master, rospy_node):
             if ms:
                 rt.agent.update(ms)
         order = rt.agent.scope.indices([rt.agent.scope.by_name(n) for n in e.variables])
-        mu, cov = rt.agent.filter.moments()
+        mu, cov = rt.agent.moments()
         np.testing.assert_allclose(np.array(e.mean), mu[order], rtol=1e-9, atol=1e-9,
                                    err_msg="step %d (records %s)" % (e.step, [x.step for x in ests[:12]]))
         checked += 1

@@ -1,0 +1,89 @@
+"""The records the runtime produces and the wire carries: one class per concept.
+
+:class:`EstimateRecord` is *the* estimate of a robot at one step, wherever it comes from:
+the runtime fills it (and the ROS node publishes it as ``fgddf_ros/Estimate``), a bag
+decodes into it (:mod:`fgddf_ros.runtime.wire`), replay produces it. :class:`Ack` is the
+answer to one fusion message (``fgddf_ros/FusionAck``); :class:`MeasurementRecord` one
+measurement as it was sent (``fgddf_ros/Measurement``).
+"""
+from dataclasses import dataclass, field
+from typing import List, Optional, Tuple
+
+import numpy as np
+
+
+@dataclass
+class EstimateRecord:
+    """What a robot estimated at one step, and from which inputs.
+
+    Attributes
+    ----------
+    robot, rule : str
+    step : int
+    stamp : float
+        ROS time the estimate is valid at (the step's time).
+    variables : tuple of str
+        Variable names in array order; ``dims`` their dimensions.
+    mean : ndarray (n,)
+    cov : ndarray (n, n)
+    deflation : float
+        Conservative-filtering constant :math:`\\lambda` of the step (1 = none).
+    fused : list of (sender, seq)
+        Fusion messages fused in this step, in order; ``fused_omegas`` hs_ci's weight of
+        each (NaN for other rules).
+    measurements : list of (source, seq)
+        Measurements used in this step, in update order.
+    """
+
+    robot: str
+    step: int
+    stamp: float
+    rule: str
+    variables: Tuple[str, ...]
+    dims: Tuple[int, ...]
+    mean: Optional[np.ndarray] = None
+    cov: Optional[np.ndarray] = None
+    deflation: float = 1.0
+    fused: List[Tuple[str, int]] = field(default_factory=list)
+    fused_omegas: List[float] = field(default_factory=list)
+    measurements: List[Tuple[str, int]] = field(default_factory=list)
+
+    def block(self, name):
+        """The slice of variable ``name`` in :attr:`mean` (exact name)."""
+        i = self.variables.index(name)
+        o = int(sum(self.dims[:i]))
+        return slice(o, o + self.dims[i])
+
+
+class Ack:
+    """The answer to one fusion message (mirrors ``fgddf_ros/FusionAck``)."""
+
+    __slots__ = ("sender", "recipient", "step", "seq", "fused", "reason", "stamp")
+
+    def __init__(self, sender, recipient, step, seq, fused, reason="", stamp=0.0):
+        self.sender, self.recipient, self.step, self.seq = sender, recipient, int(step), int(seq)
+        self.fused, self.reason, self.stamp = bool(fused), reason, float(stamp)
+
+    def __repr__(self):
+        return "Ack(%s->%s step %d seq %d fused=%s %s)" % (self.sender, self.recipient, self.step,
+                                                           self.seq, self.fused, self.reason)
+
+
+@dataclass
+class MeasurementRecord:
+    """One measurement as sent on ``/<robot>/measurements``."""
+
+    robot: str
+    stamp: float
+    source: str
+    seq: int
+    sensor: str
+    variables: Tuple[str, ...]
+    landmark: int
+    value: np.ndarray
+    cov: np.ndarray
+
+    @property
+    def key(self):
+        """``(source, seq)``: how an :class:`EstimateRecord` refers to it."""
+        return (self.source, self.seq)

@@ -1,0 +1,82 @@
+"""One decoder per wire message, by field access only.
+
+The same functions decode rospy messages (``header.stamp.secs/nsecs``) and rosbags
+messages (``header.stamp.sec/nanosec``): the ROS node and bag reading share them, so a
+bag is read exactly as the node read the live topic. Decoding never guesses: names are
+matched exactly against a scope and sizes are checked; a bad message raises
+:class:`~fgddf_ros.engine.MessageError` with its reason.
+"""
+import numpy as np
+
+from ..engine import FusionMessage, MessageError
+from .records import Ack, EstimateRecord, MeasurementRecord
+
+
+def stamp_of(header):
+    """Seconds of a ``std_msgs/Header`` stamp from rospy or rosbags."""
+    st = header.stamp
+    if hasattr(st, "secs"):
+        return st.secs + 1e-9 * st.nsecs
+    return st.sec + 1e-9 * st.nanosec
+
+
+def _matrix(values, n, what):
+    a = np.asarray(values, dtype=float)
+    if a.size != n * n:
+        raise MessageError("wrong_dims", "%s has %d values for dimension %d" % (what, a.size, n))
+    return a.reshape(n, n)
+
+
+def decode_fusion(msg, scope=None):
+    """A ``fgddf_ros/FusionMessage`` as an engine :class:`FusionMessage`.
+
+    With ``scope`` (the receiver's), names are resolved to its variables exactly and their
+    dimensions checked; without, the variables stay names (offline inspection).
+    """
+    names, dims = list(msg.variables), [int(d) for d in msg.dims]
+    if len(names) != len(dims):
+        raise MessageError("wrong_dims", "%d variable names but %d dims" % (len(names), len(dims)))
+    variables = names
+    if scope is not None:
+        variables = []
+        for name, dim in zip(names, dims):
+            if name not in scope.names:
+                raise MessageError("unknown_variable", "variable %r is not estimated here" % (name,))
+            v = scope.by_name(name)
+            if v.dim != dim:
+                raise MessageError("wrong_dims", "variable %r has dim %d, message says %d" % (name, v.dim, dim))
+            variables.append(v)
+    n = sum(dims)
+    z = np.asarray(msg.information_vector, dtype=float)
+    if z.size != n:
+        raise MessageError("wrong_dims", "information vector has %d values for dimension %d" % (z.size, n))
+    L = _matrix(msg.information_matrix, n, "information matrix")
+    return FusionMessage(msg.sender, msg.recipient, int(msg.step), msg.rule, variables, z, L, seq=int(msg.seq),
+                         stamp=stamp_of(msg.header))
+
+
+def decode_ack(msg):
+    """A ``fgddf_ros/FusionAck`` as an :class:`Ack`."""
+    return Ack(msg.sender, msg.recipient, int(msg.step), int(msg.seq), bool(msg.fused), msg.reason,
+               stamp_of(msg.header))
+
+
+def decode_estimate(msg):
+    """A ``fgddf_ros/Estimate`` as an :class:`EstimateRecord`."""
+    dims = tuple(int(d) for d in msg.dims)
+    n = sum(dims)
+    return EstimateRecord(
+        robot=msg.robot, step=int(msg.step), stamp=stamp_of(msg.header), rule=msg.rule,
+        variables=tuple(msg.variables), dims=dims, mean=np.asarray(msg.mean, dtype=float),
+        cov=_matrix(msg.covariance, n, "estimate covariance"), deflation=float(msg.deflation),
+        fused=list(zip(msg.fused_senders, [int(x) for x in msg.fused_seqs])),
+        fused_omegas=[float(x) for x in getattr(msg, "fused_omegas", [])],
+        measurements=list(zip(msg.measurement_sources, [int(x) for x in msg.measurement_seqs])))
+
+
+def decode_measurement(msg, robot):
+    """A ``fgddf_ros/Measurement`` of ``robot`` as a :class:`MeasurementRecord` (arrays unchecked:
+    the runtime's intake validates them against the robot's sensors)."""
+    return MeasurementRecord(robot=robot, stamp=stamp_of(msg.header), source=msg.source, seq=int(msg.seq),
+                             sensor=msg.sensor, variables=tuple(msg.variables), landmark=int(msg.landmark),
+                             value=np.asarray(msg.value, dtype=float), cov=np.asarray(msg.covariance, dtype=float))
