@@ -13,7 +13,8 @@ import numpy as np
 from scipy.stats import chi2
 
 from .bagio import BagError, read_bag
-from .metrics import nees
+from ..engine import message_floats
+from .metrics import nees, nees_bounds
 from .report import fmt, text_table
 from ..scenario.loader import load_scenario
 from .truth import from_bag_data
@@ -80,12 +81,11 @@ def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05, truth=None):
             n_ok = int(ok.sum())
             d = {"evaluated_steps": n_ok}
             if n_ok:
-                lo, hi = chi2.ppf([alpha / 2, 1 - alpha / 2], len(pos)) if n_ok else (None, None)
+                lo, hi = nees_bounds(1, len(pos), alpha)          # one sample
                 d.update({"rmse": float(np.sqrt(np.mean(np.sum(err[ok] ** 2, axis=1)))),
                           "rmse_axes": np.sqrt(np.mean(err[ok] ** 2, axis=0)).tolist(),
                           "nees_mean": float(np.mean(ne[ok])), "nees_dim": len(pos),
-                          "nees_mean_bounds": [float(x) for x in chi2.ppf([alpha / 2, 1 - alpha / 2],
-                                                                          n_ok * len(pos)) / n_ok],
+                          "nees_mean_bounds": [float(x) for x in nees_bounds(n_ok, len(pos), alpha)],
                           "nees_in_interval": float(np.mean((ne[ok] >= lo) & (ne[ok] <= hi))),
                           # errors are correlated in time (a bias barely changes), so the run
                           # average is compared with the single-sample quantile too
@@ -111,7 +111,7 @@ def link_counts(bag):
         for a in acks:
             if not a.fused:
                 reasons[a.reason] = reasons.get(a.reason, 0) + 1
-        floats = sum(len(m.zeta) * (len(m.zeta) + 3) // 2 for m in msgs)
+        floats = sum(message_floats(len(m.zeta)) for m in msgs)
         links["%s->%s" % (s, r)] = {
             "messages": len(msgs), "floats_sent": floats,
             "bytes_payload": 8 * sum(len(m.zeta) + m.Lambda.size for m in msgs),

@@ -26,7 +26,8 @@ from .errors import InputError, MessageError, PhaseError, UnknownVariableError
 from .fusion import ChannelFilter, FusionMessage, make_rule
 from .gaussian import schur_marginal, trailing_marginal
 from .information_filter import InformationFilter
-from .linalg import SYMMETRY_RTOL, potrf
+from .errors import NotPositiveDefiniteError
+from .linalg import asymmetry, cholesky, is_symmetric
 from .variables import Scope, Variable
 
 #: reasons a message can be rejected, in the order they are checked
@@ -334,9 +335,8 @@ class Agent:
                          % (z.shape, L.shape, n, n, n))
         if not (np.isfinite(z).all() and np.isfinite(L).all()):
             self._reject(s, "non_finite", "NaN or infinite values")
-        asym = np.abs(L - L.T).max()
-        if asym > SYMMETRY_RTOL * max(1.0, np.abs(L).max()):
-            self._reject(s, "not_symmetric", "max |L - L^T| = %.3g" % asym)
+        if not is_symmetric(L):
+            self._reject(s, "not_symmetric", "max |L - L^T| = %.3g" % asymmetry(L))
         if perm is not None:
             z = z[perm]
             L = L[np.ix_(perm, perm)]
@@ -383,8 +383,9 @@ class Agent:
         else:
             newL[np.ix_(b, b)] += dL
         newz[b] += dz
-        c, bad = potrf(newL, lower=1, clean=1)   # clean: cached as the filter's factor
-        if bad:
+        try:   # clean: cached as the filter's factor
+            c = cholesky(newL, "joint information after fusion", clean=True)
+        except NotPositiveDefiniteError:
             self._reject(msg.sender, "not_positive_definite",
                          "joint information not positive definite after fusion")
         f.set_information(newz, newL, chol=c)

@@ -44,10 +44,9 @@ variable :math:`x_k` links every robot's local variables that depended on it, a
 import numpy as np
 from scipy.linalg import lapack
 
-from .errors import InputError
+from .errors import InputError, NotPositiveDefiniteError
 from .gaussian import sub
-from .errors import NotPositiveDefiniteError
-from .linalg import eye, potrf, potrs, smallest_generalized_eigenvalue, spd_inverse
+from .linalg import cholesky, eye, potrs, smallest_generalized_eigenvalue, spd_inverse
 
 
 class ConservativeLayout:
@@ -178,13 +177,10 @@ class ConditionalInflation(ConservativeScheme):
         S0 = prediction.cov_prior
         F = prediction.F
         S_dd = sub(S0, D, D)
-        c_dd, info = potrf(S_dd, lower=1, clean=0)
-        if info != 0:
-            raise NotPositiveDefiniteError("covariance of the shared dynamic variables")
+        c_dd = cholesky(S_dd, "covariance of the shared dynamic variables")
         Kt, _ = potrs(c_dd, S0[D] if D.__class__ is slice else S0.take(D, 0), lower=1)  # S_dd^-1 S_d*
-        c_p, info = potrf(sub(prediction.cov, D, D), lower=1, clean=0)  # F_D S_DD F_D^T + Q_D
-        if info != 0:
-            raise NotPositiveDefiniteError("predicted covariance of the shared dynamic variables")
+        c_p = cholesky(sub(prediction.cov, D, D),   # F_D S_DD F_D^T + Q_D
+                       "predicted covariance of the shared dynamic variables")
         F_d = sub(F, D, D)
         X = F_d.dot(S_dd)
         Y, _ = potrs(c_p, X, lower=1)
@@ -193,9 +189,7 @@ class ConditionalInflation(ConservativeScheme):
         W[D] = 0.0                          # (F is block diagonal: D rows carry no inflation)
         cov = W.dot(Pm).dot(W.T)
         cov += prediction.cov
-        c, info = potrf(cov, lower=1, clean=0)
-        if info != 0:
-            raise NotPositiveDefiniteError("inflated predicted covariance")
+        c = cholesky(cov, "inflated predicted covariance")
         Lam, _ = potrs(c, eye(cov.shape[0]), lower=1)
         # lambda is a diagnostic: computed on first read (Agent.lam), not in the hot path.
         # (ndarray.dot is used in this hot path: ~2x less call overhead than @ on small matrices)
@@ -211,11 +205,11 @@ class ConditionalInflation(ConservativeScheme):
         :math:`(\\Lambda_{cons}, \\Lambda)` below 1 are :math:`1/(1+t) = 1 - t/(1+t)`.
         """
         M = W.T @ Lam_cons @ W
-        Le, info = lapack.dpotrf(Pm, lower=1, clean=1)
-        if info == 0:   # P_e > 0: symmetric form Le^T M Le, LAPACK dsyev
+        try:            # P_e > 0: symmetric form Le^T M Le, LAPACK dsyev
+            Le = cholesky(Pm, "backward residual covariance", clean=True)
             w, _, _ = lapack.dsyev(Le.T @ M @ Le, compute_v=0)
             s = w[-1]
-        else:           # P_e only semi-definite: eigenvalues of the (similar) product
+        except NotPositiveDefiniteError:   # P_e only semi-definite: eigenvalues of the (similar) product
             s = np.linalg.eigvals(Pm @ M).real.max()
         return float(1.0 - s)
 

@@ -14,8 +14,8 @@ with scope alignment for everything else. Operations return new objects.
 """
 import numpy as np
 
-from .errors import InputError, NotPositiveDefiniteError, UnknownVariableError
-from .linalg import (as_symmetric, as_vector, chol_solve, cholesky, eye, potrf, potrs, spd_inverse, trtrs,
+from .errors import InputError, UnknownVariableError
+from .linalg import (as_symmetric, as_vector, chol_solve, cholesky, eye, potrs, spd_inverse, trtrs,
                      symmetrize, symmetrize_inplace)
 from .variables import Scope, as_scope
 
@@ -62,9 +62,7 @@ def schur_marginal(zeta, Lam, keep, drop, what="marginal"):
     if is_empty(drop):
         return z_k.copy(), L_kk.copy()
     L_kd = sub(Lam, keep, drop)
-    c, info = potrf(sub(Lam, drop, drop), lower=1, clean=0)
-    if info != 0:
-        raise NotPositiveDefiniteError(what)
+    c = cholesky(sub(Lam, drop, drop), what)
     # X = Lambda_DD^{-1} [Lambda_DK, zeta_D]
     nk = L_kk.shape[0]
     rhs = np.empty((c.shape[0], nk + 1))

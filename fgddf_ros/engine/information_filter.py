@@ -26,9 +26,9 @@ import math
 
 import numpy as np
 
-from .errors import ModelError, NotPositiveDefiniteError, UnknownVariableError
+from .errors import ModelError, UnknownVariableError
 from .gaussian import InfoGaussian
-from .linalg import as_vector, cholesky, eye, potrf, potrs, symmetrize
+from .linalg import as_vector, cholesky, eye, potrs, symmetrize
 from .models import Dynamics, Measurement, wrap_angle
 
 
@@ -147,10 +147,7 @@ class InformationFilter:
     def cholesky(self):
         """Lower Cholesky factor of the current information, zero above the diagonal (cached)."""
         if self._chol is None:
-            c, info = potrf(self.Lambda, lower=1, clean=1)
-            if info != 0:
-                raise NotPositiveDefiniteError("%s: information" % self.label)
-            self._chol = c
+            self._chol = cholesky(self.Lambda, "%s: information" % self.label, clean=True)
         return self._chol
 
     def moments(self):
@@ -217,9 +214,7 @@ class InformationFilter:
 
     def commit(self, prediction):
         """Commit a (possibly modified) prediction: :math:`\\Lambda=\\Sigma^{-1}`, :math:`\\zeta=\\Lambda\\mu`."""
-        c, info = potrf(prediction.cov, lower=1, clean=0)
-        if info != 0:
-            raise NotPositiveDefiniteError("%s: predicted covariance" % self.label)
+        c = cholesky(prediction.cov, "%s: predicted covariance" % self.label)
         Lam, _ = potrs(c, self._eye, lower=1)
         self.zeta = Lam.dot(prediction.mean)
         self.Lambda = Lam
@@ -350,9 +345,7 @@ class InformationFilter:
                 L_it, Z_it = L + dL, Z + dz
                 if it + 1 >= iters:
                     break
-                c, info = potrf(L_it, lower=1, clean=0)
-                if info != 0:
-                    raise NotPositiveDefiniteError("%s: information after the measurement update" % self.label)
+                c = cholesky(L_it, "%s: information after the measurement update" % self.label)
                 new_mu, _ = potrs(c, Z_it, lower=1)
                 if np.abs(new_mu - mu).max() < tol:
                     break

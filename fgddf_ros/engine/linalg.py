@@ -15,6 +15,8 @@ from .errors import NonFiniteError, NotPositiveDefiniteError, NotSymmetricError,
 
 #: Relative tolerance of the symmetry check, scaled by the matrix's largest entry.
 SYMMETRY_RTOL = 1e-9
+#: Relative tolerance of the positive-semi-definiteness check, scaled by the largest eigenvalue.
+PSD_RTOL = 1e-12
 
 #: whether ``scipy.linalg.eigh`` takes ``subset_by_index`` (scipy >= 1.5)
 _EIGH_SUBSET = "subset_by_index" in inspect.signature(scipy.linalg.eigh).parameters
@@ -88,13 +90,26 @@ def as_matrix(A, shape, what):
     return a
 
 
+def asymmetry(A):
+    """:math:`\\max|A - A^T|` (0 for an empty matrix)."""
+    return float(np.abs(A - A.T).max()) if A.size else 0.0
+
+
+def is_symmetric(A):
+    """Symmetric up to round-off: :math:`\\max|A-A^T| \\le` SYMMETRY_RTOL :math:`\\max(1, \\max|A|)`."""
+    return A.size == 0 or asymmetry(A) <= SYMMETRY_RTOL * max(1.0, float(np.abs(A).max()))
+
+
+def is_psd_spectrum(w):
+    """Eigenvalues ``w`` of a positive *semi*-definite matrix up to round-off:
+    :math:`\\min w \\ge -` PSD_RTOL :math:`\\max(1, \\max|w|)`."""
+    return len(w) == 0 or float(np.min(w)) >= -PSD_RTOL * max(1.0, float(np.abs(w).max()))
+
+
 def check_symmetric(A, what):
     """Raise :class:`NotSymmetricError` if ``A`` is not symmetric up to round-off."""
-    if A.size == 0:
-        return
-    asym = np.abs(A - A.T).max()
-    if asym > SYMMETRY_RTOL * max(1.0, np.abs(A).max()):
-        raise NotSymmetricError(what, asym)
+    if not is_symmetric(A):
+        raise NotSymmetricError(what, asymmetry(A))
 
 
 def as_symmetric(A, n, what):
@@ -116,11 +131,16 @@ def symmetrize_inplace(A):
     return A
 
 
-def cholesky(A, what):
-    """Lower Cholesky factor of ``A``; :class:`NotPositiveDefiniteError` if it fails."""
+def cholesky(A, what, clean=False):
+    """Lower Cholesky factor :math:`C`, :math:`A = CC^T` (LAPACK ``dpotrf``, no copy of checks).
+
+    The one wrapper of the hot path: :class:`NotPositiveDefiniteError` naming ``what`` if the
+    factorization fails. ``clean=False`` leaves garbage above the diagonal (``dpotrs`` and
+    ``dtrtrs`` ignore it); ``clean=True`` zeroes it (a factor that is cached or multiplied).
+    """
     if A.shape[0] == 0:
         return A
-    c, info = potrf(A, lower=1, clean=0)  # upper triangle is left as garbage; dpotrs ignores it
+    c, info = potrf(A, lower=1, clean=1 if clean else 0)
     if info != 0:
         raise NotPositiveDefiniteError(what)
     return c
@@ -160,9 +180,9 @@ def check_spd(A, n, what):
     return a
 
 
-def check_psd(A, n, what, tol=1e-12):
+def check_psd(A, n, what):
     """Validate a symmetric positive *semi*-definite matrix (e.g. a zero process noise)."""
     a = as_symmetric(A, n, what)
-    if n and np.linalg.eigvalsh(a).min() < -tol * max(1.0, np.abs(a).max()):
+    if n and not is_psd_spectrum(np.linalg.eigvalsh(a)):
         raise NotPositiveDefiniteError(what + " (not positive semi-definite)")
     return a

@@ -20,7 +20,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..engine.errors import FgddfError  # noqa: E402
-from ..engine.fusion import RULES  # noqa: E402
+from ..engine.fusion import RULES, message_floats  # noqa: E402
 from ..sim.montecarlo import CENTRAL, aggregate, run_once  # noqa: E402
 from ..analysis.report import fmt, markdown_table, progress, text_table  # noqa: E402
 from ..scenario.loader import load_scenario  # noqa: E402
@@ -201,7 +201,7 @@ def cmd_montecarlo(a):
         md += ["", "Centralized step (global %d states): %.3f ms median. Homogeneous fusion of the "
                "global state would send %d floats per message (n(n+3)/2)."
                % (n, summary[CENTRAL]["robots"][next(iter(sc.robots))]["step_time_median"] * 1e3,
-                  n * (n + 3) // 2)]
+                  message_floats(n))]
     with open(os.path.join(a.out, "table.md"), "w") as f:
         f.write("\n".join(md) + "\n")
     from ..analysis.plots import error_figure, lambda_figure

@@ -13,11 +13,11 @@ another: there is no barrier. Step ``k``'s :class:`~.records.EstimateRecord` is 
 when step ``k + 1`` starts (or at shutdown, :meth:`RobotRuntime.flush`).
 """
 from ..engine.errors import FgddfError, InputError
-from .clock import TIME_EPS, StepClock  # noqa: F401  (TIME_EPS re-exported for callers)
-from .counters import LINK_COUNTERS, Counters  # noqa: F401
-from .intake import MeasurementIntake, MeasurementRejected  # noqa: F401
+from .clock import StepClock
+from .counters import Counters
+from .intake import MeasurementIntake
 from .protocol import MessageProtocol, drop_generators
-from .records import Ack, EstimateRecord  # noqa: F401
+from .records import EstimateRecord
 
 
 class RobotRuntime:

@@ -2,6 +2,7 @@
 import numpy as np
 
 from ..engine.errors import FgddfError
+from ..engine.linalg import is_psd_spectrum, is_symmetric
 
 
 class ScenarioError(FgddfError, ValueError):
@@ -140,12 +141,12 @@ def matrix(value, n, path, spd=True, psd=False):
                                 "got shape %s (wrong block width?)" % (n, n, n, a.shape))
     if not np.isfinite(M).all():
         raise ScenarioError(path, "values must be finite")
-    if np.abs(M - M.T).max() > 1e-9 * max(1.0, np.abs(M).max()):
+    if not is_symmetric(M):
         raise ScenarioError(path, "matrix is not symmetric")
     w = np.linalg.eigvalsh(M)
     if spd and not psd and w.min() <= 0:
         raise ScenarioError(path, "matrix is not positive definite (smallest eigenvalue %.3g)" % w.min())
-    if psd and w.min() < -1e-12 * max(1.0, abs(w).max()):
+    if psd and not is_psd_spectrum(w):
         raise ScenarioError(path, "matrix is not positive semi-definite (smallest eigenvalue %.3g)"
                             % w.min())
     return M

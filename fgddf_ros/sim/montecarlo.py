@@ -9,6 +9,7 @@ compute figures.
 """
 import numpy as np
 
+from ..engine import wrap_angle
 from ..analysis.metrics import consistency, nees, nees_bounds
 from .team import run_rule
 from .recording import simulate
@@ -38,7 +39,7 @@ def error_series(sc, rec, res, robot_vars):
         for v in variables:
             ang = [o + i for i in sc.dynamics[v].angle_indices]
             if ang:
-                e_j[:, ang] = np.mod(e_j[:, ang] + np.pi, 2 * np.pi) - np.pi
+                e_j[:, ang] = wrap_angle(e_j[:, ang])
             o += v.dim
         out[(robot, None)] = {"nees": nees(e_j, cov_j), "dim": len(idx)}
         o = 0

@@ -9,6 +9,8 @@ import math
 import numpy as np
 
 from ..engine import Kind, Measurement, wrap_angle
+from ..engine.errors import NotPositiveDefiniteError
+from ..engine.linalg import is_psd_spectrum
 
 #: stream indices spawned from a run's seed
 TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM = 0, 1, 2
@@ -90,8 +92,8 @@ def _chol_psd(Q, what="process noise"):
     if not np.any(Q):
         return None
     w, V = np.linalg.eigh(Q)
-    if w.min() < -1e-12 * max(1.0, w.max()):
-        raise ValueError("%s is not positive semi-definite" % what)
+    if not is_psd_spectrum(w):
+        raise NotPositiveDefiniteError("%s (not positive semi-definite)" % what)
     w[w < 0.0] = 0.0   # round-off only: the check above rejected real negative eigenvalues
     return (V * np.sqrt(w)) @ V.T
 
