@@ -10,14 +10,13 @@ COLORS = {"centralized": "k", "isolated": "0.55", "hs_cf": "tab:blue", "hs_ci": 
 
 
 def _label(key):
-    if isinstance(key, tuple):
-        return "%s, %d %%" % (key[0].upper().replace("_", "-"), round(100 * key[1]))
-    return key
+    return key.label
 
 
 def _style(key):
-    rule, p = (key if isinstance(key, tuple) else (key, 1.0))
-    return COLORS.get(rule, None), ("-" if p is None or p >= 0.999 else ":")
+    """Colour by rule, solid at full delivery and dotted below (``key``: a RunKey)."""
+    p = key.success_prob
+    return COLORS.get(key.rule, None), ("-" if p is None or p >= 0.999 else ":")
 
 
 def error_figure(sc, runs, robot, keys, path, dt):

@@ -1,6 +1,8 @@
 """Plain-text tables of Monte Carlo summaries (terminal and Markdown), and a progress bar."""
 import sys
 
+from .runkey import RunKey
+
 
 def fmt(x, spec="%.3f"):
     """Format a number, or '-' for None."""
@@ -22,8 +24,9 @@ def text_table(header, rows):
     return "\n".join([line(header), line(["-" * n for n in w])] + [line(r) for r in rows])
 
 
-def per_state_rows(sc, summary, rules, reference="centralized", baseline="isolated"):
-    """Rows (robot, variable, RMSE per rule, ratios to baseline and reference, NEES per rule)."""
+def per_state_rows(sc, summary, rules, reference=RunKey("centralized"), baseline=RunKey("isolated")):
+    """Rows (robot, variable, RMSE per rule, ratios to baseline and reference, NEES per rule);
+    ``rules``, ``reference`` and ``baseline`` are :class:`~fgddf_ros.analysis.runkey.RunKey` s."""
     rows = []
     for robot, rb in sc.robots.items():
         for v in rb.variables:

@@ -21,6 +21,7 @@ import numpy as np  # noqa: E402
 
 from ..engine.errors import FgddfError  # noqa: E402
 from ..engine.fusion import RULES, message_floats  # noqa: E402
+from ..analysis.runkey import RunKey  # noqa: E402
 from ..sim.montecarlo import CENTRAL, aggregate, run_once  # noqa: E402
 from ..analysis.report import fmt, markdown_table, progress, text_table  # noqa: E402
 from ..scenario.loader import load_scenario  # noqa: E402
@@ -78,11 +79,6 @@ def _mc_worker(args):
                     success_probs=probs)
 
 
-def key_name(key):
-    """``hs_cf@0.5`` for a (rule, probability) key, the rule name otherwise."""
-    return "%s@%g" % key if isinstance(key, tuple) else key
-
-
 def _json_robot(rr):
     return {k: v for k, v in rr.items() if not k.endswith("_series") and not k.startswith("step_time")}
 
@@ -92,9 +88,8 @@ def summary_json(sc, summary, meta):
     out = dict(meta)
     res = {}
     for key, s in summary.items():
-        rule, p = (key if isinstance(key, tuple) else (key, None))
-        res[key_name(key)] = {
-            "rule": rule, "success_prob": p,
+        res[key.name] = {
+            "rule": key.rule, "success_prob": key.success_prob,
             "robots": {r: _json_robot(rr) for r, rr in s["robots"].items()},
             "variables": {"%s/%s" % k: {kk: vv for kk, vv in d.items() if not kk.endswith("_series")}
                           for k, d in s["variables"].items()},
@@ -106,7 +101,7 @@ def summary_json(sc, summary, meta):
 def timing_json(sc, summary, runs, steps):
     out = {}
     for key, s in summary.items():
-        out[key_name(key)] = {r: {"step_time_median_ms": rr["step_time_median"] * 1e3,
+        out[key.name] = {r: {"step_time_median_ms": rr["step_time_median"] * 1e3,
                                   "step_time_p95_ms": rr["step_time_p95"] * 1e3}
                               for r, rr in s["robots"].items()}
     return out
@@ -129,14 +124,14 @@ def table3(sc, summary, probs, rules):
             row = [robot]
             vals = {}
             for c in cols:
-                key = c if c in (CENTRAL, "isolated") else (c, p)
+                key = RunKey(c) if c in (CENTRAL, "isolated") else RunKey(c, p)
                 rr = summary[key]["robots"][robot]
                 vals[c] = rr.get("target_rmse_mean")
                 row.append("%s ± %s" % (fmt(rr.get("target_rmse_mean")), fmt(rr.get("target_rmse_std"))))
             for c in ratio_cols:
                 row.append(fmt(vals[c] / vals[CENTRAL], "%.2f"))
             for c in cols:
-                key = c if c in (CENTRAL, "isolated") else (c, p)
+                key = RunKey(c) if c in (CENTRAL, "isolated") else RunKey(c, p)
                 rr = summary[key]["robots"][robot]
                 row.append("%.0f %% / %.0f %%" % (100 * rr["nees_two_sided"], 100 * rr["nees_not_overconfident"]))
             if paper:
@@ -190,17 +185,17 @@ def cmd_montecarlo(a):
         if key == CENTRAL:
             continue
         for robot, rr in s["robots"].items():
-            crow.append([key_name(key), robot, fmt(rr.get("floats_per_step"), "%.1f"),
+            crow.append([key.name, robot, fmt(rr.get("floats_per_step"), "%.1f"),
                          fmt(8 * rr["floats_per_step"] if rr.get("floats_per_step") is not None else None, "%.0f"),
                          fmt(rr.get("lambda_mean")), fmt(rr.get("omega_mean")),
                          fmt(rr["step_time_median"] * 1e3, "%.3f")])
     chead = ["rule", "robot", "floats sent/step", "bytes/step", "mean lambda", "mean omega", "step [ms]"]
     md.append(markdown_table(chead, crow))
-    if CENTRAL in summary:
+    if RunKey(CENTRAL) in summary:
         n = sum(v.dim for v in sc.global_variables)
         md += ["", "Centralized step (global %d states): %.3f ms median. Homogeneous fusion of the "
                "global state would send %d floats per message (n(n+3)/2)."
-               % (n, summary[CENTRAL]["robots"][next(iter(sc.robots))]["step_time_median"] * 1e3,
+               % (n, summary[RunKey(CENTRAL)]["robots"][next(iter(sc.robots))]["step_time_median"] * 1e3,
                   message_floats(n))]
     with open(os.path.join(a.out, "table.md"), "w") as f:
         f.write("\n".join(md) + "\n")
@@ -208,8 +203,8 @@ def cmd_montecarlo(a):
     robot = a.plot_robot or ("robot6" if "robot6" in sc.robots else list(sc.robots)[len(sc.robots) // 2])
     if robot not in sc.robots:
         raise UsageError("--plot-robot: unknown robot %r (known: %s)" % (robot, ", ".join(sc.robots)))
-    fused = [k for k in summary if isinstance(k, tuple)]
-    error_figure(sc, runs, robot, fused + ([CENTRAL] if CENTRAL in summary else []),
+    fused = [k for k in summary if k.success_prob is not None]
+    error_figure(sc, runs, robot, fused + ([RunKey(CENTRAL)] if RunKey(CENTRAL) in summary else []),
                  os.path.join(a.out, "errors_%s.png" % robot), sc.dt)
     lambda_figure(sc, summary, robot, fused, os.path.join(a.out, "lambda_%s.png" % robot), sc.dt)
     print("\nwrote %s/{summary.json, timing.json, table.md, errors_%s.png, lambda_%s.png} "

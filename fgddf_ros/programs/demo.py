@@ -16,6 +16,7 @@ import sys
 import time
 
 from .. import ROOT
+from ..analysis.runkey import RunKey
 from ..sim.montecarlo import aggregate, run_once
 from ..analysis.report import fmt, per_state_rows, progress, text_table
 from ..scenario.loader import load_scenario
@@ -33,13 +34,13 @@ def offline(args):
           "conservative filtering '%s'" % (sc.name, args.runs, sc.steps, args.success_prob,
                                            args.conservative or sc.conservative))
     print("position RMSE [m] per robot and state (targets: x, y; biases: b_x, b_y); NEES mean/dimension\n")
-    header, rows = per_state_rows(sc, summary, rules)
+    header, rows = per_state_rows(sc, summary, [RunKey(r) for r in rules])
     print(text_table(header, rows))
     print()
     rows = []
     for rule in ("hs_cf", "hs_ci"):
         for robot in sc.robots:
-            r = summary[rule]["robots"][robot]
+            r = summary[RunKey(rule)]["robots"][robot]
             rows.append([rule, robot, fmt(r["lambda_mean"]), fmt(r["omega_mean"]),
                          fmt(r["floats_per_step"], "%.1f"), fmt(r["step_time_median"] * 1e6, "%.0f")])
     print(text_table(["rule", "robot", "mean lambda", "mean omega", "floats sent/step", "step [us]"], rows))

@@ -10,6 +10,7 @@ compute figures.
 import numpy as np
 
 from ..engine import wrap_angle
+from ..analysis.runkey import RunKey
 from ..analysis.metrics import consistency, nees, nees_bounds
 from .team import run_rule
 from .recording import simulate
@@ -77,8 +78,9 @@ def run_once(sc, seed, rules, success_prob=None, conservative=None, ci_criterion
              success_probs=None):
     """Simulate run ``seed`` and evaluate every rule on it; returns plain arrays (picklable).
 
-    With ``success_probs`` (a list) the fusing rules run once per probability and the
-    result is keyed ``(rule, p)``; rules that exchange nothing run once, keyed by name.
+    Results are keyed by :class:`~fgddf_ros.analysis.runkey.RunKey`: with ``success_probs``
+    (a list) the fusing rules run once per probability, keyed ``RunKey(rule, p)``; rules
+    that exchange nothing, and every rule without ``success_probs``, ``RunKey(rule)``.
     """
     rec = simulate(sc, seed, steps=steps)
     robot_vars = {r: list(rb.variables) for r, rb in sc.robots.items()}
@@ -86,12 +88,12 @@ def run_once(sc, seed, rules, success_prob=None, conservative=None, ci_criterion
     probs = success_probs if success_probs is not None else [success_prob]
     for rule in rules:
         if rule == CENTRAL:
-            out[rule] = _entry(sc, rec, run_rule(sc, rec, rule), robot_vars, True)
+            out[RunKey(rule)] = _entry(sc, rec, run_rule(sc, rec, rule), robot_vars, True)
             continue
         communicates = rule != "isolated"
         for p in (probs if communicates else [None]):
             res = run_rule(sc, rec, rule, success_prob=p, conservative=conservative, ci_criterion=ci_criterion)
-            key = rule if (success_probs is None or not communicates) else (rule, p)
+            key = RunKey(rule) if (success_probs is None or not communicates) else RunKey(rule, p)
             out[key] = _entry(sc, rec, res, robot_vars, False)
     return out
 
@@ -99,7 +101,7 @@ def run_once(sc, seed, rules, success_prob=None, conservative=None, ci_criterion
 def aggregate(sc, runs, alpha=0.05):
     """Summarize a list of :func:`run_once` outputs.
 
-    Returns ``{rule: {"robots": {robot: {...}}, "variables": {(robot, var): {...}}}}`` with
+    Returns ``{RunKey: {"robots": {robot: {...}}, "variables": {(robot, var): {...}}}}`` with
     RMSE mean/std over runs (per run: RMSE over steps), NEES figures and costs.
     """
     N = len(runs)
@@ -144,7 +146,7 @@ def aggregate(sc, runs, alpha=0.05):
                 per_run = np.sqrt(sq.mean(axis=(1, 2)))
                 rr["target_rmse_mean"] = float(per_run.mean())
                 rr["target_rmse_std"] = float(per_run.std())
-            if rule != CENTRAL:
+            if rule.rule != CENTRAL:
                 lam = np.array([run[rule]["lam"][robot] for run in runs])
                 rr["lambda_mean"] = float(lam.mean())
                 rr["lambda_series"] = lam.mean(axis=0)

@@ -7,6 +7,7 @@ import sys
 import numpy as np
 
 from fgddf_ros.programs.cli import main as fgddf
+from fgddf_ros.analysis.runkey import RunKey
 from fgddf_ros.sim.montecarlo import aggregate, run_once
 from fgddf_ros.scenario.loader import load_scenario
 
@@ -50,11 +51,11 @@ def test_centralized_nees_follows_its_chi_square_law():
     from scipy.stats import t as student_t
     sc = load_scenario(linear_scenario())
     runs = [run_once(sc, seed, ["centralized"]) for seed in range(40)]
-    s = aggregate(sc, runs)["centralized"]
+    s = aggregate(sc, runs)[RunKey("centralized")]
     for robot, rr in s["robots"].items():
         n, N = rr["nees_dim"], len(runs)
         assert rr["nees_two_sided"] >= 0.85, (robot, rr["nees_two_sided"])
-        m = np.array([run["centralized"]["errors"][(robot, None)]["nees"].mean() for run in runs])
+        m = np.array([run[RunKey("centralized")]["errors"][(robot, None)]["nees"].mean() for run in runs])
         half = student_t.ppf(0.9995, N - 1) * m.std(ddof=1) / np.sqrt(N)
         assert abs(m.mean() - n) <= half, (robot, m.mean(), n, half)
         assert abs(rr["nees_mean"] - m.mean()) < 1e-9 * n   # the summary pools the same samples
@@ -63,14 +64,15 @@ def test_centralized_nees_follows_its_chi_square_law():
 def test_hs_cf_equals_centralized_on_a_static_tree_through_the_monte_carlo_path():
     sc = load_scenario(linear_scenario(static=True))
     out = run_once(sc, 3, ["centralized", "hs_cf", "isolated"])
-    for key in out["hs_cf"]["errors"]:
-        a, c = out["hs_cf"]["errors"][key], out["centralized"]["errors"][key]
+    for key in out[RunKey("hs_cf")]["errors"]:
+        a, c = out[RunKey("hs_cf")]["errors"][key], out[RunKey("centralized")]["errors"][key]
         np.testing.assert_allclose(a["nees"], c["nees"], rtol=1e-9, atol=1e-9)
         if key[1] is not None:            # per variable (the robot-level entry holds NEES only)
             np.testing.assert_allclose(a["sq_pos"], c["sq_pos"], rtol=1e-9, atol=1e-12)
     # and it is not trivially so: the isolated robots differ
-    diff = max(np.abs(out["isolated"]["errors"][k]["sq_pos"] - out["centralized"]["errors"][k]["sq_pos"]).max()
-               for k in out["isolated"]["errors"] if k[1] is not None)
+    diff = max(np.abs(out[RunKey("isolated")]["errors"][k]["sq_pos"]
+                      - out[RunKey("centralized")]["errors"][k]["sq_pos"]).max()
+               for k in out[RunKey("isolated")]["errors"] if k[1] is not None)
     assert diff > 1e-6
 
 
