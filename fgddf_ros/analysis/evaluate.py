@@ -63,7 +63,7 @@ def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05, truth=None):
         series[robot] = {"stamps": stamps, "lambda": np.array([e.deflation for e in ests]), "variables": {}}
         for i, name in enumerate(names):
             v = sc.variable(name)
-            pos = list(sc.position_indices.get(v, range(v.dim)))
+            pos = list(sc.specs[v].error_components)
             sl = slice(offs[i], offs[i + 1])
             mu = np.array([e.mean[sl][pos] for e in ests])
             P = np.array([e.cov[sl, sl][np.ix_(pos, pos)] for e in ests])

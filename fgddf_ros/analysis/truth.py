@@ -58,7 +58,7 @@ class Truth:
         """The series of target ``v``: by variable name, else by its motion-capture body; None if neither."""
         if v.name in self.series:
             return self.series[v.name]
-        body = sc.vicon["bodies"].get(v)
+        body = sc.vicon.bodies.get(v)
         return self.series.get(body) if body is not None else None
 
     def at(self, sc, v, stamps):
@@ -66,7 +66,7 @@ class Truth:
         has no truth. Biases: the scenario's true value."""
         stamps = np.asarray(stamps, dtype=float)
         if v.kind.value == "bias":
-            tv = sc.truth_values.get(v)
+            tv = sc.specs[v].truth
             return np.tile(tv, (len(stamps), 1)) if tv is not None else None
         s = self.lookup(sc, v)
         if s is None or len(s[0]) == 0:

@@ -67,7 +67,7 @@ class FusionNode:
         sc, robot = params.common()
         rule, cons, p = params.fusion_settings(sc)
         for v in sc.robots[robot].variables:
-            m = sc.dynamics[v]
+            m = sc.specs[v].dynamics
             if m.control_dim and not m.linear:
                 raise params.ParamError("parameter %s: variable %s needs a control input, which the ROS "
                                         "node does not take (use the offline tools for this scenario)"
@@ -229,7 +229,7 @@ class FusionNode:
             if v.kind.value != "target":
                 continue
             s = rec.block(v.name)
-            pos = list(self.sc.position_indices[v])
+            pos = list(self.sc.specs[v].position)
             mu = rec.mean[s][pos]
             P = rec.cov[s, s][np.ix_(pos, pos)]
             self.pub_targets[v].publish(convert.pose_with_covariance(rec.stamp, self.frame, mu, P))

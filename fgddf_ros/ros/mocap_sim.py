@@ -36,17 +36,17 @@ def main():
         seed = int(params.number("seed", 0))
         start = params.number("start_time", 0.0, low=0.0)
         duration = params.number("duration", sc.steps * sc.dt, 0.0)
-        prefix = params.get("topic_prefix", sc.vicon["topic_prefix"])
+        prefix = params.get("topic_prefix", sc.vicon.topic_prefix)
     except (params.ParamError, FgddfError) as e:
         params.fail(rospy.get_name(), e)
     steps = int(math.ceil(duration / sc.dt)) + 1
     rec = simulate(sc, seed, steps=steps)
-    frame = sc.vicon["frame_id"]
+    frame = sc.vicon.frame_id
     bodies = []
     for v in sc.global_variables:
         if v.kind is Kind.TARGET:
-            pos = list(sc.position_indices[v])
-            bodies.append((sc.vicon["bodies"][v], v, pos))
+            pos = list(sc.specs[v].position)
+            bodies.append((sc.vicon.bodies[v], v, pos))
     pubs = {b: rospy.Publisher("%s/%s/pose" % (prefix, b), PoseStamped, queue_size=10) for b, _, _ in bodies}
     robots = [(i, rb.vicon_body) for i, rb in enumerate(sc.robots.values()) if rb.vicon_body]
     for _, b in robots:

@@ -38,9 +38,9 @@ class ViconNode:
         sc, robot = params.common()
         self.sc, self.robot = sc, robot
         seed = int(params.number("seed", 0))
-        prefix = params.get("topic_prefix", sc.vicon["topic_prefix"])
+        prefix = params.get("topic_prefix", sc.vicon.topic_prefix)
         self.min_period = params.number("min_period", 0.5 * sc.dt, 0.0)
-        self.frame = sc.vicon["frame_id"]
+        self.frame = sc.vicon.frame_id
         self.seed, self.robot_index = seed, list(sc.robots).index(robot)
         # queue: ~20-100 measurements/s; 1000 keeps 10 s of them for a subscriber that stalls
         self.pub = rospy.Publisher("measurements", MeasurementMsg, queue_size=1000)
@@ -57,7 +57,7 @@ class ViconNode:
             if sensor.kind == "biased_position":
                 t, s = m.variables
                 truth = self._truth(s)
-                topic = "%s/%s/pose" % (prefix, sc.vicon["bodies"][t])
+                topic = "%s/%s/pose" % (prefix, sc.vicon.bodies[t])
                 self.subs.append(rospy.Subscriber(topic, PoseStamped, self._target_cb,
                                                   callback_args=(sensor, m, truth), queue_size=20))
                 rospy.loginfo("%s: %s from %s" % (robot, m.name, topic))
@@ -75,7 +75,7 @@ class ViconNode:
                                                                                      rospy.Time.now()))
 
     def _truth(self, s):
-        v = self.sc.truth_values.get(s)
+        v = self.sc.specs[s].truth
         if v is None:
             raise params.ParamError("parameter %s: variable %s has no `truth` (the true bias added to "
                                     "motion-capture data)" % (rospy.resolve_name("~scenario"), s.name))

@@ -9,8 +9,11 @@ renders it as a commented template; ``config/sim_5r6t.yaml`` and
 """
 import os
 import sys
+from dataclasses import asdict
 
 import numpy as np
+
+from .spec import FusionSettings, NetworkSettings, RobotMotion, TargetMotion
 
 #: the paper's Table II: targets of robots 1..10
 TABLE_II = [[1, 2], [2, 3], [3, 4, 5], [4, 5], [5, 6], [6, 7, 8], [7, 8, 9], [9, 10], [10, 11], [11, 12]]
@@ -26,6 +29,7 @@ DEFAULTS = {
     "start_square": 20.0,                    # robots start uniformly in a 20 m x 20 m square
     "landmark_square": 200.0,                # landmarks in a 200 m x 200 m square
     "landmarks_per_robot": 4,
+    "max_iterations": 5, "tolerance": 0.3,   # iterated EKF for range and bearing (scenario filter:)
 }
 
 
@@ -77,11 +81,11 @@ def chain_scenario(n_robots, seed=2024, name=None, **overrides):
         "variables": variables,
         "robots": robots,
         "network": {"links": [["robot%d" % i, "robot%d" % (i + 1)] for i in range(1, n_robots)],
-                    "success_prob": 1.0},
-        "fusion": {"rule": "hs_cf", "conservative": "conditional", "ci_criterion": "logdet"},
-        "filter": {"max_iterations": 5, "tolerance": 0.3},
-        "truth": {"targets": {"motion": "model", "speed": 0.5, "turn_rate_std": 0.05},
-                  "robots": {"speed": 1.0, "steer_amplitude": 0.1, "steer_period": 20.0}},
+                    "success_prob": NetworkSettings.success_prob},
+        "fusion": asdict(FusionSettings()),
+        "filter": {"max_iterations": p["max_iterations"], "tolerance": p["tolerance"]},
+        "truth": {"targets": {k: getattr(TargetMotion, k) for k in ("motion", "speed", "turn_rate_std")},
+                  "robots": asdict(RobotMotion())},
     }
 
 

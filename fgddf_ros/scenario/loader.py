@@ -15,17 +15,9 @@ from ..engine import (Agent, Bicycle, InfoGaussian, Kind, LinearMeasurement, Ran
                      Variable, centralized, constant_velocity, controlled_position, product_of)
 from ..engine.conservative import SCHEMES
 from ..engine.fusion import RULES
+from .spec import (DYNAMICS_TYPES, SENSOR_TYPES, FilterSettings, FusionSettings, NetworkSettings, RobotMotion,
+                   ScenarioHead, TargetMotion, TruthSettings, VariableSpec, ViconSettings)
 from .yaml_nodes import Node, ScenarioError, join, matrix, vector
-
-#: dynamics types: dimension, position components (for RMSE and range-bearing), angle components
-DYNAMICS = {
-    "static": (None, None, ()),
-    "constant_velocity": (4, (0, 2), ()),
-    "controlled_position": (2, (0, 1), ()),
-    "bicycle": (3, (0, 1), (2,)),
-}
-SENSORS = ("biased_position", "bias", "range_bearing_landmarks", "range_bearing_target")
-
 
 class Sensor:
     """A configured sensor of one robot: its measurement models and settings."""
@@ -58,29 +50,48 @@ class Robot:
 
 
 class Scenario:
-    """A validated scenario. Build with :func:`load_scenario`."""
+    """A validated scenario: the records of :mod:`fgddf_ros.scenario.spec`. Build with
+    :func:`load_scenario` (every value is set there; defaults live in the records).
 
-    def __init__(self):
-        self.name = ""
-        self.source = None
-        self.dt = 0.1
-        self.steps = 200
-        self.variables = {}        # name -> Variable (file order)
-        self.dynamics = {}         # Variable -> Dynamics
-        self.dynamics_type = {}    # Variable -> type name
-        self.position_indices = {}  # Variable -> tuple of position components
-        self.prior_moments = {}    # Variable -> (mean, cov)
-        self.truth_values = {}     # Variable -> initial true value or None
-        self.robots = {}           # name -> Robot
-        self.links = []            # list of (robot_a, robot_b)
-        self.success_prob = 1.0
-        self.rule = "hs_cf"
-        self.conservative = "conditional"
-        self.ci_criterion = "logdet"
-        self.filter_options = {"max_iterations": 1, "tolerance": 1e-3}
-        self.truth = {}            # truth-simulation settings (validated dicts)
-        self.vicon = {}            # motion-capture settings
-        self.raw = None
+    Attributes
+    ----------
+    head : ScenarioHead
+    specs : dict Variable -> VariableSpec
+        In file order.
+    robots : dict name -> Robot
+    network : NetworkSettings
+    fusion : FusionSettings
+    filter : FilterSettings
+    truth : TruthSettings
+    vicon : ViconSettings
+    raw : dict
+        The parsed YAML (recorded in bags by the ROS nodes).
+    source : str or None
+        Absolute path of the file, if loaded from one.
+    """
+
+    def __init__(self, head, specs, robots, network, fusion, filter_settings, truth, vicon, raw, source):
+        self.head, self.specs, self.robots, self.network = head, specs, robots, network
+        self.fusion, self.filter, self.truth, self.vicon = fusion, filter_settings, truth, vicon
+        self.raw, self.source = raw, source
+        self.variables = {sp.variable.name: sp.variable for sp in specs.values()}   # name -> Variable
+
+    # -- settings (read-only views of the records) ---------------------------------------------
+    name = property(lambda self: self.head.name)
+    dt = property(lambda self: self.head.dt)
+    steps = property(lambda self: self.head.steps)
+    links = property(lambda self: list(self.network.links))
+    success_prob = property(lambda self: self.network.success_prob)
+    rule = property(lambda self: self.fusion.rule)
+    conservative = property(lambda self: self.fusion.conservative)
+    ci_criterion = property(lambda self: self.fusion.ci_criterion)
+    filter_options = property(lambda self: self.filter.options())
+
+    def spec(self, v):
+        """The :class:`VariableSpec` of variable ``v`` (a Variable or its exact name)."""
+        if not isinstance(v, Variable):
+            v = self.variable(v)
+        return self.specs[v]
 
     # -- structure --------------------------------------------------------------------
     def variable(self, name):
@@ -118,7 +129,8 @@ class Scenario:
 
     def prior(self, variables):
         """The product of the variables' (independent) priors, in the given order."""
-        return product_of([InfoGaussian.from_moments([v], *self.prior_moments[v]) for v in variables])
+        return product_of([InfoGaussian.from_moments([v], self.specs[v].prior_mean, self.specs[v].prior_cov)
+                           for v in variables])
 
     def make_agent(self, robot, rule=None, conservative=None, ci_criterion=None):
         """The :class:`~fgddf_ros.engine.Agent` of ``robot`` with this scenario's settings."""
@@ -127,19 +139,19 @@ class Scenario:
         r = self.robots[robot]
         rule = rule or self.rule
         opts = {"criterion": ci_criterion or self.ci_criterion} if rule == "hs_ci" else {}
-        return Agent(robot, self.prior(r.variables), {v: self.dynamics[v] for v in r.variables},
+        return Agent(robot, self.prior(r.variables), {v: self.specs[v].dynamics for v in r.variables},
                      self.neighbours(robot), rule=rule, conservative=conservative or self.conservative,
                      holders=self.holders, rule_options=opts, filter_options=self.filter_options)
 
     def make_centralized(self):
         """The centralized estimator over :attr:`global_variables`, fed every robot's data."""
         gv = self.global_variables
-        return centralized(self.prior(gv), {v: self.dynamics[v] for v in gv},
+        return centralized(self.prior(gv), {v: self.specs[v].dynamics for v in gv},
                            filter_options=self.filter_options)
 
     def position(self, v, x):
         """Position components of a value of ``v`` (targets and poses)."""
-        idx = self.position_indices.get(v)
+        idx = self.specs[v].position
         return None if idx is None else np.asarray(x)[list(idx)]
 
     def is_tree(self):
@@ -184,11 +196,11 @@ def find_loop(robots, links):
 
 
 # ---------------------------------------------------------------------------
-# Loading
+# Loading: one function per YAML section
 # ---------------------------------------------------------------------------
 def _dynamics(node, dt, dim_hint):
     """Build a dynamics model from a validated node; returns (model, type, dim)."""
-    t = node.string("type", required=True, choices=DYNAMICS)
+    t = node.string("type", required=True, choices=DYNAMICS_TYPES)
     if t == "static":
         dim = node.number("dim", default=dim_hint, integer=True, low=1)
         if dim is None:
@@ -211,14 +223,16 @@ def _dynamics(node, dt, dim_hint):
     return model, t, dim
 
 
-def _sensor(sc, robot, node):
+def _sensor(specs, robot, node):
     """Build one sensor's measurement models, checking its variables belong to ``robot``."""
-    kind = node.string("type", required=True, choices=SENSORS)
+    kind = node.string("type", required=True, choices=SENSOR_TYPES)
+    by_name = {v.name: v for v in specs}
+
     def var(key, kinds):
         name = node.string(key, required=True)
-        if name not in sc.variables:
+        if name not in by_name:
             raise ScenarioError(join(node.path, key), "unknown variable %r" % (name,))
-        v = sc.variables[name]
+        v = by_name[name]
         if v not in robot[1]:
             raise ScenarioError(join(node.path, key), "variable %r is not estimated by %s"
                                 % (name, robot[0]))
@@ -232,7 +246,7 @@ def _sensor(sc, robot, node):
     if kind == "biased_position":
         t = var("target", (Kind.TARGET,))
         s = var("bias", (Kind.BIAS,))
-        pos = sc.position_indices[t]
+        pos = specs[t].position
         if s.dim != len(pos):
             raise ScenarioError(join(node.path, "bias"), "bias %r has dim %d, target position has %d"
                                 % (s.name, s.dim, len(pos)))
@@ -258,10 +272,215 @@ def _sensor(sc, robot, node):
         p = var("pose", (Kind.POSE,))
         t = var("target", (Kind.TARGET,))
         R = matrix(node.raw("R", required=True), 2, join(node.path, "R"))
-        models.append(RangeBearing(p, R, target=t, target_xy=sc.position_indices[t],
+        models.append(RangeBearing(p, R, target=t, target_xy=specs[t].position,
                                    name="%s %s" % (label, t.name)))
     node.done()
     return Sensor(kind, models, node.path)
+
+
+def _read(source):
+    """``(mapping, absolute path or None)`` of a scenario file or an already parsed mapping."""
+    if isinstance(source, dict):
+        return source, None
+    if not os.path.exists(source):
+        raise ScenarioError("", "scenario file %r does not exist" % (source,))
+    with open(source) as f:
+        try:
+            data = yaml.safe_load(f)
+        except yaml.YAMLError as e:
+            raise ScenarioError("", "%s is not valid YAML: %s" % (source, e))
+    return data, os.path.abspath(source)
+
+
+def _optional(root, key):
+    """The section ``key`` of the file, or an empty one (all defaults)."""
+    return root.node(key, required=False) or Node({}, join(root.path, key))
+
+
+def _head(root):
+    """``scenario:``"""
+    n = root.node("scenario")
+    d = ScenarioHead
+    head = ScenarioHead(name=n.string("name", required=True), dt=n.number("dt", required=True, low=0, low_open=True),
+                        steps=n.number("steps", default=d.steps, integer=True, low=1),
+                        description=n.string("description", default=d.description))
+    n.done()
+    return head
+
+
+def _named_models(root):
+    """``models:``: named dynamics nodes (built on first use by a variable)."""
+    mn = root.node("models", required=False)
+    named = {}
+    if mn is not None:
+        for name in mn.data:
+            named[name] = Node(mn.raw(name), join("models", name))
+        mn.done()
+    return named
+
+
+def _variables(root, dt, named):
+    """``variables:``: one :class:`VariableSpec` per variable, in file order."""
+    vnode = root.node("variables")
+    if not vnode.data:
+        raise ScenarioError("variables", "needs at least one variable")
+    built, specs = {}, {}
+    for name in vnode.data:
+        n = vnode.node(name)
+        kind = n.string("kind", required=True, choices=[k.value for k in Kind])
+        dref = n.raw("dynamics", required=True)
+        if isinstance(dref, str):
+            if dref not in named:
+                raise ScenarioError(join(n.path, "dynamics"), "unknown model %r (defined in models: %s)"
+                                    % (dref, ", ".join(named) or "none"))
+            if dref not in built:
+                built[dref] = _dynamics(named[dref], dt, n.data.get("dim"))
+            model, dtype, dim = built[dref]
+            if dtype == "static" and n.has("dim"):
+                dim = n.number("dim", integer=True, low=1)
+                model = Static(int(dim))
+        else:
+            model, dtype, dim = _dynamics(Node(dref, join(n.path, "dynamics")), dt, n.data.get("dim"))
+        if n.has("dim"):
+            d = n.number("dim", integer=True, low=1)
+            if d != dim:
+                raise ScenarioError(join(n.path, "dim"), "dim %d does not match %s dynamics (dim %d)"
+                                    % (d, dtype, dim))
+        v = Variable(name, dim, kind)
+        pos = DYNAMICS_TYPES[dtype].position
+        if pos is None and kind in ("bias", "target", "landmark"):   # static: all components
+            pos = tuple(range(dim))
+        pn = n.node("prior")
+        mean = vector(pn.raw("mean", required=True), dim, join(pn.path, "mean"))
+        cov = matrix(pn.raw("cov", required=True), dim, join(pn.path, "cov"))
+        pn.done()
+        tv = n.raw("truth")
+        specs[v] = VariableSpec(variable=v, dynamics_type=dtype, dynamics=model, position=pos, prior_mean=mean,
+                                prior_cov=cov, truth=None if tv is None else vector(tv, dim, join(n.path, "truth")))
+        n.done()
+    vnode.done()
+    return specs
+
+
+def _robots(root, specs):
+    """``robots:``: each robot's variables (scope order), sensors and motion-capture body."""
+    by_name = {v.name: v for v in specs}
+    rnode = root.node("robots")
+    if not rnode.data:
+        raise ScenarioError("robots", "needs at least one robot")
+    robots = {}
+    for rname in rnode.data:
+        rn = rnode.node(rname)
+        vs = []
+        for i, vn in enumerate(rn.seq("variables")):
+            p = join(join(rn.path, "variables"), i)
+            if not isinstance(vn, str) or vn not in by_name:
+                raise ScenarioError(p, "unknown variable %r" % (vn,))
+            if by_name[vn] in vs:
+                raise ScenarioError(p, "variable %r listed twice" % (vn,))
+            vs.append(by_name[vn])
+        if not vs:
+            raise ScenarioError(join(rn.path, "variables"), "a robot needs at least one variable")
+        sensors = [_sensor(specs, (rname, set(vs)), Node(s, join(join(rn.path, "sensors"), i)))
+                   for i, s in enumerate(rn.seq("sensors", required=False, default=[]))]
+        body = rn.string("vicon_body")
+        rn.done()
+        robots[rname] = Robot(rname, vs, sensors, vicon_body=body)
+    rnode.done()
+    return robots
+
+
+def _network(root, robots):
+    """``network:``: validated links (pairs of robots that share a variable) and success_prob."""
+    n = _optional(root, "network")
+    seen, links = set(), []
+    for i, link in enumerate(n.seq("links", required=False, default=[])):
+        p = join("network.links", i)
+        if not isinstance(link, list) or len(link) != 2 or not all(isinstance(x, str) for x in link):
+            raise ScenarioError(p, "a link is a pair of robot names, got %r" % (link,))
+        a, b = link
+        for x in (a, b):
+            if x not in robots:
+                raise ScenarioError(p, "unknown robot %r" % (x,))
+        if a == b:
+            raise ScenarioError(p, "a robot cannot link to itself")
+        key = frozenset((a, b))
+        if key in seen:
+            raise ScenarioError(p, "duplicate link %s-%s" % (a, b))
+        seen.add(key)
+        if not set(robots[a].variables) & set(robots[b].variables):
+            raise ScenarioError(p, "robots %s and %s share no variable" % (a, b))
+        links.append((a, b))
+    out = NetworkSettings(links=tuple(links), success_prob=n.number("success_prob", default=NetworkSettings.success_prob,
+                                                                      low=0.0, high=1.0))
+    n.done()
+    return out
+
+
+def _fusion(root):
+    """``fusion:``"""
+    n, d = _optional(root, "fusion"), FusionSettings
+    out = FusionSettings(rule=n.string("rule", default=d.rule, choices=RULES),
+                         conservative=n.string("conservative", default=d.conservative, choices=SCHEMES),
+                         ci_criterion=n.string("ci_criterion", default=d.ci_criterion, choices=("logdet", "trace")))
+    n.done()
+    return out
+
+
+def _filter(root):
+    """``filter:``"""
+    n, d = _optional(root, "filter"), FilterSettings
+    out = FilterSettings(max_iterations=n.number("max_iterations", default=d.max_iterations, integer=True, low=1,
+                                                 high=50),
+                         tolerance=n.number("tolerance", default=d.tolerance, low=0, low_open=True))
+    n.done()
+    return out
+
+
+def _truth(root):
+    """``truth:``: target and robot motion of simulated runs (see :class:`TargetMotion`, :class:`RobotMotion`)."""
+    node = _optional(root, "truth")
+    tn, t = _optional(node, "targets"), TargetMotion
+    targets = TargetMotion(
+        motion=tn.string("motion", default=t.motion, choices=("straight_then_turn", "model")),
+        speed=tn.number("speed", default=t.speed, low=0.0),
+        straight_time=tn.number("straight_time", default=t.straight_time, low=0, low_open=True),
+        turn_time=tn.number("turn_time", default=t.turn_time, low=0, low_open=True),
+        turn_angle_mean_deg=tn.number("turn_angle_mean_deg", default=t.turn_angle_mean_deg),
+        turn_angle_std_deg=tn.number("turn_angle_std_deg", default=t.turn_angle_std_deg, low=0.0),
+        area=tn.number("area", default=t.area, low=0, low_open=True),
+        turn_rate_std=tn.number("turn_rate_std", default=t.turn_rate_std, low=0.0))
+    tn.done()
+    rn, r = _optional(node, "robots"), RobotMotion
+    robots = RobotMotion(speed=rn.number("speed", default=r.speed, low=0.0),
+                         steer_amplitude=rn.number("steer_amplitude", default=r.steer_amplitude, low=0.0),
+                         steer_period=rn.number("steer_period", default=r.steer_period, low=0, low_open=True))
+    rn.done()
+    node.done()
+    return TruthSettings(targets=targets, robots=robots)
+
+
+def _vicon(root, specs):
+    """``vicon:``: topics and the motion-capture body of each variable (default: its name)."""
+    n, d = _optional(root, "vicon"), ViconSettings
+    b = n.raw("bodies", default={})
+    if not isinstance(b, dict):
+        raise ScenarioError("vicon.bodies", "expected a mapping variable -> body name")
+    by_name = {v.name: v for v in specs}
+    bodies = {}
+    for k, body in b.items():
+        if k not in by_name:
+            raise ScenarioError(join("vicon.bodies", str(k)), "unknown variable %r" % (k,))
+        if not isinstance(body, str):
+            raise ScenarioError(join("vicon.bodies", k), "body name must be a string")
+        bodies[by_name[k]] = body
+    for v in specs:
+        bodies.setdefault(v, v.name)
+    out = ViconSettings(topic_prefix=n.string("topic_prefix", default=d.topic_prefix),
+                        frame_id=n.string("frame_id", default=d.frame_id), bodies=bodies,
+                        rate=n.number("rate", default=d.rate, low=0, low_open=True))
+    n.done()
+    return out
 
 
 def load_scenario(source):
@@ -277,210 +496,25 @@ def load_scenario(source):
     ScenarioError
         With the key path of the first problem found.
     """
-    sc = Scenario()
-    if isinstance(source, dict):
-        data = source
-    else:
-        sc.source = os.path.abspath(source)
-        if not os.path.exists(source):
-            raise ScenarioError("", "scenario file %r does not exist" % (source,))
-        with open(source) as f:
-            try:
-                data = yaml.safe_load(f)
-            except yaml.YAMLError as e:
-                raise ScenarioError("", "%s is not valid YAML: %s" % (source, e))
+    data, path = _read(source)
     if data is None:
         raise ScenarioError("", "scenario is empty")
-    sc.raw = data
     root = Node(data, "")
-
-    head = root.node("scenario")
-    sc.name = head.string("name", required=True)
-    sc.dt = head.number("dt", required=True, low=0, low_open=True)
-    sc.steps = head.number("steps", default=200, integer=True, low=1)
-    head.string("description", default="")
-    head.done()
-
-    # named dynamics models
-    models_node = root.node("models", required=False)
-    named = {}
-    if models_node is not None:
-        for name in models_node.data:
-            named[name] = Node(models_node.raw(name), join("models", name))
-        models_node.done()
-    built = {}
-
-    vnode = root.node("variables")
-    if not vnode.data:
-        raise ScenarioError("variables", "needs at least one variable")
-    for name in vnode.data:
-        n = vnode.node(name)
-        kind = n.string("kind", required=True, choices=[k.value for k in Kind])
-        dref = n.raw("dynamics", required=True)
-        if isinstance(dref, str):
-            if dref not in named:
-                raise ScenarioError(join(n.path, "dynamics"), "unknown model %r (defined in models: %s)"
-                                    % (dref, ", ".join(named) or "none"))
-            if dref not in built:
-                built[dref] = _dynamics(named[dref], sc.dt, n.data.get("dim"))
-            model, dtype, dim = built[dref]
-            if dtype == "static" and n.has("dim"):
-                dim = n.number("dim", integer=True, low=1)
-                model = Static(int(dim))
-        else:
-            model, dtype, dim = _dynamics(Node(dref, join(n.path, "dynamics")), sc.dt, n.data.get("dim"))
-        if n.has("dim"):
-            d = n.number("dim", integer=True, low=1)
-            if d != dim:
-                raise ScenarioError(join(n.path, "dim"), "dim %d does not match %s dynamics (dim %d)"
-                                    % (d, dtype, dim))
-        v = Variable(name, dim, kind)
-        sc.variables[name] = v
-        sc.dynamics[v] = model
-        sc.dynamics_type[v] = dtype
-        pos = DYNAMICS[dtype][1]
-        if pos is None and kind in ("bias", "target", "landmark"):   # static: all components
-            pos = tuple(range(dim))
-        if pos is not None:
-            sc.position_indices[v] = pos
-        pn = n.node("prior")
-        mean = vector(pn.raw("mean", required=True), dim, join(pn.path, "mean"))
-        cov = matrix(pn.raw("cov", required=True), dim, join(pn.path, "cov"))
-        pn.done()
-        sc.prior_moments[v] = (mean, cov)
-        tv = n.raw("truth")
-        sc.truth_values[v] = None if tv is None else vector(tv, dim, join(n.path, "truth"))
-        n.done()
-    vnode.done()
-
-    rnode = root.node("robots")
-    if not rnode.data:
-        raise ScenarioError("robots", "needs at least one robot")
-    for rname in rnode.data:
-        rn = rnode.node(rname)
-        vlist = rn.seq("variables")
-        vs = []
-        for i, vn in enumerate(vlist):
-            p = join(join(rn.path, "variables"), i)
-            if not isinstance(vn, str) or vn not in sc.variables:
-                raise ScenarioError(p, "unknown variable %r" % (vn,))
-            if sc.variables[vn] in vs:
-                raise ScenarioError(p, "variable %r listed twice" % (vn,))
-            vs.append(sc.variables[vn])
-        if not vs:
-            raise ScenarioError(join(rn.path, "variables"), "a robot needs at least one variable")
-        sensors = []
-        for i, s in enumerate(rn.seq("sensors", required=False, default=[])):
-            sensors.append(_sensor(sc, (rname, set(vs)), Node(s, join(join(rn.path, "sensors"), i))))
-        body = rn.string("vicon_body")
-        rn.done()
-        sc.robots[rname] = Robot(rname, vs, sensors, vicon_body=body)
-    rnode.done()
-
-    nnode = root.node("network", required=False) or Node({}, "network")
-    seen = set()
-    for i, link in enumerate(nnode.seq("links", required=False, default=[])):
-        p = join("network.links", i)
-        if not isinstance(link, list) or len(link) != 2 or not all(isinstance(x, str) for x in link):
-            raise ScenarioError(p, "a link is a pair of robot names, got %r" % (link,))
-        a, b = link
-        for x in (a, b):
-            if x not in sc.robots:
-                raise ScenarioError(p, "unknown robot %r" % (x,))
-        if a == b:
-            raise ScenarioError(p, "a robot cannot link to itself")
-        key = frozenset((a, b))
-        if key in seen:
-            raise ScenarioError(p, "duplicate link %s-%s" % (a, b))
-        seen.add(key)
-        if not set(sc.robots[a].variables) & set(sc.robots[b].variables):
-            raise ScenarioError(p, "robots %s and %s share no variable" % (a, b))
-        sc.links.append((a, b))
-    sc.success_prob = nnode.number("success_prob", default=1.0, low=0.0, high=1.0)
-    nnode.done()
-
-    fnode = root.node("fusion", required=False) or Node({}, "fusion")
-    sc.rule = fnode.string("rule", default="hs_cf", choices=RULES)
-    sc.conservative = fnode.string("conservative", default="conditional", choices=SCHEMES)
-    sc.ci_criterion = fnode.string("ci_criterion", default="logdet", choices=("logdet", "trace"))
-    fnode.done()
-    check_topology(sc, sc.rule)
-
-    fl = root.node("filter", required=False) or Node({}, "filter")
-    sc.filter_options = {
-        "max_iterations": fl.number("max_iterations", default=1, integer=True, low=1, high=50),
-        "tolerance": fl.number("tolerance", default=1e-3, low=0, low_open=True),
-    }
-    fl.done()
-
-    tnode = root.node("truth", required=False) or Node({}, "truth")
-    sc.truth = _truth_settings(tnode, sc)
-    tnode.done()
-    vic = root.node("vicon", required=False) or Node({}, "vicon")
-    sc.vicon = {
-        "topic_prefix": vic.string("topic_prefix", default="/vrpn_client_node"),
-        "frame_id": vic.string("frame_id", default="world"),
-        "bodies": _bodies(vic, sc),
-        "rate": vic.number("rate", default=None, low=0, low_open=True),
-    }
-    vic.done()
+    head = _head(root)
+    specs = _variables(root, head.dt, _named_models(root))
+    robots = _robots(root, specs)
+    network = _network(root, robots)
+    fusion = _fusion(root)
+    check_topology(robots, network.links, fusion.rule)
+    sc = Scenario(head, specs, robots, network, fusion, _filter(root), _truth(root), _vicon(root, specs), data, path)
     root.done()
     return sc
 
 
-def check_topology(sc, rule):
+def check_topology(robots, links, rule):
     """``hs_cf`` needs an acyclic network (channel filters double count on loops)."""
     if rule == "hs_cf":
-        loop = find_loop(sc.robots, sc.links)
+        loop = find_loop(robots, links)
         if loop is not None:
             raise ScenarioError("network.links", "hs_cf (channel filters) needs a tree network, but the "
                                 "links form a loop %s; use hs_ci on graphs with loops" % "-".join(loop))
-
-
-def _bodies(node, sc):
-    """``vicon.bodies``: motion-capture body name of each target (default: its variable name)."""
-    b = node.raw("bodies", default={})
-    if not isinstance(b, dict):
-        raise ScenarioError("vicon.bodies", "expected a mapping variable -> body name")
-    out = {}
-    for k, v in b.items():
-        if k not in sc.variables:
-            raise ScenarioError(join("vicon.bodies", str(k)), "unknown variable %r" % (k,))
-        if not isinstance(v, str):
-            raise ScenarioError(join("vicon.bodies", k), "body name must be a string")
-        out[sc.variables[k]] = v
-    for v in sc.variables.values():
-        out.setdefault(v, v.name)
-    return out
-
-
-def _truth_settings(node, sc):
-    """Validated truth-simulation settings (see the templates in config/)."""
-    out = {}
-    tn = node.node("targets", required=False)
-    if tn is not None:
-        t = tn.string("motion", default="model", choices=("straight_then_turn", "model"))
-        out["targets"] = {
-            "motion": t,
-            "speed": tn.number("speed", default=0.5, low=0.0),
-            "straight_time": tn.number("straight_time", default=4.0, low=0, low_open=True),
-            "turn_time": tn.number("turn_time", default=0.5, low=0, low_open=True),
-            "turn_angle_mean_deg": tn.number("turn_angle_mean_deg", default=90.0),
-            "turn_angle_std_deg": tn.number("turn_angle_std_deg", default=25.0, low=0.0),
-            "area": tn.number("area", default=10.0, low=0, low_open=True),
-            "turn_rate_std": tn.number("turn_rate_std", default=0.05, low=0.0),
-        }
-        tn.done()
-    else:
-        out["targets"] = {"motion": "model", "speed": 0.5, "turn_rate_std": 0.05}
-    rn = node.node("robots", required=False)
-    if rn is not None:
-        out["robots"] = {
-            "speed": rn.number("speed", default=1.0, low=0.0),
-            "steer_amplitude": rn.number("steer_amplitude", default=0.1, low=0.0),
-            "steer_period": rn.number("steer_period", default=20.0, low=0, low_open=True),
-        }
-        rn.done()
-    else:
-        out["robots"] = {"speed": 1.0, "steer_amplitude": 0.1, "steer_period": 20.0}
-    return out

@@ -38,7 +38,7 @@ def error_series(sc, rec, res, robot_vars):
         e_j = truth - mu_j
         o = 0
         for v in variables:
-            ang = [o + i for i in sc.dynamics[v].angle_indices]
+            ang = [o + i for i in sc.specs[v].dynamics.angle_indices]
             if ang:
                 e_j[:, ang] = wrap_angle(e_j[:, ang])
             o += v.dim
@@ -47,11 +47,11 @@ def error_series(sc, rec, res, robot_vars):
         for v in variables:
             e = e_j[:, o:o + v.dim]
             cov = cov_j[:, o:o + v.dim, o:o + v.dim]
-            pos = list(sc.position_indices.get(v, range(v.dim)))
+            pos = list(sc.specs[v].error_components)
             d = {"sq_pos": np.sum(e[:, pos] ** 2, axis=1),
                  "var_pos": np.trace(cov[:, pos][:, :, pos], axis1=1, axis2=2),
                  "nees": nees(e, cov), "dim": v.dim}
-            ang = list(sc.dynamics[v].angle_indices)
+            ang = list(sc.specs[v].dynamics.angle_indices)
             if ang:
                 d["sq_angle"] = np.sum(e[:, ang] ** 2, axis=1)
                 d["var_angle"] = np.trace(cov[:, ang][:, :, ang], axis1=1, axis2=2)

@@ -54,25 +54,25 @@ class Recording:
 def _straight_then_turn(sc, variables, rng, steps):
     """Hardware-experiment targets: straight for ``straight_time``, then a right turn of a
     random angle over ``turn_time``; state ``[x, xdot, y, ydot]``."""
-    cfg = sc.truth["targets"]
+    cfg = sc.truth.targets
     dt = sc.dt
     out = {}
-    period = cfg["straight_time"] + cfg["turn_time"]
+    period = cfg.straight_time + cfg.turn_time
     for v in variables:
         X = np.zeros((steps + 1, v.dim))
-        half = cfg["area"] / 2.0
+        half = cfg.area / 2.0
         p = rng.uniform(-half, half, 2)
         h = rng.uniform(-math.pi, math.pi)
-        s = cfg["speed"]
+        s = cfg.speed
         rate = 0.0
         X[0] = [p[0], s * math.cos(h), p[1], s * math.sin(h)]
         for k in range(1, steps + 1):
             t = (k * dt) % period
-            in_turn = t > cfg["straight_time"] + 1e-9 or t < 1e-9
+            in_turn = t > cfg.straight_time + 1e-9 or t < 1e-9
             if in_turn:
                 if rate == 0.0:
-                    ang = math.radians(rng.normal(cfg["turn_angle_mean_deg"], cfg["turn_angle_std_deg"]))
-                    rate = -ang / cfg["turn_time"]  # right turn: clockwise
+                    ang = math.radians(rng.normal(cfg.turn_angle_mean_deg, cfg.turn_angle_std_deg))
+                    rate = -ang / cfg.turn_time  # right turn: clockwise
                 h += rate * dt
             else:
                 rate = 0.0
@@ -112,48 +112,49 @@ def simulate(sc, seed, steps=None):
     steps = sc.steps if steps is None else int(steps)
     rng_t, rng_m, _ = streams(seed)
     gv = sc.global_variables
-    tcfg = sc.truth["targets"]
-    rcfg = sc.truth["robots"]
+    tcfg = sc.truth.targets
+    rcfg = sc.truth.robots
     truth = {}
     generated = []
-    if tcfg["motion"] == "straight_then_turn":
-        generated = [v for v in gv if v.kind is Kind.TARGET and sc.truth_values[v] is None]
+    if tcfg.motion == "straight_then_turn":
+        generated = [v for v in gv if v.kind is Kind.TARGET and sc.specs[v].truth is None]
         truth.update(_straight_then_turn(sc, generated, rng_t, steps))
     state = {}
     for v in gv:
         if v in truth:
             continue
-        tv = sc.truth_values[v]
+        sp = sc.specs[v]
+        tv = sp.truth
         if tv is None:
-            mean, cov = sc.prior_moments[v]
+            mean, cov = sp.prior_mean, sp.prior_cov
             L0 = _chol_psd(np.asarray(cov, dtype=float), "prior covariance of %s" % v.name)
             tv = np.array(mean, dtype=float) + (L0.dot(rng_t.standard_normal(v.dim)) if L0 is not None else 0.0)
-            if sc.dynamics[v].angle_indices:
-                idx = list(sc.dynamics[v].angle_indices)
+            if sp.dynamics.angle_indices:
+                idx = list(sp.dynamics.angle_indices)
                 tv[idx] = wrap_angle(tv[idx])
         state[v] = np.array(tv, dtype=float)
     X = {v: np.zeros((steps + 1, v.dim)) for v in state}
     for v in state:
         X[v][0] = state[v]
     heading = {v: rng_t.uniform(-math.pi, math.pi) for v in state
-               if sc.dynamics_type[v] == "controlled_position"}
-    phase = {v: rng_t.uniform(0, 2 * math.pi) for v in state if not sc.dynamics[v].linear}
-    noise_chol = {v: _chol_psd(sc.dynamics[v].Q) for v in state}
+               if sc.specs[v].dynamics_type == "controlled_position"}
+    phase = {v: rng_t.uniform(0, 2 * math.pi) for v in state if not sc.specs[v].dynamics.linear}
+    noise_chol = {v: _chol_psd(sc.specs[v].dynamics.Q) for v in state}
     controls = []
     for k in range(steps):
         u_k = {}
         for v in state:
-            m = sc.dynamics[v]
+            m = sc.specs[v].dynamics
             if m.static:
                 X[v][k + 1] = X[v][k]
                 continue
             u = None
             if not m.linear:  # robot pose: [speed, steering angle]
-                steer = rcfg["steer_amplitude"] * math.sin(2 * math.pi * k * sc.dt / rcfg["steer_period"] + phase[v])
-                u = np.array([rcfg["speed"], steer])
+                steer = rcfg.steer_amplitude * math.sin(2 * math.pi * k * sc.dt / rcfg.steer_period + phase[v])
+                u = np.array([rcfg.speed, steer])
             elif v in heading:  # known target control: displacement per step
-                heading[v] += rng_t.normal(0.0, tcfg["turn_rate_std"])
-                u = tcfg["speed"] * sc.dt * np.array([math.cos(heading[v]), math.sin(heading[v])])
+                heading[v] += rng_t.normal(0.0, tcfg.turn_rate_std)
+                u = tcfg.speed * sc.dt * np.array([math.cos(heading[v]), math.sin(heading[v])])
             fx, _ = m.propagate(X[v][k], u)
             Lq = noise_chol[v]
             nxt = fx + Lq.dot(rng_t.standard_normal(m.dim)) if Lq is not None else fx.copy()

@@ -81,7 +81,7 @@ def oracle_rmse(bag, sc):
                 t = truth.at(sc, v, np.array([recs[r][k].stamp]))[0]
                 if not np.isfinite(t).all():
                     continue
-                pos = list(sc.position_indices[v])
+                pos = list(sc.specs[v].position)
                 for which, f in (("isolated", iso[r]), ("centralized", cen)):
                     sq.setdefault((which, r, name), []).append(np.sum((t - f.get(name)[0][pos]) ** 2))
     return {k: float(np.sqrt(np.mean(v))) for k, v in sq.items()}
@@ -244,7 +244,7 @@ def test_evaluate_with_an_external_truth_file(tmp_path, capsys):
     s0 = json.loads((tmp_path / "o0" / "summary.json").read_text())[0]
     assert "T3" in s0["no_truth"] and "T3" not in s0["robots"]["robot1"]["variables"]
     bag = read_bag(src)
-    body_of = {body: v.name for v, body in sc.vicon["bodies"].items()}
+    body_of = {body: v.name for v, body in sc.vicon.bodies.items()}
     with open(tmp_path / "truth.csv", "w") as f:
         f.write("time,name,x,y\n")
         for body, (t, xy) in bag.mocap.items():

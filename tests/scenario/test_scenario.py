@@ -41,8 +41,8 @@ def test_hardware_template_facts(raw):
     assert sc.dt == 0.1 and sc.steps == 200
     assert [v.name for v in sc.robots["robot1"].variables] == ["T1", "T2", "T3", "S1"]
     assert sc.neighbours("robot1") == {"robot2": [sc.variable("T3")]}
-    np.testing.assert_array_equal(sc.truth_values[sc.variable("S1")], [3.0, 4.0])
-    assert not np.array_equal(sc.truth_values[sc.variable("S1")], sc.truth_values[sc.variable("S2")])
+    np.testing.assert_array_equal(sc.spec("S1").truth, [3.0, 4.0])
+    assert not np.array_equal(sc.spec("S1").truth, sc.spec("S2").truth)
 
 
 def test_unknown_variable_in_robot(raw):

@@ -46,7 +46,7 @@ def oracle_runs(sc, rec):
 
 def errors(sc, rec, name, series):
     v = sc.variable(name)
-    pos = list(sc.position_indices[v])
+    pos = list(sc.specs[v].position)
     mu = np.array([m for m, _ in series])
     cov = np.array([c for _, c in series])
     e = rec.truth[v][1:] - mu

@@ -1,0 +1,164 @@
+"""The declarative records of a scenario (frozen dataclasses): one record per concept, and
+every default written once, here. :mod:`fgddf_ros.scenario.loader` validates YAML into them;
+:mod:`fgddf_ros.scenario.chain` writes the defaults it does not change from them.
+"""
+from dataclasses import dataclass, field
+from typing import Mapping, Optional, Tuple
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class DynamicsType:
+    """What a dynamics type implies for its variables.
+
+    Attributes
+    ----------
+    name : str
+    dim : int or None
+        State dimension (None: set by the variable, ``static`` only).
+    position : tuple of int or None
+        Position components (RMSE, range-bearing, motion capture); None: all components
+        of a static bias, target or landmark.
+    angles : tuple of int
+        Components that are angles (wrapped to [-pi, pi)).
+    """
+
+    name: str
+    dim: Optional[int]
+    position: Optional[Tuple[int, ...]]
+    angles: Tuple[int, ...] = ()
+
+
+DYNAMICS_TYPES = {d.name: d for d in (
+    DynamicsType("static", None, None),
+    DynamicsType("constant_velocity", 4, (0, 2)),
+    DynamicsType("controlled_position", 2, (0, 1)),
+    DynamicsType("bicycle", 3, (0, 1), (2,)),
+)}
+
+SENSOR_TYPES = ("biased_position", "bias", "range_bearing_landmarks", "range_bearing_target")
+
+
+@dataclass(frozen=True, eq=False)
+class VariableSpec:
+    """Everything the scenario says about one variable.
+
+    Attributes
+    ----------
+    variable : Variable
+        Name, dimension and kind (the engine's key).
+    dynamics_type : str
+        A key of :data:`DYNAMICS_TYPES`.
+    dynamics : Dynamics
+        The engine model built from it.
+    position : tuple of int or None
+        Position components, None for a pose-less variable without positions.
+    prior_mean, prior_cov : ndarray
+        The independent Gaussian prior.
+    truth : ndarray or None
+        The true initial value used to synthesize data (None: simulated).
+    """
+
+    variable: object
+    dynamics_type: str
+    dynamics: object
+    position: Optional[Tuple[int, ...]]
+    prior_mean: np.ndarray
+    prior_cov: np.ndarray
+    truth: Optional[np.ndarray] = None
+
+    @property
+    def error_components(self):
+        """Components compared with the truth: the position, or all of them."""
+        return tuple(self.position) if self.position is not None else tuple(range(self.variable.dim))
+
+
+@dataclass(frozen=True)
+class ScenarioHead:
+    """``scenario:``: name, filter period [s], run length [steps]."""
+
+    name: str
+    dt: float
+    steps: int = 200
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class NetworkSettings:
+    """``network:``: undirected links and the message success probability."""
+
+    links: Tuple[Tuple[str, str], ...] = ()
+    success_prob: float = 1.0
+
+
+@dataclass(frozen=True)
+class FusionSettings:
+    """``fusion:``: rule, conservative-filtering scheme and HS-CI criterion."""
+
+    rule: str = "hs_cf"
+    conservative: str = "conditional"
+    ci_criterion: str = "logdet"
+
+
+@dataclass(frozen=True)
+class FilterSettings:
+    """``filter:``: iterated-EKF relinearizations of nonlinear updates."""
+
+    max_iterations: int = 1
+    tolerance: float = 1e-3
+
+    def options(self):
+        """Keyword options of :class:`~fgddf_ros.engine.InformationFilter`."""
+        return {"max_iterations": self.max_iterations, "tolerance": self.tolerance}
+
+
+@dataclass(frozen=True)
+class TargetMotion:
+    """``truth.targets:``: how simulated targets move.
+
+    ``motion: model`` draws from each target's own dynamics (controlled position: a known
+    displacement of ``speed`` per second along a heading that random-walks with
+    ``turn_rate_std`` per step); ``straight_then_turn`` is the hardware experiment's: straight
+    at ``speed`` for ``straight_time``, then a right turn of a random angle
+    (``turn_angle_mean_deg`` +- ``turn_angle_std_deg``) over ``turn_time``, starting uniformly
+    in a square of side ``area``.
+    """
+
+    motion: str = "model"
+    speed: float = 0.5
+    straight_time: float = 4.0
+    turn_time: float = 0.5
+    turn_angle_mean_deg: float = 90.0
+    turn_angle_std_deg: float = 25.0
+    area: float = 10.0
+    turn_rate_std: float = 0.05
+
+
+@dataclass(frozen=True)
+class RobotMotion:
+    """``truth.robots:``: simulated bicycle robots drive at ``speed`` with a sinusoidal steering
+    angle of ``steer_amplitude`` [rad] and period ``steer_period`` [s]."""
+
+    speed: float = 1.0
+    steer_amplitude: float = 0.1
+    steer_period: float = 20.0
+
+
+@dataclass(frozen=True)
+class TruthSettings:
+    """``truth:``: target and robot motion of simulated runs."""
+
+    targets: TargetMotion = field(default_factory=TargetMotion)
+    robots: RobotMotion = field(default_factory=RobotMotion)
+
+
+@dataclass(frozen=True)
+class ViconSettings:
+    """``vicon:``: motion-capture topics ``<topic_prefix>/<body>/pose`` and the body of each
+    variable (default: its own name)."""
+
+    topic_prefix: str = "/vrpn_client_node"
+    frame_id: str = "world"
+    bodies: Mapping[object, str] = field(default_factory=dict)
+    rate: Optional[float] = None
