@@ -8,6 +8,8 @@ import os as _os
 
 #: the repository root (= the catkin package): config/, launch/, bags/, catkin_ws/
 ROOT = _os.path.dirname(_os.path.dirname(_os.path.abspath(__file__)))
+#: the built-in default scenario (the paper's hardware experiment) of `make demo` and `make bench`
+DEFAULT_SCENARIO = _os.path.join(ROOT, "config", "hardware_2r5t.yaml")
 
 _devel = _os.path.join(ROOT, "catkin_ws", "devel", "lib", "python3", "dist-packages", "fgddf_ros")
 if _os.path.isdir(_os.path.join(_devel, "msg")) and _devel not in __path__:

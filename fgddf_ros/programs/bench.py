@@ -13,12 +13,13 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices: threads onl
 import argparse  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from .demo import DEFAULT_CONFIG  # noqa: E402
+from .. import DEFAULT_SCENARIO as DEFAULT_CONFIG  # noqa: E402
 from ..analysis.report import text_table  # noqa: E402
 from ..sim.team import run_centralized, run_team  # noqa: E402
 from ..scenario.loader import load_scenario  # noqa: E402
@@ -54,18 +55,21 @@ def main(argv=None):
     if a.what in ("step", "all"):
         step_bench(a)
     if a.what in ("montecarlo", "all"):
-        from .cli import main as fgddf
         cfg = os.path.join(os.path.dirname(DEFAULT_CONFIG), "sim_10r12t.yaml")
         print("\n== Monte Carlo speed: 50 runs x 200 steps x 3 rules on sim_10r12t, all cores (goal <= 60 s)")
         t0 = time.time()
-        fgddf(["montecarlo", cfg, "--runs", "50", "--rules", "centralized,hs_cf,hs_ci", "--success-prob", "1.0",
-               "--out", "out/bench_montecarlo"])
+        fgddf("montecarlo", cfg, "--runs", "50", "--rules", "centralized,hs_cf,hs_ci", "--success-prob", "1.0",
+              "--out", "out/bench_montecarlo")
         print("Monte Carlo wall time: %.1f s" % (time.time() - t0))
     if a.what in ("scaling", "all"):
-        from .cli import main as fgddf
         print("\n== Scaling: per-robot step time for chains of 10, 20, 50, 100 robots (goal growth <= 1.2x)")
-        fgddf(["scaling", "--sizes", "10,20,50,100", "--steps", "60", "--out", "out/bench_scaling"])
+        fgddf("scaling", "--sizes", "10,20,50,100", "--steps", "60", "--out", "out/bench_scaling")
     return 0
+
+
+def fgddf(*args):
+    """Run the ``fgddf`` command as a user does (a process, not an import of the cli)."""
+    subprocess.run([sys.executable, "-m", "fgddf_ros.programs.cli"] + list(args), check=True)
 
 
 def step_bench(a):

@@ -15,13 +15,11 @@ import os
 import sys
 import time
 
-from .. import ROOT
+from .. import DEFAULT_SCENARIO
 from ..analysis.runkey import RunKey
 from ..sim.montecarlo import aggregate, run_once
 from ..analysis.report import fmt, per_state_rows, progress, text_table
 from ..scenario.loader import load_scenario
-
-DEFAULT_CONFIG = os.path.join(ROOT, "config", "hardware_2r5t.yaml")
 
 
 def offline(args):
@@ -87,7 +85,7 @@ def ros_demo(args):
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="fgddf-demo", description=__doc__.split("\n")[0])
-    p.add_argument("--config", default=DEFAULT_CONFIG, help="scenario YAML (default: %(default)s)")
+    p.add_argument("--config", default=DEFAULT_SCENARIO, help="scenario YAML (default: %(default)s)")
     p.add_argument("--offline", action="store_true", help="engine-only Monte Carlo, no ROS")
     p.add_argument("--rule", default="hs_cf", help="ROS demo: fusion rule (default %(default)s)")
     p.add_argument("--success-prob", type=float, default=1.0, help="message success probability")
