@@ -225,7 +225,7 @@ class Agent:
         self.filter.update(measurements)
 
     # ------------------------------------------------------------------ fusion
-    def _open_fusion(self):
+    def _open_fusion(self, stamp=0.0):
         if self.phase == _FUSION:
             return
         f = self.filter
@@ -239,7 +239,7 @@ class Agent:
             pz, pL = self.rule.outgoing(link, mz, mL)
             link.seq += 1
             link.outbox = FusionMessage(self.name, link.neighbour, self.step, self.rule.name,
-                                        link.common.variables, pz, pL, seq=link.seq)
+                                        link.common.variables, pz, pL, seq=link.seq, stamp=stamp)
         self.phase = _FUSION
 
     def outgoing(self, neighbour, stamp=0.0):
@@ -248,11 +248,13 @@ class Agent:
         Calling it again in the same step returns the same message.
         """
         link = self._link(neighbour)
-        self._open_fusion()
+        self._open_fusion(stamp)
         if not link.outbox_counted:
             link.sent += 1
             link.outbox_counted = True
-        return link.outbox.with_stamp(stamp)   # a new object: the cached outbox is never changed
+        out = link.outbox
+        # the cached outbox is never changed: another stamp gets a new object (arrays shared)
+        return out if out.stamp == stamp else out.with_stamp(stamp)
 
     def outgoing_all(self, stamp=0.0):
         """Messages for every neighbour, in neighbour order."""
@@ -266,7 +268,7 @@ class Agent:
         """
         link = self._link(message.recipient)
         out = link.outbox
-        if out is None or (message.step, message.seq) != (out.step, out.seq):
+        if out is None or (message is not out and (message.step != out.step or message.seq != out.seq)):
             raise PhaseError("%s: confirm() of a message that is not the current outgoing "
                              "message to %s (step %d)" % (self.name, message.recipient, message.step))
         if link.confirmed:
@@ -384,7 +386,7 @@ class Agent:
             newL[np.ix_(b, b)] += dL
         newz[b] += dz
         try:   # clean: cached as the filter's factor
-            c = cholesky(newL, "joint information after fusion", clean=True)
+            c = cholesky(newL, "joint information after fusion", clean=1)
         except NotPositiveDefiniteError:
             self._reject(msg.sender, "not_positive_definite",
                          "joint information not positive definite after fusion")

@@ -206,7 +206,7 @@ class ConditionalInflation(ConservativeScheme):
         """
         M = W.T @ Lam_cons @ W
         try:            # P_e > 0: symmetric form Le^T M Le, LAPACK dsyev
-            Le = cholesky(Pm, "backward residual covariance", clean=True)
+            Le = cholesky(Pm, "backward residual covariance", clean=1)
             w, _, _ = lapack.dsyev(Le.T @ M @ Le, compute_v=0)
             s = w[-1]
         except NotPositiveDefiniteError:   # P_e only semi-definite: eigenvalues of the (similar) product

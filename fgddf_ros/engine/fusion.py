@@ -64,8 +64,11 @@ class FusionMessage:
 
     def with_stamp(self, stamp):
         """The same message (arrays shared, not copied) with another :attr:`stamp`."""
-        return FusionMessage(self.sender, self.recipient, self.step, self.rule, self.variables, self.zeta,
-                             self.Lambda, self.seq, stamp)
+        m = FusionMessage.__new__(FusionMessage)   # fields are already validated: no conversions
+        m.sender, m.recipient, m.step, m.rule = self.sender, self.recipient, self.step, self.rule
+        m.variables, m.zeta, m.Lambda, m.seq = self.variables, self.zeta, self.Lambda, self.seq
+        m.stamp = float(stamp)
+        return m
 
     def __repr__(self):
         return ("FusionMessage(%s->%s, step=%d, rule=%s, vars=%s)"

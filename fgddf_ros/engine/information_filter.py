@@ -147,7 +147,7 @@ class InformationFilter:
     def cholesky(self):
         """Lower Cholesky factor of the current information, zero above the diagonal (cached)."""
         if self._chol is None:
-            self._chol = cholesky(self.Lambda, "%s: information" % self.label, clean=True)
+            self._chol = cholesky(self.Lambda, "information", clean=1, owner=self.label)
         return self._chol
 
     def moments(self):
@@ -214,7 +214,7 @@ class InformationFilter:
 
     def commit(self, prediction):
         """Commit a (possibly modified) prediction: :math:`\\Lambda=\\Sigma^{-1}`, :math:`\\zeta=\\Lambda\\mu`."""
-        c = cholesky(prediction.cov, "%s: predicted covariance" % self.label)
+        c = cholesky(prediction.cov, "predicted covariance", owner=self.label)
         Lam, _ = potrs(c, self._eye, lower=1)
         self.zeta = Lam.dot(prediction.mean)
         self.Lambda = Lam
@@ -345,7 +345,7 @@ class InformationFilter:
                 L_it, Z_it = L + dL, Z + dz
                 if it + 1 >= iters:
                     break
-                c = cholesky(L_it, "%s: information after the measurement update" % self.label)
+                c = cholesky(L_it, "information after the measurement update", owner=self.label)
                 new_mu, _ = potrs(c, Z_it, lower=1)
                 if np.abs(new_mu - mu).max() < tol:
                     break

@@ -97,7 +97,7 @@ def asymmetry(A):
 
 def is_symmetric(A):
     """Symmetric up to round-off: :math:`\\max|A-A^T| \\le` SYMMETRY_RTOL :math:`\\max(1, \\max|A|)`."""
-    return A.size == 0 or asymmetry(A) <= SYMMETRY_RTOL * max(1.0, float(np.abs(A).max()))
+    return A.size == 0 or np.abs(A - A.T).max() <= SYMMETRY_RTOL * max(1.0, np.abs(A).max())
 
 
 def is_psd_spectrum(w):
@@ -131,18 +131,19 @@ def symmetrize_inplace(A):
     return A
 
 
-def cholesky(A, what, clean=False):
-    """Lower Cholesky factor :math:`C`, :math:`A = CC^T` (LAPACK ``dpotrf``, no copy of checks).
+def cholesky(A, what, clean=0, owner=None):
+    """Lower Cholesky factor :math:`C`, :math:`A = CC^T` (LAPACK ``dpotrf``).
 
-    The one wrapper of the hot path: :class:`NotPositiveDefiniteError` naming ``what`` if the
-    factorization fails. ``clean=False`` leaves garbage above the diagonal (``dpotrs`` and
-    ``dtrtrs`` ignore it); ``clean=True`` zeroes it (a factor that is cached or multiplied).
+    The one wrapper of the hot path: :class:`NotPositiveDefiniteError` naming ``what`` (after
+    ``owner: `` if given; formatted only on failure) if the factorization fails. ``clean=0``
+    leaves garbage above the diagonal (``dpotrs`` and ``dtrtrs`` ignore it); ``clean=1``
+    zeroes it (a factor that is cached or multiplied).
     """
-    if A.shape[0] == 0:
+    if not A.shape[0]:
         return A
-    c, info = potrf(A, lower=1, clean=1 if clean else 0)
-    if info != 0:
-        raise NotPositiveDefiniteError(what)
+    c, info = potrf(A, 1, clean)   # (a, lower, clean): positional, the cheapest call
+    if info:
+        raise NotPositiveDefiniteError(what if owner is None else "%s: %s" % (owner, what))
     return c
 
 
