@@ -10,6 +10,8 @@
   <arg name="start_time" default="0" doc="ROS time [s] of step 0, the same on every robot (0: next multiple of dt)"/>
   <arg name="use_sim_time" default="false" doc="true: run on /clock (rosbag play --clock); then set it on every robot"/>
   <arg name="max_catchup" default="30.0" doc="largest clock gap [s] the node catches up; a start time further back is an error"/>
+  <arg name="team_key_file" default="" doc="path of the team key file (HMAC of every fusion message and ack); empty: none"/>
+  <arg name="check_publisher" default="true" doc="accept robot R's messages only from node /R/fusion"/>
   <arg name="vicon" default="true" doc="run the Vicon measurement node"/>
   <arg name="vicon_prefix" default="/vrpn_client_node" doc="vrpn_client_ros topic prefix"/>
   <arg name="output" default="screen"/>
@@ -28,6 +30,8 @@
       <param name="seed" type="int" value="$(arg seed)"/>
       <param name="start_time" type="double" value="$(arg start_time)"/>
       <param name="max_catchup" type="double" value="$(arg max_catchup)"/>
+      <param name="team_key_file" value="$(arg team_key_file)"/>
+      <param name="check_publisher" type="bool" value="$(arg check_publisher)"/>
     </node>
     <node if="$(arg vicon)" pkg="fgddf_ros" type="vicon_measurement_node" name="vicon" output="$(arg output)"
           clear_params="true">

@@ -8,3 +8,4 @@ uint32 step                     # step of the acknowledged message
 uint32 seq                      # seq of the acknowledged message
 bool fused                      # true: fused into the sender of this ack
 string reason                   # if not fused: dropped, stale, late, future_overflow, or a rejection reason
+uint8[] auth                    # HMAC-SHA256 with the team key (empty without one; fgddf_ros.runtime.auth)

@@ -10,3 +10,4 @@ string[] variables              # common variable names, in array order
 uint32[] dims                   # their dimensions
 float64[] information_vector    # zeta, length sum(dims)
 float64[] information_matrix    # Lambda, sum(dims) x sum(dims), row-major
+uint8[] auth                    # HMAC-SHA256 with the team key (empty without one; fgddf_ros.runtime.auth)

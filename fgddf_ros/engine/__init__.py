@@ -3,7 +3,7 @@
 Imports neither rospy nor any message type; simulation, replay and the ROS nodes
 all drive :class:`~fgddf_ros.engine.agent.Agent`.
 """
-from .agent import REJECT_REASONS, Agent, centralized
+from .agent import REJECT_REASONS, Agent, MessageGates, centralized
 from .conservative import SCHEMES, make_scheme
 from .errors import (DuplicateVariableError, FgddfError, InputError, MessageError, ModelError,
                      NonFiniteError, NotPositiveDefiniteError, NotSymmetricError, PhaseError,
@@ -16,7 +16,7 @@ from .models import (Bicycle, LinearDynamics, LinearMeasurement, Measurement, Ra
 from .variables import Key, Kind, Scope, Variable
 
 __all__ = [
-    "Agent", "centralized", "REJECT_REASONS", "SCHEMES", "make_scheme", "RULES", "make_rule",
+    "Agent", "MessageGates", "centralized", "REJECT_REASONS", "SCHEMES", "make_scheme", "RULES", "make_rule",
     "FusionMessage", "ci_weight", "message_floats", "InfoGaussian", "product_of",
     "InformationFilter", "Bicycle", "LinearDynamics", "LinearMeasurement", "Measurement",
     "RangeBearing", "Static", "constant_velocity", "controlled_position", "wrap_angle",

@@ -27,13 +27,33 @@ from .fusion import ChannelFilter, FusionMessage, make_rule
 from .gaussian import schur_marginal, trailing_marginal
 from .information_filter import InformationFilter
 from .errors import NotPositiveDefiniteError
-from .linalg import asymmetry, cholesky, is_symmetric
+from .linalg import asymmetry, chol_solve, cholesky, is_symmetric
 from .variables import Scope, Variable
 
-#: reasons a message can be rejected, in the order they are checked
-REJECT_REASONS = ("unknown_sender", "wrong_recipient", "wrong_rule", "stale", "future",
-                  "duplicate", "unknown_variable", "wrong_dims", "non_finite", "not_symmetric",
-                  "not_positive_definite")
+#: reasons a message can be rejected, content first, then timing (``stale``, ``future``,
+#: ``duplicate``), then the result of fusing it; ``unauthenticated`` and ``step_window``
+#: are decided by the runtime before any of these
+REJECT_REASONS = ("unauthenticated", "unknown_sender", "wrong_recipient", "wrong_rule", "unknown_variable",
+                  "wrong_dims", "non_finite", "not_symmetric", "out_of_bounds", "step_window", "stale",
+                  "future", "duplicate", "not_positive_definite")
+
+
+class MessageGates:
+    """Physical plausibility bounds of received information (validated before any state change).
+
+    Parameters
+    ----------
+    information_max : float
+        Largest allowed :math:`|\\zeta_i|` and :math:`|\\Lambda_{ij}|` of a message (an information of
+        1e12 is a standard deviation of 1 um).
+    mean_max : float
+        Largest allowed :math:`|\\mu_i|` of the joint after fusing a message (metres, radians).
+    """
+
+    __slots__ = ("information_max", "mean_max")
+
+    def __init__(self, information_max=1e12, mean_max=1e5):
+        self.information_max, self.mean_max = float(information_max), float(mean_max)
 
 _MEASURE, _FUSION = "measure", "fusion"
 
@@ -100,8 +120,9 @@ class Agent:
     """
 
     def __init__(self, name, prior, dynamics, neighbours=None, rule="hs_cf",
-                 conservative="conditional", holders=None, rule_options=None, filter_options=None):
+                 conservative="conditional", holders=None, rule_options=None, filter_options=None, gates=None):
         self.name = str(name)
+        self.gates = gates or MessageGates()
         self.rule = make_rule(rule, **(rule_options or {}))
         self.scheme = make_scheme(conservative)
         neighbours = dict(neighbours or {})
@@ -304,7 +325,25 @@ class Agent:
         raise MessageError(reason, "%s <- %s: %s" % (self.name, sender, detail))
 
     def check_message(self, msg):
-        """Validate a received message; raises :class:`MessageError` (counted) or returns its link."""
+        """Validate a received message, content first, then its step; raises :class:`MessageError`
+        (counted under one reason) or returns ``(link, zeta, Lambda)`` in the link's order."""
+        checked = self.check_content(msg)
+        self.check_timing(checked[0], msg)
+        return checked
+
+    def check_timing(self, link, msg):
+        """The message is for the current step and the first one fused from its sender in it."""
+        step = self.filter.step
+        if msg.step != step:
+            self._reject(msg.sender, "stale" if msg.step < step else "future",
+                         "message for step %d, robot at step %d" % (msg.step, step))
+        if link.received_step == step:
+            self._reject(msg.sender, "duplicate", "a message for step %d was already fused" % msg.step)
+
+    def check_content(self, msg):
+        """Validate what a message says (not when): sender, recipient, rule, variables, array
+        shapes, finiteness, symmetry and the :class:`MessageGates`. Raises :class:`MessageError`
+        (counted) or returns ``(link, zeta, Lambda)`` in the link's order."""
         s = msg.sender
         link = self.links.get(s)
         if link is None:
@@ -313,12 +352,6 @@ class Agent:
             self._reject(s, "wrong_recipient", "addressed to %r" % (msg.recipient,))
         if msg.rule != self.rule.name:
             self._reject(s, "wrong_rule", "rule %r, this robot runs %r" % (msg.rule, self.rule.name))
-        step = self.filter.step
-        if msg.step != step:
-            self._reject(s, "stale" if msg.step < step else "future",
-                         "message for step %d, robot at step %d" % (msg.step, step))
-        if link.received_step == step:
-            self._reject(s, "duplicate", "a message for step %d was already fused" % msg.step)
         perm = None
         if msg.variables is not link.common.variables and tuple(msg.variables) != link.common.variables:
             perm = self._permutation(link, tuple(msg.variables))
@@ -339,6 +372,10 @@ class Agent:
             self._reject(s, "non_finite", "NaN or infinite values")
         if not is_symmetric(L):
             self._reject(s, "not_symmetric", "max |L - L^T| = %.3g" % asymmetry(L))
+        g = self.gates.information_max
+        if n and (np.abs(z).max() > g or np.abs(L).max() > g):
+            self._reject(s, "out_of_bounds", "information entries up to %.3g, bound %.3g"
+                         % (max(np.abs(z).max(), np.abs(L).max()), g))
         if perm is not None:
             z = z[perm]
             L = L[np.ix_(perm, perm)]
@@ -355,13 +392,18 @@ class Agent:
             return None
         return msg_scope.indices(link.common)
 
-    def receive(self, msg):
+    def receive(self, msg, checked=None):
         """Fuse a neighbour's message of the current step; returns the rule's info (e.g. omega).
 
         Raises :class:`MessageError` (and counts it) if the message is rejected; the
-        state is then unchanged.
+        state is then unchanged. ``checked``: the result of :meth:`check_content` for this
+        message, when the caller validated it already (only its timing is checked then).
         """
-        link, z_in, L_in = self.check_message(msg)
+        if checked is None:
+            link, z_in, L_in = self.check_message(msg)
+        else:
+            link, z_in, L_in = checked
+            self.check_timing(link, msg)
         self._open_fusion()
         f = self.filter
         Z, Lam = f.zeta, f.Lambda
@@ -390,6 +432,10 @@ class Agent:
         except NotPositiveDefiniteError:
             self._reject(msg.sender, "not_positive_definite",
                          "joint information not positive definite after fusion")
+        mu = chol_solve(c, newz)   # the fused mean must stay physical (and finite: R^-1 overflow)
+        if not (np.abs(mu).max() <= self.gates.mean_max):
+            self._reject(msg.sender, "out_of_bounds", "fused mean up to %.3g, bound %.3g"
+                         % (np.abs(mu).max(), self.gates.mean_max))
         f.set_information(newz, newL, chol=c)
         self.rule.received(link, z_in, L_in)
         link.received_step = self.step

@@ -23,6 +23,7 @@ The filter never copies itself; prediction returns a :class:`Prediction` record 
 conservative-filtering schemes may modify before it is committed.
 """
 import math
+from collections import OrderedDict
 
 import numpy as np
 
@@ -30,6 +31,9 @@ from .errors import ModelError, UnknownVariableError
 from .gaussian import InfoGaussian
 from .linalg import as_vector, cholesky, eye, potrs, symmetrize
 from .models import Dynamics, Measurement, wrap_angle
+
+#: update plans kept per filter (least recently used first out)
+PLAN_CACHE = 64
 
 
 def _control(u, dim, label, v):
@@ -118,7 +122,7 @@ class InformationFilter:
         self._F_lin = F
         self._F_identity = bool(np.array_equal(F, np.eye(n)))
         self._eye = eye(n)
-        self._meas_cache = {}
+        self._meas_cache = OrderedDict()   # tuple of models -> update plan, LRU (PLAN_CACHE)
         self._moments = None  # cached (mean, cov) of the current information
         self._chol = None     # cached Cholesky factor of the current information
         self.version = 0      # incremented on every change of (zeta, Lambda)
@@ -253,8 +257,10 @@ class InformationFilter:
         Nonlinear models: their variables' slices, their rows in a stacked Jacobian,
         the block-diagonal whitening :math:`W` (:math:`W^TW = R^{-1}`) and the angle rows.
         """
-        plan = self._meas_cache.get(models)
+        cache = self._meas_cache
+        plan = cache.get(models)
         if plan is not None:
+            cache.move_to_end(models)
             return plan
         lin = [i for i, m in enumerate(models) if m.linear]
         nl = [i for i, m in enumerate(models) if not m.linear]
@@ -283,7 +289,9 @@ class InformationFilter:
             W[r0:r0 + len(Wi), r0:r0 + len(Wi)] = Wi
             r0 += len(Wi)
         plan = (lin, dL, B, rows, row, W, np.array(angle_rows, dtype=int))
-        self._meas_cache[models] = plan
+        cache[models] = plan
+        if len(cache) > PLAN_CACHE:   # bounded: each new combination of models (or of R) is an entry
+            cache.popitem(last=False)
         return plan
 
     def _nonlinear_terms(self, measurements, plan, mu):

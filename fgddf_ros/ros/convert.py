@@ -13,7 +13,7 @@ from std_msgs.msg import Header
 from ..msg import Estimate as EstimateMsg
 from ..msg import FusionAck as AckMsg
 from ..msg import FusionMessage as FusionMsg
-from ..runtime import wire
+from ..runtime import auth, wire
 
 
 def header(stamp, frame_id):
@@ -23,8 +23,25 @@ def header(stamp, frame_id):
     return h
 
 
-def fusion_to_msg(m, frame_id="world"):
-    """An engine :class:`FusionMessage` as ``fgddf_ros/FusionMessage``."""
+def stamp_ns(h):
+    """Integer nanoseconds of a rospy header stamp (what the HMAC covers)."""
+    return h.stamp.secs * 1000000000 + h.stamp.nsecs
+
+
+def fusion_fields(m):
+    """The canonical bytes (runtime.auth) of a ``fgddf_ros/FusionMessage``."""
+    return auth.fusion_bytes(m.sender, m.recipient, m.seq, m.step, m.rule, list(m.variables), list(m.dims),
+                             stamp_ns(m.header), np.asarray(m.information_vector, dtype=float),
+                             np.asarray(m.information_matrix, dtype=float))
+
+
+def ack_fields(m):
+    """The canonical bytes (runtime.auth) of a ``fgddf_ros/FusionAck``."""
+    return auth.ack_bytes(m.sender, m.recipient, m.step, m.seq, m.fused, m.reason, stamp_ns(m.header))
+
+
+def fusion_to_msg(m, frame_id="world", key=None):
+    """An engine :class:`FusionMessage` as ``fgddf_ros/FusionMessage`` (signed with ``key`` if given)."""
     out = FusionMsg()
     out.header = header(m.stamp, frame_id)
     out.sender, out.recipient = m.sender, m.recipient
@@ -33,6 +50,7 @@ def fusion_to_msg(m, frame_id="world"):
     out.dims = [v.dim for v in m.variables]
     out.information_vector = np.asarray(m.zeta, dtype=float).tolist()
     out.information_matrix = np.asarray(m.Lambda, dtype=float).ravel().tolist()
+    out.auth = auth.sign(key, fusion_fields(out)) if key is not None else b""
     return out
 
 
@@ -41,11 +59,13 @@ def fusion_from_msg(msg, scope):
     return wire.decode_fusion(msg, scope)
 
 
-def ack_to_msg(a, frame_id="world"):
+def ack_to_msg(a, frame_id="world", key=None):
+    """An :class:`~fgddf_ros.runtime.records.Ack` as ``fgddf_ros/FusionAck`` (signed with ``key`` if given)."""
     out = AckMsg()
     out.header = header(a.stamp, frame_id)
     out.sender, out.recipient, out.step, out.seq = a.sender, a.recipient, a.step, a.seq
     out.fused, out.reason = a.fused, a.reason
+    out.auth = auth.sign(key, ack_fields(out)) if key is not None else b""
     return out
 
 

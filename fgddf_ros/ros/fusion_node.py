@@ -22,6 +22,12 @@ Private parameters (``~name``, type, default):
 * ``~shutdown_grace`` (float s, 0.3): on SIGINT/SIGTERM the node finishes the current step,
   publishes its estimate and diagnostics and waits this long (wall) before leaving ROS, so
   that a recorder still running gets them.
+* ``~team_key_file`` (str, none): path of the team key; every fusion message and ack is then
+  signed and checked (HMAC-SHA256, :mod:`fgddf_ros.runtime.auth`); a failure is counted
+  ``unauthenticated`` and never acked. The key itself never goes into a parameter.
+* ``~check_publisher`` (bool, true): accept fusion messages and acks from robot R only when
+  their publisher (the connection header's caller id) is ``~publisher_pattern`` (str,
+  ``/{robot}/fusion``) with R filled in; others count as ``unauthenticated``.
 * ``~frame_id`` (str, ``world``); ``~diagnostics_period`` (float s, 1.0).
 
 Clock. With ``/use_sim_time`` (``robot.launch use_sim_time:=true``) the node waits for
@@ -55,7 +61,9 @@ from ..msg import FusionAck as AckMsg
 from ..msg import FusionMessage as FusionMsg
 from ..msg import Measurement as MeasurementMsg
 from ..runtime.robot import RobotRuntime
+from ..runtime import auth
 from . import convert, params
+from .throttle import ReasonThrottle
 
 NODE = "fgddf_fusion"
 
@@ -78,6 +86,15 @@ class FusionNode:
         latency = params.number("latency", 0.3 * sc.dt, 0.0, sc.dt)
         late = params.number("late_margin", 0.3 * sc.dt, 0.0, sc.dt)
         self.diag_period = params.number("diagnostics_period", 1.0, 0.01)
+        key_file = params.get("team_key_file", "")
+        try:
+            self.key = auth.load_team_key(key_file) if key_file else None
+        except auth.TeamKeyError as e:
+            raise params.ParamError("parameter %s: %s" % (rospy.resolve_name("~team_key_file"), e))
+        self.check_publisher = bool(params.get("check_publisher", True))
+        self.publisher_pattern = str(params.get("publisher_pattern", "/{robot}/fusion"))
+        self.throttle = ReasonThrottle(rospy.logwarn, 5.0)
+        self.diag_state = {}    # link -> (fused count, ROS time it last changed) and rejection totals
         self.max_catchup = params.number("max_catchup", 30.0, sc.dt)
         self.max_start_wait = params.number("max_start_wait", 600.0, 0.0)
         self.grace = params.number("shutdown_grace", 0.3, 0.0, 5.0)
@@ -178,14 +195,31 @@ class FusionNode:
         t = m.header.stamp.to_sec()
         if self.newest_intake is None or t > self.newest_intake:
             self.newest_intake = t
+        now = rospy.get_rostime().to_sec()
         with self.lock:
-            status = self.rt.on_measurement(m.header.stamp.to_sec(), m.source, m.seq, m.sensor,
-                                            list(m.variables), m.landmark, list(m.value), list(m.covariance))
+            status = self.rt.on_measurement(t, m.source, m.seq, m.sensor, list(m.variables), m.landmark,
+                                            list(m.value), list(m.covariance), now=now if now > 0 else None)
         if status.startswith("rejected"):
-            rospy.logwarn_throttle(5.0, "%s: measurement %s/%d %s" % (self.robot, m.source, m.seq, status))
+            self.throttle.log("measurement " + status.split(":")[1].strip(),
+                              "%s: measurement %s/%d %s (counted)" % (self.robot, m.source, m.seq, status))
+
+    def _publisher_ok(self, m, sender):
+        if not self.check_publisher:
+            return True
+        caller = getattr(m, "_connection_header", {}).get("callerid")
+        return caller == self.publisher_pattern.format(robot=sender)
 
     def on_fusion(self, m):
         now = rospy.get_rostime().to_sec()
+        if not (self._publisher_ok(m, m.sender) and
+                (self.key is None or auth.verify(self.key, convert.fusion_fields(m), m.auth))):
+            with self.lock:
+                self.rt.on_unauthenticated(m.sender)
+            self.throttle.log("unauthenticated", "%s: fusion message claiming to be from %r failed authentication "
+                              "(publisher %s), ignored and counted" % (self.robot, m.sender,
+                                                                       getattr(m, "_connection_header", {})
+                                                                       .get("callerid")))
+            return
         with self.lock:
             try:
                 em = convert.fusion_from_msg(m, self.rt.agent.scope)
@@ -196,26 +230,31 @@ class FusionNode:
                 ack = self.rt.on_fusion_message(em, now)
                 detail = ""
         if ack is None and m.sender not in self.pub_ack:
-            rospy.logwarn_throttle_identical(5.0, "%s: fusion message from unknown sender %r ignored (counted)"
-                                             % (self.robot, m.sender))
+            self.throttle.log("unknown_sender", "%s: fusion message from unknown sender %r ignored (counted)"
+                              % (self.robot, m.sender))
         self._answer(ack, detail)
 
     def _answer(self, ack, detail=""):
         """Publish an ack; log rejections, throttled per reason (drops and stale are only counted)."""
         if ack is None or ack.recipient not in self.pub_ack:
             return
-        self.pub_ack[ack.recipient].publish(convert.ack_to_msg(ack, self.frame))
+        self.pub_ack[ack.recipient].publish(convert.ack_to_msg(ack, self.frame, self.key))
         if not ack.fused and ack.reason not in ("dropped", "stale", "late"):
-            rospy.logwarn_throttle_identical(5.0, "%s: fusion message from %s rejected (%s), counted in "
-                                             "diagnostics %s" % (self.robot, ack.recipient, ack.reason, detail))
+            self.throttle.log(ack.reason, "%s: fusion message from %s rejected (%s), counted in diagnostics %s"
+                              % (self.robot, ack.recipient, ack.reason, detail))
 
     def on_ack(self, m):
         now = rospy.get_rostime().to_sec()
+        ok = self._publisher_ok(m, m.sender) and (self.key is None or auth.verify(self.key, convert.ack_fields(m),
+                                                                                   m.auth))
         with self.lock:
-            status = self.rt.on_ack(convert.ack_from_msg(m), now)
-        if status == "late" and m.fused:
-            rospy.logwarn_throttle(5.0, "%s: ack from %s for step %d arrived after the step; the channel "
-                                   "filters of the link now differ" % (self.robot, m.sender, m.step))
+            status = self.rt.on_ack(convert.ack_from_msg(m), now, authenticated=ok)
+        if status == "unauthenticated":
+            self.throttle.log("ack_unauthenticated", "%s: ack claiming to be from %r failed authentication, "
+                              "ignored and counted" % (self.robot, m.sender))
+        elif status == "late" and m.fused:
+            self.throttle.log("late_ack_fused", "%s: ack from %s for step %d arrived after the step; the channel "
+                              "filters of the link now differ" % (self.robot, m.sender, m.step))
 
     # -- publishing --------------------------------------------------------------------------
     def publish_records(self, records):
@@ -262,7 +301,7 @@ class FusionNode:
               ("lambda", "%.6f" % d["lambda"]), ("unknown_sender", d["unknown_sender"]),
               ("steps_without_fusion", d["steps_without_fusion"]), ("catchups", self.catchups)]
         kv += [("measurements/%s" % k, v) for k, v in sorted(d["measurements"].items())]
-        warn = False
+        problems, error = self._problems(d), False
         for nb, c in d["links_runtime"].items():
             for k, v in c.items():
                 if k == "rejected_reasons":
@@ -273,14 +312,48 @@ class FusionNode:
                     kv.append(("%s/%s" % (nb, k), v))
             om = d["links"][nb]["omega"]
             kv.append(("%s/omega" % nb, "none" if om is None else "%.6f" % om))
-            warn |= c["late_ack_fused"] > 0 or c["rejected"] > 0
+        with self.lock:
+            finite = bool(np.isfinite(self.rt.record.mean).all() and np.isfinite(self.rt.record.cov).all())
+        if not finite:
+            problems.insert(0, "non-finite estimate")
+            error = True
         st.values = [KeyValue(str(k), str(v)) for k, v in kv]
-        st.level = DiagnosticStatus.WARN if warn else DiagnosticStatus.OK
-        st.message = "step %d" % d["step"] + (" (rejections or channel-filter desync)" if warn else "")
+        st.level = DiagnosticStatus.ERROR if error else (DiagnosticStatus.WARN if problems else DiagnosticStatus.OK)
+        st.message = "step %d" % d["step"] + (": " + "; ".join(problems) if problems else "")
         arr = DiagnosticArray()
         arr.header.stamp = rospy.Time.now()
         arr.status = [st]
         self.pub_diag.publish(arr)
+
+    #: rejections per diagnostics period above which the status is WARN
+    REJECTION_RATE_WARN = 5
+
+    def _problems(self, d):
+        """What is wrong since the last diagnostics: links that fused nothing for more than 1 s,
+        rejections above REJECTION_RATE_WARN per period, unauthenticated traffic, channel-filter
+        desyncs (a positive ack after its step). Runs once per period (publish_diagnostics)."""
+        now = rospy.get_rostime().to_sec()
+        out = []
+        for nb, c in d["links_runtime"].items():
+            prev = self.diag_state.get(nb)
+            unauth = c["rejected_reasons"].get("unauthenticated", 0) + c["ack_unauthenticated"]
+            bad = c["rejected"] - unauth
+            if prev is None:
+                prev = self.diag_state[nb] = {"fused": c["fused"], "since": now, "rejected": 0, "unauth": 0,
+                                              "desync": 0}
+            if c["fused"] != prev["fused"]:
+                prev["fused"], prev["since"] = c["fused"], now
+            if self.rt.agent.rule.communicates and self.rt.agent.step > 0 and now - prev["since"] > 1.0:
+                out.append("link %s fused nothing for %.1f s" % (nb, now - prev["since"]))
+            if bad - prev["rejected"] > self.REJECTION_RATE_WARN:
+                out.append("%d rejected from %s" % (bad - prev["rejected"], nb))
+            if unauth > prev["unauth"]:
+                out.append("%d unauthenticated as %s" % (unauth - prev["unauth"], nb))
+            if c["late_ack_fused"] > prev["desync"]:
+                out.append("channel filter to %s desynchronised (%d late positive acks)"
+                           % (nb, c["late_ack_fused"] - prev["desync"]))
+            prev["rejected"], prev["unauth"], prev["desync"] = bad, unauth, c["late_ack_fused"]
+        return out
 
     # -- main loop -----------------------------------------------------------------------------
     def _drain(self):
@@ -335,7 +408,7 @@ class FusionNode:
                 outgoing, acks = self.rt.tick(now)
                 records = self.rt.take_finished()
             for msg in outgoing:
-                self.pub_fusion[msg.recipient].publish(convert.fusion_to_msg(msg, self.frame))
+                self.pub_fusion[msg.recipient].publish(convert.fusion_to_msg(msg, self.frame, self.key))
             for a in acks:
                 self._answer(a)
             self.publish_records(records)

@@ -20,6 +20,7 @@ Private parameters: ``~scenario`` (required), ``~robot`` (required), ``~seed`` (
 ``~topic_prefix`` (scenario's ``vicon.topic_prefix``), ``~min_period`` (float s, 0.5 dt:
 per sensor, poses closer than this to the previous measurement are skipped).
 """
+import math
 import threading
 
 import numpy as np
@@ -29,6 +30,7 @@ from geometry_msgs.msg import PoseStamped
 from ..engine.errors import FgddfError
 from ..msg import Measurement as MeasurementMsg
 from . import convert, params
+from .throttle import ReasonThrottle
 
 NODE = "fgddf_vicon"
 
@@ -46,6 +48,8 @@ class ViconNode:
         self.pub = rospy.Publisher("measurements", MeasurementMsg, queue_size=1000)
         self.lock = threading.Lock()   # seq and the rate limiter are shared by subscriber threads
         self.seq = 0
+        self.rejected = {}    # reason -> poses rejected
+        self.throttle = ReasonThrottle(rospy.logwarn, 5.0)
         self.last = {}
         self.subs = []
         bias_sensors = []
@@ -109,8 +113,33 @@ class ViconNode:
                                      int(stamp.secs), int(stamp.nsecs)])
         return np.linalg.cholesky(model.R) @ rng.standard_normal(model.dim)
 
+    def _pose_ok(self, pose):
+        """A pose is checked before it touches any state (the rate limiter included): finite and
+        bounded position (``integrity.value_max``), a stamp not more than ``integrity.stamp_future``
+        ahead of the clock. Rejections are counted per reason (``rejected``) and logged throttled."""
+        p = pose.pose.position
+        t = pose.header.stamp.to_sec()
+        g = self.sc.integrity
+        if not all(math.isfinite(x) for x in (p.x, p.y, t)):
+            reason = "non_finite"
+        elif max(abs(p.x), abs(p.y)) > g.value_max:
+            reason = "out_of_bounds"
+        else:
+            now = rospy.get_rostime().to_sec()
+            if now > 0 and t > now + g.stamp_future:
+                reason = "future_stamp"
+            else:
+                return True
+        with self.lock:
+            self.rejected[reason] = self.rejected.get(reason, 0) + 1
+            n = self.rejected[reason]
+        self.throttle.log(reason, "%s: motion-capture pose rejected (%s), %d so far" % (self.robot, reason, n))
+        return False
+
     def _target_cb(self, pose, args):
         sensor, model, bias = args
+        if not self._pose_ok(pose):
+            return
         st = pose.header.stamp
         seq = self._take(model.name, st.to_sec())
         if seq is None:
@@ -119,7 +148,8 @@ class ViconNode:
         self._publish(sensor, model, st.to_sec(), p + bias + self._noise(model, st), seq)
 
     def _own_cb(self, pose, sensors):
-        self._bias(sensors, pose.header.stamp)
+        if self._pose_ok(pose):
+            self._bias(sensors, pose.header.stamp)
 
     def _bias(self, sensors, st):
         for sensor, model, bias in sensors:

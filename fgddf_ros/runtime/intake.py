@@ -3,14 +3,25 @@
 A measurement names its sensor type, variables and landmark exactly as the scenario's
 sensor does; its covariance R is validated (the engine's checks) and may differ from the
 scenario's. Measurements wait in a queue until the step that contains their stamp is
-processed (:meth:`MeasurementIntake.take`); one stamped at or before a step already
-processed is ``stale``.
+processed (:meth:`MeasurementIntake.take`). Content is checked first (sensor, sizes,
+finite values, :class:`~fgddf_ros.scenario.spec.IntegritySettings` bounds on the value and on
+R's eigenvalues), then timing: a stamp at or before a step already processed is ``stale``, one
+more than ``stamp_future`` ahead of the clock ``future_stamp``, and a full queue
+``queue_full``. Each measurement is counted once, under one reason. Models for a non-default R
+are cached per (sensor, R), at most :data:`MODEL_CACHE` of them (least recently used first out).
 """
+from collections import OrderedDict
+
 import numpy as np
 
 from ..engine import Measurement
 from ..engine.errors import FgddfError, InputError
 from ..engine.models import LinearMeasurement, RangeBearing
+
+
+#: models with a message-specific R kept at most (an attacker sending 10^5 distinct valid R
+#: must not grow memory)
+MODEL_CACHE = 64
 
 
 class MeasurementRejected(InputError):
@@ -36,7 +47,9 @@ class MeasurementIntake:
         self.robot = robot
         self.clock = clock
         self.counters = counters
+        self.integrity = scenario.integrity
         self.models = self._model_table(scenario, robot)
+        self.custom = OrderedDict()   # (sensor key, R bytes) -> model, LRU-bounded
         self.pending = []      # (stamp, source, seq, Measurement)
 
     @staticmethod
@@ -68,11 +81,24 @@ class MeasurementIntake:
             model = base
         else:
             ck = (key, R.tobytes())
-            model = self.models.get(ck)
+            model = self.custom.get(ck)
             if model is None:
-                model = self._with_noise(base, R)
-                self.models[ck] = model
-        return Measurement(model, value)
+                model = self._with_noise(base, R)   # validates R: finite, symmetric, positive definite
+                w = np.linalg.eigvalsh(model.R)
+                g = self.integrity
+                if w[0] < g.r_min or w[-1] > g.r_max:
+                    raise MeasurementRejected("out_of_bounds", "R eigenvalues %.3g..%.3g outside [%g, %g]"
+                                              % (w[0], w[-1], g.r_min, g.r_max))
+                self.custom[ck] = model
+                if len(self.custom) > MODEL_CACHE:
+                    self.custom.popitem(last=False)
+            else:
+                self.custom.move_to_end(ck)
+        m = Measurement(model, value)
+        if np.abs(m.value).max() > self.integrity.value_max:
+            raise MeasurementRejected("out_of_bounds", "value up to %.3g, bound %g"
+                                      % (np.abs(m.value).max(), self.integrity.value_max))
+        return m
 
     @staticmethod
     def _with_noise(base, R):
@@ -84,16 +110,27 @@ class MeasurementIntake:
             return RangeBearing(base.pose, R, target=base.target, target_xy=base.target_xy, name=base.name)
         raise InputError("cannot change the noise of %r" % (base,))
 
-    def offer(self, stamp, source, seq, sensor, variables, landmark, value, covariance, processed_step):
-        """Validate and queue one measurement; returns ``"queued"``, ``"stale"`` or ``"rejected: ..."``."""
+    def offer(self, stamp, source, seq, sensor, variables, landmark, value, covariance, processed_step, now=None):
+        """Validate and queue one measurement; returns ``"queued"``, ``"stale"`` or ``"rejected: ..."``.
+
+        ``now``: the clock, to reject stamps from the future (None: not checked)."""
         try:
             m = self.measurement(sensor, variables, landmark, value, covariance)
+            stamp = float(stamp)
+            if not np.isfinite(stamp):
+                raise MeasurementRejected("non_finite", "stamp %r" % (stamp,))
         except FgddfError as e:
             self.counters.measurement("rejected:" + e.reason)
             return "rejected: %s" % e
         if self.clock.in_step(stamp, processed_step):
             self.counters.measurement("stale")
             return "stale"
+        if now is not None and stamp > now + self.integrity.stamp_future:
+            self.counters.measurement("rejected:future_stamp")
+            return "rejected: future_stamp: stamp %.3f is %.3g s ahead of the clock" % (stamp, stamp - now)
+        if len(self.pending) >= self.integrity.max_pending:
+            self.counters.measurement("rejected:queue_full")
+            return "rejected: queue_full: %d measurements queued" % len(self.pending)
         self.queue(stamp, source, seq, m)
         self.counters.measurement("accepted")
         return "queued"

@@ -1,9 +1,17 @@
 """The message protocol of one robot: received fusion messages, their acks, and acks of its own.
 
-Rule (every case is counted per link, see :mod:`fgddf_ros.runtime.counters`):
+Rule (every message is counted exactly once, under one reason; see
+:mod:`fgddf_ros.runtime.counters`):
 
-* the link's success probability is applied first to every received fusion message
-  (seeded per link): a dropped message changes nothing (``dropped``);
+* a message whose sender could not be authenticated (team key HMAC or publisher check, done
+  by the caller) is ``unauthenticated``: counted, never acked, nothing else looked at;
+* its content is validated next (variables, sizes, finite and symmetric arrays, physical
+  bounds; :meth:`fgddf_ros.engine.Agent.check_content`): a bad one is rejected with its
+  reason and acked as not fused;
+* the link's success probability is applied to every valid message (seeded per link): a
+  dropped message changes nothing (``dropped``);
+* a step further than ``future_steps`` ahead of the robot is ``step_window`` (never
+  buffered: a forged step near 2^32 cannot pin the buffer);
 * a message for a later step is buffered until the robot reaches it
   (``future_buffered``; at most ``max_buffer`` per link, else ``future_overflow``);
 * a message for an earlier step (``stale``), or for the current step after the fusion
@@ -37,7 +45,7 @@ class MessageProtocol:
         Called for every message fused (the runtime adds it to the step's record).
     """
 
-    def __init__(self, agent, clock, counters, success_prob, drop_rngs, max_buffer, on_fused):
+    def __init__(self, agent, clock, counters, success_prob, drop_rngs, max_buffer, on_fused, future_steps=5):
         self.agent = agent
         self.robot = agent.name
         self.clock = clock
@@ -45,6 +53,7 @@ class MessageProtocol:
         self.success_prob = success_prob
         self.drop_rngs = drop_rngs
         self.max_buffer = int(max_buffer)
+        self.future_steps = int(future_steps)
         self.on_fused = on_fused
         self.future = {nb: {} for nb in agent.links}
 
@@ -59,27 +68,37 @@ class MessageProtocol:
             self.agent.reject(sender, "unknown_sender")
         return c
 
-    def received(self, msg, now):
+    def received(self, msg, now, authenticated=True):
         """Handle a decoded fusion message; returns its :class:`Ack`, or None (buffered,
-        duplicate, unknown sender, wrong recipient)."""
+        duplicate, unauthenticated, unknown sender, wrong recipient: never acked)."""
         c = self._link(msg.sender)
         if c is None:
             return None
         c["received"] += 1
-        c["last_age"] = now - msg.stamp
+        if not authenticated:
+            self.agent.reject(msg.sender, "unauthenticated")
+            return None
         if msg.recipient != self.robot:
             self.agent.reject(msg.sender, "wrong_recipient")
             return None
+        try:
+            checked = self.agent.check_content(msg)   # counts its rejection in the engine's store
+        except MessageError as e:
+            return self._ack(msg, False, e.reason, now)
+        c["last_age"] = now - msg.stamp
         if self.success_prob < 1.0 and not self.drop_rngs[msg.sender].random() < self.success_prob:
             c["dropped"] += 1
             return self._ack(msg, False, "dropped", now)
         step = self.agent.step
+        if msg.step > step + self.future_steps:
+            self.agent.reject(msg.sender, "step_window")
+            return self._ack(msg, False, "step_window", now)
         if msg.step > step:
             buf = self.future[msg.sender]
             if msg.step in buf or len(buf) >= self.max_buffer:
                 c["future_overflow"] += 1
                 return self._ack(msg, False, "future_overflow", now)
-            buf[msg.step] = msg
+            buf[msg.step] = (msg, checked)
             c["future_buffered"] += 1
             return None
         if msg.step < step:
@@ -88,7 +107,14 @@ class MessageProtocol:
         if now > self.clock.fusion_deadline(step):
             c["late"] += 1
             return self._ack(msg, False, "late", now)
-        return self._fuse(msg, now)
+        return self._fuse(msg, checked, now)
+
+    def unauthenticated(self, sender):
+        """Count a message or ack whose sender failed authentication (never acked)."""
+        c = self._link(sender)
+        if c is not None:
+            c["received"] += 1
+            self.agent.reject(sender, "unauthenticated")
 
     def undecodable(self, sender, recipient, step, seq, reason, now):
         """Count a fusion message that could not even be decoded; returns its negative Ack."""
@@ -104,18 +130,18 @@ class MessageProtocol:
         acks = []
         for nb, buf in self.future.items():
             for s in sorted(x for x in buf if x <= step):   # later steps stay buffered
-                msg = buf.pop(s)
+                msg, checked = buf.pop(s)
                 if s == step:
-                    acks.append(self._fuse(msg, now))
+                    acks.append(self._fuse(msg, checked, now))
                 else:
                     self.counters.link(nb, "stale")
                     acks.append(self._ack(msg, False, "stale", now))
         return acks
 
-    def _fuse(self, msg, now):
+    def _fuse(self, msg, checked, now):
         c = self.counters.links[msg.sender]
         try:
-            info = self.agent.receive(msg)   # counts its own rejections in the engine's store
+            info = self.agent.receive(msg, checked)   # counts its own rejections in the engine's store
         except MessageError as e:
             if e.reason == "duplicate":
                 c["duplicate"] += 1
@@ -125,12 +151,16 @@ class MessageProtocol:
         self.on_fused(msg.sender, msg.seq, info.get("omega", float("nan")))
         return self._ack(msg, True, "", now)
 
-    def ack_received(self, ack, now):
-        """Handle an ack of one of this robot's messages; returns ``confirmed``, ``late`` or ``unknown``."""
+    def ack_received(self, ack, now, authenticated=True):
+        """Handle an ack of one of this robot's messages; returns ``confirmed``, ``late``,
+        ``unauthenticated`` or ``unknown``."""
         c = self.counters.links.get(ack.sender)
         if c is None or ack.recipient != self.robot:
             self.counters.unknown_sender += 1
             return "unknown"
+        if not authenticated:
+            c["ack_unauthenticated"] += 1
+            return "unauthenticated"
         if self.agent.acknowledge(ack.sender, ack.step, ack.seq, ack.fused):
             c["acked_fused" if ack.fused else "acked_not_fused"] += 1
             return "confirmed"

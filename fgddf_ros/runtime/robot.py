@@ -56,7 +56,7 @@ class RobotRuntime:
         self.intake = MeasurementIntake(scenario, robot, self.clock, self.counters)
         self.protocol = MessageProtocol(self.agent, self.clock, self.counters, self.success_prob,
                                         drop_generators(scenario, robot, self.agent.links, seed), max_buffer,
-                                        self._record_fused)
+                                        self._record_fused, scenario.integrity.future_steps)
         self.record = self._new_record(0)
         self._fill_record()
         self.finished = []                     # EstimateRecords waiting to be published
@@ -105,10 +105,12 @@ class RobotRuntime:
         """An engine measurement from message fields (see :meth:`MeasurementIntake.measurement`)."""
         return self.intake.measurement(sensor, variables, landmark, value, covariance)
 
-    def on_measurement(self, stamp, source, seq, sensor, variables, landmark, value, covariance):
-        """Queue a measurement for the step that contains ``stamp``; returns a status string."""
+    def on_measurement(self, stamp, source, seq, sensor, variables, landmark, value, covariance, now=None):
+        """Queue a measurement for the step that contains ``stamp``; returns a status string.
+
+        ``now`` (the clock) rejects stamps too far in the future (see :mod:`.intake`)."""
         return self.intake.offer(stamp, source, seq, sensor, variables, landmark, value, covariance,
-                                 self.agent.step)
+                                 self.agent.step, now)
 
     def queue_measurement(self, stamp, source, seq, m):
         """Queue an already built engine measurement (replay)."""
@@ -179,17 +181,23 @@ class RobotRuntime:
         self._finish(self.record)
 
     # -- fusion messages ----------------------------------------------------------------------
-    def on_fusion_message(self, msg, now):
-        """Handle a received engine :class:`FusionMessage`; returns the :class:`Ack` or None."""
-        return self.protocol.received(msg, now)
+    def on_fusion_message(self, msg, now, authenticated=True):
+        """Handle a received engine :class:`FusionMessage`; returns the :class:`Ack` or None.
+
+        ``authenticated``: the caller's verdict on the sender (team-key HMAC, publisher id)."""
+        return self.protocol.received(msg, now, authenticated)
+
+    def on_unauthenticated(self, sender):
+        """Count a fusion message whose sender failed authentication (never acked)."""
+        self.protocol.unauthenticated(sender)
 
     def on_undecodable(self, sender, recipient, step, seq, reason, now):
         """Count a fusion message that could not even be decoded; returns its negative Ack."""
         return self.protocol.undecodable(sender, recipient, step, seq, reason, now)
 
-    def on_ack(self, ack, now):
+    def on_ack(self, ack, now, authenticated=True):
         """Handle an ack of one of this robot's messages; returns a status string."""
-        return self.protocol.ack_received(ack, now)
+        return self.protocol.ack_received(ack, now, authenticated)
 
     # -- reading ----------------------------------------------------------------------------------
     def diagnostics(self):

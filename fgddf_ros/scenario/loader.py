@@ -11,12 +11,13 @@ import os
 import numpy as np
 import yaml
 
-from ..engine import (Agent, Bicycle, InfoGaussian, Kind, LinearMeasurement, RangeBearing, Static,
+from ..engine import (Agent, Bicycle, InfoGaussian, Kind, LinearMeasurement, MessageGates, RangeBearing, Static,
                      Variable, centralized, constant_velocity, controlled_position, product_of)
 from ..engine.conservative import SCHEMES
 from ..engine.fusion import RULES
-from .spec import (DYNAMICS_TYPES, SENSOR_TYPES, FilterSettings, FusionSettings, NetworkSettings, RobotMotion,
-                   ScenarioHead, TargetMotion, TruthSettings, VariableSpec, ViconSettings)
+from .spec import (DYNAMICS_TYPES, SENSOR_TYPES, FilterSettings, FusionSettings, IntegritySettings,
+                   NetworkSettings, RobotMotion, ScenarioHead, TargetMotion, TruthSettings, VariableSpec,
+                   ViconSettings)
 from .yaml_nodes import Node, ScenarioError, join, matrix, vector
 
 class Sensor:
@@ -64,15 +65,17 @@ class Scenario:
     filter : FilterSettings
     truth : TruthSettings
     vicon : ViconSettings
+    integrity : IntegritySettings
     raw : dict
         The parsed YAML (recorded in bags by the ROS nodes).
     source : str or None
         Absolute path of the file, if loaded from one.
     """
 
-    def __init__(self, head, specs, robots, network, fusion, filter_settings, truth, vicon, raw, source):
+    def __init__(self, head, specs, robots, network, fusion, filter_settings, truth, vicon, integrity, raw, source):
         self.head, self.specs, self.robots, self.network = head, specs, robots, network
         self.fusion, self.filter, self.truth, self.vicon = fusion, filter_settings, truth, vicon
+        self.integrity = integrity
         self.raw, self.source = raw, source
         self.variables = {sp.variable.name: sp.variable for sp in specs.values()}   # name -> Variable
 
@@ -141,7 +144,8 @@ class Scenario:
         opts = {"criterion": ci_criterion or self.ci_criterion} if rule == "hs_ci" else {}
         return Agent(robot, self.prior(r.variables), {v: self.specs[v].dynamics for v in r.variables},
                      self.neighbours(robot), rule=rule, conservative=conservative or self.conservative,
-                     holders=self.holders, rule_options=opts, filter_options=self.filter_options)
+                     holders=self.holders, rule_options=opts, filter_options=self.filter_options,
+                     gates=MessageGates(self.integrity.information_max, self.integrity.mean_max))
 
     def make_centralized(self):
         """The centralized estimator over :attr:`global_variables`, fed every robot's data."""
@@ -483,6 +487,24 @@ def _vicon(root, specs):
     return out
 
 
+def _integrity(root):
+    """``integrity:`` (see :class:`IntegritySettings`)."""
+    n, d = _optional(root, "integrity"), IntegritySettings
+    out = IntegritySettings(
+        information_max=n.number("information_max", default=d.information_max, low=0, low_open=True),
+        mean_max=n.number("mean_max", default=d.mean_max, low=0, low_open=True),
+        r_min=n.number("r_min", default=d.r_min, low=0, low_open=True),
+        r_max=n.number("r_max", default=d.r_max, low=0, low_open=True),
+        value_max=n.number("value_max", default=d.value_max, low=0, low_open=True),
+        future_steps=n.number("future_steps", default=d.future_steps, integer=True, low=0),
+        stamp_future=n.number("stamp_future", default=d.stamp_future, low=0.0),
+        max_pending=n.number("max_pending", default=d.max_pending, integer=True, low=1))
+    if out.r_min >= out.r_max:
+        raise ScenarioError("integrity.r_min", "r_min %g must be below r_max %g" % (out.r_min, out.r_max))
+    n.done()
+    return out
+
+
 def load_scenario(source):
     """Load and validate a scenario.
 
@@ -506,7 +528,8 @@ def load_scenario(source):
     network = _network(root, robots)
     fusion = _fusion(root)
     check_topology(robots, network.links, fusion.rule)
-    sc = Scenario(head, specs, robots, network, fusion, _filter(root), _truth(root), _vicon(root, specs), data, path)
+    sc = Scenario(head, specs, robots, network, fusion, _filter(root), _truth(root), _vicon(root, specs),
+                  _integrity(root), data, path)
     root.done()
     return sc
 

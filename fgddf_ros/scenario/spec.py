@@ -162,3 +162,37 @@ class ViconSettings:
     frame_id: str = "world"
     bodies: Mapping[object, str] = field(default_factory=dict)
     rate: Optional[float] = None
+
+
+@dataclass(frozen=True)
+class IntegritySettings:
+    """``integrity:``: what a robot accepts from the network (bounds checked before any state
+    change; a violation is a counted rejection with its reason).
+
+    Attributes
+    ----------
+    information_max : float
+        Largest :math:`|\\zeta_i|`, :math:`|\\Lambda_{ij}|` of a fusion message (1e12: sigma of 1 um).
+    mean_max : float
+        Largest :math:`|\\mu_i|` of a robot's estimate after fusing a message [m, rad].
+    r_min, r_max : float
+        Eigenvalue range of a measurement's noise covariance R [m^2] (R = 1e-320 I would make
+        R^-1 overflow).
+    value_max : float
+        Largest :math:`|z_i|` of a measurement or a motion-capture position [m].
+    future_steps : int
+        Fusion messages at most this many steps ahead are buffered; further ones are rejected.
+    stamp_future : float
+        Measurements and poses stamped more than this [s] ahead of the clock are rejected.
+    max_pending : int
+        Measurements queued at most (per robot).
+    """
+
+    information_max: float = 1e12
+    mean_max: float = 1e5
+    r_min: float = 1e-10
+    r_max: float = 1e10
+    value_max: float = 1e5
+    future_steps: int = 5
+    stamp_future: float = 1.0
+    max_pending: int = 10000

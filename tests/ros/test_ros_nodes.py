@@ -201,7 +201,8 @@ def test_bad_fusion_messages_are_rejected_counted_and_change_nothing(ros_master,
     sc = load_scenario(HW)
     launch = processes.roslaunch(os.path.join(LAUNCH, "robot.launch"),
                                  {"robot": "robot1", "config": HW, "start_time": "%.3f" % start, "vicon": "false",
-                                  "success_prob": 1.0}, env, os.path.join(d, "bad_msgs.log"))
+                                  "success_prob": 1.0, "check_publisher": "false"},   # the test publishes as robot2
+                                 env, os.path.join(d, "bad_msgs.log"))
     acks, ests, diags = [], [], []
     subs = [rospy.Subscriber("/robot1/fusion/ack_to_robot2", FusionAck, acks.append),
             rospy.Subscriber("/robot1/estimate", Estimate, ests.append),
