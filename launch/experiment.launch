@@ -12,6 +12,8 @@
   <arg name="bag" default="$(find fgddf_ros)/bags/experiment.bag" doc="output bag"/>
   <arg name="record" default="true"/>
   <arg name="output" default="log"/>
+  <arg name="team_key_file" default="" doc="team key file (HMAC of fusion messages and acks); empty: none"/>
+  <arg name="check_publisher" default="true"/>
 
   <node pkg="fgddf_ros" type="mocap_sim_node" name="mocap_sim" output="$(arg output)">
     <param name="scenario" value="$(arg config)"/>
@@ -24,12 +26,14 @@
     <arg name="rule" value="$(arg rule)"/> <arg name="conservative" value="$(arg conservative)"/>
     <arg name="success_prob" value="$(arg success_prob)"/> <arg name="seed" value="$(arg seed)"/>
     <arg name="start_time" value="$(arg start_time)"/> <arg name="output" value="$(arg output)"/>
+    <arg name="team_key_file" value="$(arg team_key_file)"/> <arg name="check_publisher" value="$(arg check_publisher)"/>
   </include>
   <include file="$(find fgddf_ros)/launch/robot.launch">
     <arg name="robot" value="robot2"/> <arg name="config" value="$(arg config)"/>
     <arg name="rule" value="$(arg rule)"/> <arg name="conservative" value="$(arg conservative)"/>
     <arg name="success_prob" value="$(arg success_prob)"/> <arg name="seed" value="$(arg seed)"/>
     <arg name="start_time" value="$(arg start_time)"/> <arg name="output" value="$(arg output)"/>
+    <arg name="team_key_file" value="$(arg team_key_file)"/> <arg name="check_publisher" value="$(arg check_publisher)"/>
   </include>
   <node if="$(arg record)" pkg="rosbag" type="record" name="record" output="$(arg output)"
         args="--lz4 -O $(arg bag) -e '/vrpn_client_node/.*|/robot[0-9]+/.*|/diagnostics'"/>

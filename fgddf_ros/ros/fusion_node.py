@@ -124,10 +124,12 @@ class FusionNode:
         for nb in self.rt.agent.links:
             self.pub_fusion[nb] = rospy.Publisher("fusion/to_%s" % nb, FusionMsg, queue_size=10)
             self.pub_ack[nb] = rospy.Publisher("fusion/ack_to_%s" % nb, AckMsg, queue_size=10)
+            # one message and one ack per step and link; 100 lets a burst of forged traffic be
+            # counted (rospy drops the oldest beyond the queue, uncounted) without delaying genuine ones
             self.subs.append(rospy.Subscriber("/%s/fusion/to_%s" % (nb, robot), FusionMsg, self.on_fusion,
-                                              queue_size=10))
+                                              queue_size=100))
             self.subs.append(rospy.Subscriber("/%s/fusion/ack_to_%s" % (nb, robot), AckMsg, self.on_ack,
-                                              queue_size=10))
+                                              queue_size=100))
         self.settings = {"robot": robot, "scenario_name": sc.name, "rule": rule, "conservative": cons,
                          "success_prob": p, "seed": seed, "start_time": start, "dt": sc.dt,
                          "latency": latency, "late_margin": late, "neighbours": list(self.rt.agent.links),
@@ -313,7 +315,8 @@ class FusionNode:
             om = d["links"][nb]["omega"]
             kv.append(("%s/omega" % nb, "none" if om is None else "%.6f" % om))
         with self.lock:
-            finite = bool(np.isfinite(self.rt.record.mean).all() and np.isfinite(self.rt.record.cov).all())
+            mu, cov = self.rt.agent.moments(copy=False)
+            finite = bool(np.isfinite(mu).all() and np.isfinite(cov).all())
         if not finite:
             problems.insert(0, "non-finite estimate")
             error = True
