@@ -19,6 +19,8 @@ and leaves the joint information positive definite. Anything else raises
 :class:`~.errors.MessageError` with a reason (``stale``, ``future``, ``duplicate``,
 ...), is counted per link, and changes nothing.
 """
+import math
+
 import numpy as np
 
 from .conservative import ConservativeLayout, make_scheme
@@ -368,14 +370,15 @@ class Agent:
         if z.shape != (n,) or L.shape != (n, n):
             self._reject(s, "wrong_dims", "shapes %s and %s, expected (%d,) and (%d, %d)"
                          % (z.shape, L.shape, n, n, n))
-        if not (np.isfinite(z).all() and np.isfinite(L).all()):
-            self._reject(s, "non_finite", "NaN or infinite values")
-        if not is_symmetric(L):
-            self._reject(s, "not_symmetric", "max |L - L^T| = %.3g" % asymmetry(L))
-        g = self.gates.information_max
-        if n and (np.abs(z).max() > g or np.abs(L).max() > g):
-            self._reject(s, "out_of_bounds", "information entries up to %.3g, bound %.3g"
-                         % (max(np.abs(z).max(), np.abs(L).max()), g))
+        if n:
+            mz, mL = np.abs(z).max(), np.abs(L).max()   # NaN and inf propagate into these maxima
+            if not math.isfinite(mz + mL):
+                self._reject(s, "non_finite", "NaN or infinite values")
+            if not is_symmetric(L):
+                self._reject(s, "not_symmetric", "max |L - L^T| = %.3g" % asymmetry(L))
+            g = self.gates.information_max
+            if mz > g or mL > g:
+                self._reject(s, "out_of_bounds", "information entries up to %.3g, bound %.3g" % (max(mz, mL), g))
         if perm is not None:
             z = z[perm]
             L = L[np.ix_(perm, perm)]
