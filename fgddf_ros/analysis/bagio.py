@@ -36,12 +36,16 @@ class BagData:
     mocap : dict body -> (stamps, xy) arrays
     settings : dict robot -> dict (the fusion node's latched settings)
     diagnostics : dict status name -> dict key -> value (last message)
+    foreign : dict (sender, recipient) -> int
+        Fusion messages and acks recorded from a publisher that was not the sender's node
+        (removed from ``fusion`` and ``acks``).
     """
 
     def __init__(self, path):
         self.path = path
         self.estimates, self.fusion, self.acks, self.measurements = {}, {}, {}, {}
         self.mocap, self.settings, self.diagnostics = {}, {}, {}
+        self.foreign = {}   # (sender, recipient) -> fusion messages and acks from another publisher
         self.topics = {}
 
     @property
@@ -93,9 +97,13 @@ def read_bag(path, require_estimates=True, require_fgddf=True):
             if require_fgddf and not any(t in FGDDF_TYPES for t in out.topics.values()):
                 raise BagError("bag %s holds no fgddf_ros topics (topics: %s)"
                                % (path, ", ".join(sorted(out.topics)) or "none"))
+            publishers = []   # (record, caller id of its connection) of fusion messages and acks
             for conn, _, raw in r.messages(connections=conns):
                 msg = ts.deserialize_ros1(raw, conn.msgtype)
-                _collect(out, conn.topic, conn.msgtype, msg)
+                rec = _collect(out, conn.topic, conn.msgtype, msg)
+                if rec is not None:
+                    publishers.append((rec, getattr(getattr(conn, "ext", None), "callerid", None)))
+            _drop_foreign(out, publishers)
     except BagError:
         raise
     except Exception as e:
@@ -111,16 +119,41 @@ def read_bag(path, require_estimates=True, require_fgddf=True):
     return out
 
 
+def _drop_foreign(out, publishers):
+    """Remove the fusion messages and acks that the receiving node did not accept as its
+    neighbour's: a recorded publisher (caller id) other than the recorded ``publisher_pattern``
+    of the receiver (default ``/{robot}/fusion``). Such traffic (an impostor on the master) was
+    counted ``unauthenticated`` by the node and never used; a replay must not use it either.
+    Counted per (sender, recipient) in :attr:`BagData.foreign`. Bags of nodes run with
+    ``check_publisher:=false`` keep everything (a team key's HMAC cannot be checked without it)."""
+    bad = set()
+    for rec, caller in publishers:
+        st = out.settings.get(rec.recipient, {})
+        if caller is None or not st.get("check_publisher", True):
+            continue
+        if caller != st.get("publisher_pattern", "/{robot}/fusion").format(robot=rec.sender):
+            bad.add(id(rec))
+            key = (rec.sender, rec.recipient)
+            out.foreign[key] = out.foreign.get(key, 0) + 1
+    if bad:
+        for d in (out.fusion, out.acks):
+            for k in list(d):
+                d[k] = [x for x in d[k] if id(x) not in bad]
+
+
 def _collect(out, topic, msgtype, m):
+    """Decode one message into ``out``; returns the fusion message or ack record, else None."""
     if msgtype == "fgddf_ros/msg/Estimate":
         rec = wire.decode_estimate(m)
         out.estimates.setdefault(rec.robot, []).append(rec)
     elif msgtype == "fgddf_ros/msg/FusionMessage":
         f = wire.decode_fusion(m)          # variables stay names: resolved against a scope by replay
         out.fusion.setdefault((f.sender, f.recipient), []).append(f)
+        return f
     elif msgtype == "fgddf_ros/msg/FusionAck":
         a = wire.decode_ack(m)
         out.acks.setdefault((a.sender, a.recipient), []).append(a)
+        return a
     elif msgtype == "fgddf_ros/msg/Measurement":
         robot = topic.strip("/").split("/")[0]
         out.measurements.setdefault(robot, []).append(wire.decode_measurement(m, robot))

@@ -22,6 +22,7 @@ and leaves the joint information positive definite. Anything else raises
 import math
 
 import numpy as np
+from scipy.stats import chi2
 
 from .conservative import ConservativeLayout, make_scheme
 from .errors import InputError, MessageError, PhaseError, UnknownVariableError
@@ -29,7 +30,7 @@ from .fusion import ChannelFilter, FusionMessage, make_rule
 from .gaussian import schur_marginal, trailing_marginal
 from .information_filter import InformationFilter
 from .errors import NotPositiveDefiniteError
-from .linalg import asymmetry, chol_solve, cholesky, is_symmetric
+from .linalg import asymmetry, chol_solve, cholesky, eye, is_symmetric
 from .variables import Scope, Variable
 
 #: reasons a message can be rejected, content first, then timing (``stale``, ``future``,
@@ -37,7 +38,7 @@ from .variables import Scope, Variable
 #: are decided by the runtime before any of these
 REJECT_REASONS = ("unauthenticated", "unknown_sender", "wrong_recipient", "wrong_rule", "unknown_variable",
                   "wrong_dims", "non_finite", "not_symmetric", "out_of_bounds", "step_window", "stale",
-                  "future", "duplicate", "not_positive_definite")
+                  "future", "duplicate", "not_positive_definite", "inconsistent")
 
 
 class MessageGates:
@@ -50,12 +51,26 @@ class MessageGates:
         1e12 is a standard deviation of 1 um).
     mean_max : float
         Largest allowed :math:`|\\mu_i|` of the joint after fusing a message (metres, radians).
+    consistency : float or None
+        Confidence of the track-to-track test of every message against the robot's own
+        common estimate (:meth:`Agent._check_consistency`); None: no test.
     """
 
-    __slots__ = ("information_max", "mean_max")
+    __slots__ = ("information_max", "mean_max", "consistency", "_thresholds")
 
-    def __init__(self, information_max=1e12, mean_max=1e5):
+    def __init__(self, information_max=1e12, mean_max=1e5, consistency=None):
         self.information_max, self.mean_max = float(information_max), float(mean_max)
+        self.consistency = None if consistency is None else float(consistency)
+        self._thresholds = {}
+
+    def consistency_threshold(self, n):
+        """:math:`\\chi^2_n` quantile of the consistency test (cached), None if it is off."""
+        if self.consistency is None:
+            return None
+        t = self._thresholds.get(n)
+        if t is None:
+            t = self._thresholds[n] = float(chi2.ppf(self.consistency, n))
+        return t
 
 _MEASURE, _FUSION = "measure", "fusion"
 
@@ -384,6 +399,33 @@ class Agent:
             L = L[np.ix_(perm, perm)]
         return link, z, L
 
+    def _check_consistency(self, sender, link, mz, mL, z_in, L_in, threshold):
+        """Track-to-track consistency of a message with the robot's own common marginal.
+
+        .. math:: d = \\mu_j - \\mu_i,\\qquad \\chi^2 = d^T (P_i + P_j)^{-1} d
+                  \\le \\chi^2_n(1 - \\alpha)
+
+        (Bar-Shalom, Li & Kirubarajan 2001, 11.2.2; docs/theory.md §10): :math:`P_i + P_j` bounds
+        the covariance of the difference when the two estimates are positively correlated
+        (they share the common information), so the test is conservative. The sender's
+        marginal is the message itself (``hs_ci``, ``naive``) or, for ``hs_cf``, the message plus
+        the link's channel filter. Rejects ``inconsistent``.
+        """
+        if link.channel is not None:
+            z_in, L_in = z_in + link.channel.zeta, L_in + link.channel.Lambda
+        try:
+            c_i = cholesky(mL, "own common marginal")
+            c_j = cholesky(L_in, "sender's common marginal")
+        except NotPositiveDefiniteError:
+            self._reject(sender, "not_positive_definite", "sender's common marginal not positive definite")
+        n = len(mz)
+        I = eye(n)
+        P_i, P_j = chol_solve(c_i, I), chol_solve(c_j, I)
+        d = P_j.dot(z_in) - P_i.dot(mz)
+        chi = float(d.dot(np.linalg.solve(P_i + P_j, d)))
+        if not chi <= threshold:
+            self._reject(sender, "inconsistent", "chi2 = %.3g of the common estimates, gate %.3g" % (chi, threshold))
+
     @staticmethod
     def _permutation(link, variables):
         """Index array mapping a message's variable order to the link's, or None if they differ."""
@@ -412,13 +454,16 @@ class Agent:
         Z, Lam = f.zeta, f.Lambda
         b = link.block
         info = {}
-        if self.rule.needs_own_marginal:
+        gate = self.gates.consistency_threshold(link.common.dim)
+        if self.rule.needs_own_marginal or gate is not None:
             if link.marginal[0] == f.version:   # state unchanged since the outbox
                 _, mz, mL = link.marginal
             else:
                 mz, mL = schur_marginal(Z, Lam, b, link.rest, link.label_rest)
         else:
             mz = mL = None
+        if gate is not None:
+            self._check_consistency(msg.sender, link, mz, mL, z_in, L_in, gate)
         try:
             dz, dL, info = self.rule.fuse(link, mz, mL, z_in, L_in)
         except InputError as e:

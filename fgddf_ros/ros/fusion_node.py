@@ -133,6 +133,8 @@ class FusionNode:
         self.settings = {"robot": robot, "scenario_name": sc.name, "rule": rule, "conservative": cons,
                          "success_prob": p, "seed": seed, "start_time": start, "dt": sc.dt,
                          "latency": latency, "late_margin": late, "neighbours": list(self.rt.agent.links),
+                         "check_publisher": self.check_publisher, "publisher_pattern": self.publisher_pattern,
+                         "team_key": self.key is not None,
                          "scenario_yaml": yaml.safe_dump(sc.raw, sort_keys=False)}
         self.pub_settings = rospy.Publisher("settings", String, queue_size=1, latch=True)
         self.pub_settings.publish(String(yaml.safe_dump(self.settings, sort_keys=False)))

@@ -145,7 +145,8 @@ class Scenario:
         return Agent(robot, self.prior(r.variables), {v: self.specs[v].dynamics for v in r.variables},
                      self.neighbours(robot), rule=rule, conservative=conservative or self.conservative,
                      holders=self.holders, rule_options=opts, filter_options=self.filter_options,
-                     gates=MessageGates(self.integrity.information_max, self.integrity.mean_max))
+                     gates=MessageGates(self.integrity.information_max, self.integrity.mean_max,
+                                        self.integrity.consistency))
 
     def make_centralized(self):
         """The centralized estimator over :attr:`global_variables`, fed every robot's data."""
@@ -498,7 +499,8 @@ def _integrity(root):
         value_max=n.number("value_max", default=d.value_max, low=0, low_open=True),
         future_steps=n.number("future_steps", default=d.future_steps, integer=True, low=0),
         stamp_future=n.number("stamp_future", default=d.stamp_future, low=0.0),
-        max_pending=n.number("max_pending", default=d.max_pending, integer=True, low=1))
+        max_pending=n.number("max_pending", default=d.max_pending, integer=True, low=1),
+        consistency=n.number("consistency", default=d.consistency, low=0.0, high=1.0) or None)
     if out.r_min >= out.r_max:
         raise ScenarioError("integrity.r_min", "r_min %g must be below r_max %g" % (out.r_min, out.r_max))
     n.done()

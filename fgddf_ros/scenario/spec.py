@@ -186,6 +186,9 @@ class IntegritySettings:
         Measurements and poses stamped more than this [s] ahead of the clock are rejected.
     max_pending : int
         Measurements queued at most (per robot).
+    consistency : float or None
+        Confidence of the track-to-track chi-square test of every fusion message against the
+        robot's own estimate of the common variables (``inconsistent``); None or 0 turns it off.
     """
 
     information_max: float = 1e12
@@ -196,3 +199,4 @@ class IntegritySettings:
     future_steps: int = 5
     stamp_future: float = 1.0
     max_pending: int = 10000
+    consistency: Optional[float] = 0.999999

@@ -6,6 +6,9 @@ robot1" (T3 3 m off) and forged negative acks, as any node on the master could.
   acked, none is fused; robot2's recorded estimates equal the offline engine fed only the
   genuine messages it fused (replay to REPLAY_RTOL); /diagnostics says WARN and why;
 * with a team key (and the publisher check off, so that only the HMAC protects): the same.
+
+The forged acks of the first case reuse the (step, seq) of robot2's genuine messages, so the
+replay also checks that the bag reader drops what the node did not accept (by publisher).
 """
 import math
 import os
@@ -50,7 +53,7 @@ def _forged(FusionMsg, step, seq):
     return m
 
 
-def run_attacked(env, d, rospy, name, **args):
+def run_attacked(env, d, rospy, name, colliding_acks, **args):
     from diagnostic_msgs.msg import DiagnosticArray
     from fgddf_ros.msg import Estimate, FusionAck
     from fgddf_ros.msg import FusionMessage as FusionMsg
@@ -71,8 +74,9 @@ def run_attacked(env, d, rospy, name, **args):
         for i in range(N_FORGED):
             k = ests[-1].step
             pub.publish(_forged(FusionMsg, k + 1, 10 ** 6 + i))
-            ack = FusionAck(sender="robot1", recipient="robot2", step=k, seq=k, fused=False, reason="dropped",
-                            auth=b"\x01" * 32)
+            # a forged negative ack for robot2's current message (its seq is its step in this run)
+            ack = FusionAck(sender="robot1", recipient="robot2", step=k, seq=k if colliding_acks else 10 ** 6 + i,
+                            fused=False, reason="dropped", auth=b"\x01" * 32)
             pub_ack.publish(ack)
             time.sleep(0.02)                                 # 50 Hz for 2 s
         while time.time() < start + duration + 1.5:
@@ -95,9 +99,13 @@ def test_an_impostor_changes_nothing_and_is_reported(ros_master, rospy_node, tmp
         key = tmp_path / "team.key"
         key.write_bytes(os.urandom(32).hex().encode())
         args = {"team_key_file": str(key), "check_publisher": "false"}
-    bag_path, diags, log = run_attacked(env, d, rospy_node, "impostor_" + mode, **args)
+    bag_path, diags, log = run_attacked(env, d, rospy_node, "impostor_" + mode, mode == "publisher_check", **args)
     bag = read_bag(bag_path)
     sc = scenario_of(bag)
+    if mode == "publisher_check":   # the bag reader drops what the node did not accept as robot1's
+        assert bag.foreign[("robot1", "robot2")] == 2 * N_FORGED, bag.foreign
+    else:   # with the publisher check off it cannot (it has no key): the forged seqs are apart here
+        assert not bag.foreign
     last = bag.diagnostics["fgddf/robot2"]
     assert last["robot1/rejected/unauthenticated"] == str(N_FORGED), last       # each forgery counted once
     assert int(last["robot1/ack_unauthenticated"]) == N_FORGED, last

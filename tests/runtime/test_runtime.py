@@ -133,3 +133,42 @@ def test_drops_are_seeded_per_link_and_happen_before_any_state_change():
     assert results[0] == results[1]                     # same seed, same drops
     assert 10 < sum(results[0]) < 30
     assert a.links["robot2"]["dropped"] == 40 - sum(results[0])
+
+
+def test_a_compromised_teammate_is_rejected_as_inconsistent_and_changes_nothing():
+    """An authenticated, well-formed message whose T3 is confident and 3 m off (a compromised
+    robot2) fails the track-to-track chi-square test against robot1's own T3 estimate: counted
+    ``inconsistent``, acked as not fused, the estimate unchanged. The oracle: the chi-square
+    statistic computed here from both estimates' moments."""
+    from scipy.stats import chi2
+    from fgddf_ros.engine import FusionMessage
+    sc = load_scenario(HW)
+    a = RobotRuntime(sc, "robot1", start_time=T0, seed=5)
+    b = RobotRuntime(sc, "robot2", start_time=T0, seed=5)
+    rec = simulate(sc, 7, steps=31)
+    for k in range(1, 31):
+        ma, mb, acks = exchange(sc, a, b, rec, k)
+        assert all(x.fused for x in acks)                 # genuine traffic passes the gate
+    feed(a, sc, rec, "robot1", 31)
+    feed(b, sc, rec, "robot2", 31)
+    now = a.step_time(31) + a.latency
+    a.tick(now)
+    good, _ = b.tick(now)
+    T3 = sc.variable("T3")
+    L = np.diag([400.0, 40.0, 400.0, 40.0])
+    mu_b, _ = b.agent.estimate(T3)
+    bad_mu = mu_b + np.array([3.0, 0.0, 3.0, 0.0])
+    cf = a.agent.links["robot2"].channel           # hs_cf: the message is the difference to it
+    forged = FusionMessage("robot2", "robot1", 31, "hs_cf", [T3], L @ bad_mu - cf.zeta, L - cf.Lambda,
+                           seq=good[0].seq, stamp=good[0].stamp)
+    mu_a, P_a = a.agent.estimate(T3)
+    d = bad_mu - mu_a
+    chi = d @ np.linalg.solve(P_a + np.linalg.inv(L), d)
+    assert chi > chi2.ppf(sc.integrity.consistency, 4)
+    version = a.agent.filter.version
+    ack = a.on_fusion_message(forged, now)
+    assert not ack.fused and ack.reason == "inconsistent"
+    assert a.agent.filter.version == version
+    assert a.diagnostics()["links_runtime"]["robot2"]["rejected_reasons"] == {"inconsistent": 1}
+    # the genuine message of the same step is still fused afterwards
+    assert a.on_fusion_message(good[0], now).fused
