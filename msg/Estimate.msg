@@ -14,3 +14,6 @@ uint32[] fused_seqs             # ... and their seq numbers
 float64[] fused_omegas          # ... and hs_ci's weight omega of each (NaN for other rules)
 string[] measurement_sources    # measurements used in this step: Measurement.source ...
 uint32[] measurement_seqs       # ... and Measurement.seq
+string[] confirmed_recipients   # own fusion messages of this step whose ack was applied: recipients ...
+uint32[] confirmed_seqs         # ... their seq numbers
+bool[] confirmed_delivered      # ... and whether the ack said fused (the channel filter counts them)

@@ -98,7 +98,9 @@ class ReplayCheck:
 
 
 def reconstruct(bag, sc, robot, check=None):
-    """Offline estimates of ``robot`` from its recorded inputs.
+    """Offline estimates of ``robot`` from its recorded inputs: its measurements, its own
+    messages with the acks its node applied (``EstimateRecord.confirmed``; in older bags the
+    recorded acks), and the neighbours' messages it fused.
 
     Returns a list of ``(recorded, offline_mean, offline_cov)`` in the scope order of the
     recorded estimate, one per recorded step. When a :class:`ReplayCheck` is given, every
@@ -132,7 +134,11 @@ def reconstruct(bag, sc, robot, check=None):
                     check.messages += 1
                     check.compare("message", k, "zeta to %s" % nb, m.zeta, sent.zeta)
                     check.compare("message", k, "Lambda to %s" % nb, m.Lambda, sent.Lambda)
-                agent.confirm(m, acks[nb].get((k, m.seq), False))
+                if rec.confirmed is not None:   # what the node applied, in time (ack arrival order)
+                    delivered = any(r == nb and q == m.seq and d for r, q, d in rec.confirmed)
+                else:                           # older bags: the recorded acks (late ones included)
+                    delivered = acks[nb].get((k, m.seq), False)
+                agent.confirm(m, delivered)
             for sender, seq in rec.fused:
                 agent.receive(incoming[sender][seq])
         order = [agent.scope.by_name(n) for n in rec.variables]

@@ -63,6 +63,14 @@ class MessageGates:
         self.consistency = None if consistency is None else float(consistency)
         self._thresholds = {}
 
+    def nis_threshold(self, n, confidence):
+        """:math:`\\chi^2_n(` ``confidence`` :math:`)` (cached)."""
+        key = ("nis", n, confidence)
+        t = self._thresholds.get(key)
+        if t is None:
+            t = self._thresholds[key] = float(chi2.ppf(confidence, n))
+        return t
+
     def consistency_threshold(self, n):
         """:math:`\\chi^2_n` quantile of the consistency test (cached), None if it is off."""
         if self.consistency is None:
@@ -187,6 +195,7 @@ class Agent:
         self._lam = 1.0
         self.phase = _MEASURE
         self.rejected_unknown = dict.fromkeys(REJECT_REASONS, 0)
+        self.gated = {}    # measurement model name -> measurements left out by gate_measurements
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -254,6 +263,22 @@ class Agent:
             link.confirmed = False
         self._lam = lam
         self.phase = _MEASURE
+
+    def gate_measurements(self, measurements, confidence):
+        """The measurements whose NIS against the predicted estimate is below the
+        :math:`\\chi^2_{\\dim z}(` ``confidence`` :math:`)` quantile (linear models; others pass).
+
+        Changes nothing but the per-model count :attr:`gated` of those left out (a motion-capture
+        glitch, a swapped body). Call before :meth:`update`, on the predicted estimate.
+        """
+        kept = []
+        for m in measurements:
+            e = self.filter.nis(m)
+            if e is not None and not e <= self.gates.nis_threshold(m.model.dim, confidence):
+                self.gated[m.model.name] = self.gated.get(m.model.name, 0) + 1
+                continue
+            kept.append(m)
+        return kept
 
     def update(self, measurements):
         """Add this step's measurement factors (before the fusion phase of the step)."""
@@ -521,7 +546,7 @@ class Agent:
         return {"robot": self.name, "step": self.step, "rule": self.rule.name,
                 "conservative": self.scheme.name, "lambda": self.lam,
                 "links": {nb: l.snapshot() for nb, l in self.links.items()},
-                "rejected_unknown_sender": dict(self.rejected_unknown)}
+                "rejected_unknown_sender": dict(self.rejected_unknown), "gated": dict(self.gated)}
 
 
 def centralized(prior, dynamics, name="centralized", filter_options=None):

@@ -123,6 +123,7 @@ class InformationFilter:
         self._F_identity = bool(np.array_equal(F, np.eye(n)))
         self._eye = eye(n)
         self._meas_cache = OrderedDict()   # tuple of models -> update plan, LRU (PLAN_CACHE)
+        self._nis_index = {}               # model -> its variables' indices in the scope (bounded)
         self._moments = None  # cached (mean, cov) of the current information
         self._chol = None     # cached Cholesky factor of the current information
         self.version = 0      # incremented on every change of (zeta, Lambda)
@@ -249,6 +250,29 @@ class InformationFilter:
             H[:, self.scope.slice(v)] = Hv
         B = H.T @ model.R_inv
         return symmetrize(B @ H), B
+
+    def nis(self, measurement):
+        """Normalized innovation squared of a linear measurement against the current estimate.
+
+        .. math:: \\nu = z - H\\hat x,\\qquad S = H P H^T + R,\\qquad
+                  \\epsilon_\\nu = \\nu^T S^{-1} \\nu \\sim \\chi^2_{\\dim z}
+
+        (Bar-Shalom, Li & Kirubarajan 2001, 5.4.2; docs/theory.md §10). None for a nonlinear
+        model (not gated).
+        """
+        m = measurement.model
+        if not m.linear:
+            return None
+        idx = self._nis_index.get(m)
+        if idx is None:
+            idx = self._nis_index[m] = self.scope.indices(m.variables)
+            if len(self._nis_index) > PLAN_CACHE:
+                self._nis_index.pop(next(iter(self._nis_index)))
+        mu, cov = self.moments()
+        H = m.H
+        nu = measurement.value - H.dot(mu[idx])
+        S = H.dot(cov[np.ix_(idx, idx)]).dot(H.T) + m.R
+        return float(nu.dot(np.linalg.solve(S, nu)))
 
     def _plan(self, models):
         """Cached update plan of a tuple of measurement models (checked once per tuple).

@@ -88,6 +88,10 @@ def estimate_to_msg(rec, frame_id="world"):
     out.fused_omegas = [float(w) for w in rec.fused_omegas]
     out.measurement_sources = [s for s, _ in rec.measurements]
     out.measurement_seqs = [q for _, q in rec.measurements]
+    conf = rec.confirmed or []
+    out.confirmed_recipients = [r for r, _, _ in conf]
+    out.confirmed_seqs = [q for _, q, _ in conf]
+    out.confirmed_delivered = [bool(d) for _, _, d in conf]
     return out
 
 

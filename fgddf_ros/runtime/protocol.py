@@ -43,9 +43,12 @@ class MessageProtocol:
         Future messages kept per link.
     on_fused : callable(sender, seq, omega)
         Called for every message fused (the runtime adds it to the step's record).
+    on_confirmed : callable(recipient, seq, delivered)
+        Called for every own message whose ack was applied.
     """
 
-    def __init__(self, agent, clock, counters, success_prob, drop_rngs, max_buffer, on_fused, future_steps=5):
+    def __init__(self, agent, clock, counters, success_prob, drop_rngs, max_buffer, on_fused, future_steps=5,
+                 on_confirmed=None):
         self.agent = agent
         self.robot = agent.name
         self.clock = clock
@@ -55,6 +58,7 @@ class MessageProtocol:
         self.max_buffer = int(max_buffer)
         self.future_steps = int(future_steps)
         self.on_fused = on_fused
+        self.on_confirmed = on_confirmed or (lambda recipient, seq, delivered: None)
         self.future = {nb: {} for nb in agent.links}
 
     def _ack(self, msg, fused, reason, now):
@@ -163,6 +167,7 @@ class MessageProtocol:
             return "unauthenticated"
         if self.agent.acknowledge(ack.sender, ack.step, ack.seq, ack.fused):
             c["acked_fused" if ack.fused else "acked_not_fused"] += 1
+            self.on_confirmed(ack.sender, ack.seq, ack.fused)
             return "confirmed"
         c["late_ack"] += 1
         if ack.fused:

@@ -33,6 +33,9 @@ class EstimateRecord:
         each (NaN for other rules).
     measurements : list of (source, seq)
         Measurements used in this step, in update order.
+    confirmed : list of (recipient, seq, delivered) or None
+        The robot's own messages of this step whose ack it applied (in time), and what the
+        ack said; None when unknown (bags recorded before this field existed).
     """
 
     robot: str
@@ -47,6 +50,7 @@ class EstimateRecord:
     fused: List[Tuple[str, int]] = field(default_factory=list)
     fused_omegas: List[float] = field(default_factory=list)
     measurements: List[Tuple[str, int]] = field(default_factory=list)
+    confirmed: Optional[List[Tuple[str, int, bool]]] = field(default_factory=list)
 
     def block(self, name):
         """The slice of variable ``name`` in :attr:`mean` (exact name)."""

@@ -56,7 +56,9 @@ class RobotRuntime:
         self.intake = MeasurementIntake(scenario, robot, self.clock, self.counters)
         self.protocol = MessageProtocol(self.agent, self.clock, self.counters, self.success_prob,
                                         drop_generators(scenario, robot, self.agent.links, seed), max_buffer,
-                                        self._record_fused, scenario.integrity.future_steps)
+                                        self._record_fused, scenario.integrity.future_steps,
+                                        self._record_confirmed)
+        self.nis = scenario.integrity.nis
         self.record = self._new_record(0)
         self._fill_record()
         self.finished = []                     # EstimateRecords waiting to be published
@@ -134,6 +136,9 @@ class RobotRuntime:
         self._fill_record()
         self.finished.append(rec)
 
+    def _record_confirmed(self, recipient, seq, delivered):
+        self.record.confirmed.append((recipient, seq, bool(delivered)))
+
     def _record_fused(self, sender, seq, omega):
         self.record.fused.append((sender, seq))
         self.record.fused_omegas.append(omega)
@@ -154,6 +159,12 @@ class RobotRuntime:
             self.agent.predict()
             use = self.intake.take(k)
             rec = self._new_record(k)
+            if use and self.nis:   # gross errors (motion-capture glitches) left out, counted per sensor
+                kept = self.agent.gate_measurements([p[3] for p in use], self.nis)
+                if len(kept) < len(use):
+                    ids = set(map(id, kept))
+                    self.counters.measurement("gated", len(use) - len(kept))
+                    use = [p for p in use if id(p[3]) in ids]
             if use:
                 try:
                     self.agent.update([p[3] for p in use])

@@ -71,7 +71,10 @@ def decode_estimate(msg):
         cov=_matrix(msg.covariance, n, "estimate covariance"), deflation=float(msg.deflation),
         fused=list(zip(msg.fused_senders, [int(x) for x in msg.fused_seqs])),
         fused_omegas=[float(x) for x in getattr(msg, "fused_omegas", [])],
-        measurements=list(zip(msg.measurement_sources, [int(x) for x in msg.measurement_seqs])))
+        measurements=list(zip(msg.measurement_sources, [int(x) for x in msg.measurement_seqs])),
+        confirmed=(list(zip(msg.confirmed_recipients, [int(x) for x in msg.confirmed_seqs],
+                            [bool(x) for x in msg.confirmed_delivered]))
+                   if hasattr(msg, "confirmed_seqs") else None))
 
 
 def decode_measurement(msg, robot):

@@ -16,7 +16,7 @@ from ..engine import (Agent, Bicycle, InfoGaussian, Kind, LinearMeasurement, Mes
 from ..engine.conservative import SCHEMES
 from ..engine.fusion import RULES
 from .spec import (DYNAMICS_TYPES, SENSOR_TYPES, FilterSettings, FusionSettings, IntegritySettings,
-                   NetworkSettings, RobotMotion, ScenarioHead, TargetMotion, TruthSettings, VariableSpec,
+                   MeasurementOutliers, NetworkSettings, RobotMotion, ScenarioHead, TargetMotion, TruthSettings, VariableSpec,
                    ViconSettings)
 from .yaml_nodes import Node, ScenarioError, join, matrix, vector
 
@@ -461,8 +461,16 @@ def _truth(root):
                          steer_amplitude=rn.number("steer_amplitude", default=r.steer_amplitude, low=0.0),
                          steer_period=rn.number("steer_period", default=r.steer_period, low=0, low_open=True))
     rn.done()
+    on, o = _optional(node, "outliers"), MeasurementOutliers
+    outliers = MeasurementOutliers(prob=on.number("prob", default=o.prob, low=0.0, high=1.0),
+                                   jump_min=on.number("jump_min", default=o.jump_min, low=0.0),
+                                   jump_max=on.number("jump_max", default=o.jump_max, low=0.0))
+    if outliers.jump_max < outliers.jump_min:
+        raise ScenarioError("truth.outliers.jump_max", "jump_max %g is below jump_min %g"
+                            % (outliers.jump_max, outliers.jump_min))
+    on.done()
     node.done()
-    return TruthSettings(targets=targets, robots=robots)
+    return TruthSettings(targets=targets, robots=robots, outliers=outliers)
 
 
 def _vicon(root, specs):
@@ -500,7 +508,8 @@ def _integrity(root):
         future_steps=n.number("future_steps", default=d.future_steps, integer=True, low=0),
         stamp_future=n.number("stamp_future", default=d.stamp_future, low=0.0),
         max_pending=n.number("max_pending", default=d.max_pending, integer=True, low=1),
-        consistency=n.number("consistency", default=d.consistency, low=0.0, high=1.0) or None)
+        consistency=n.number("consistency", default=d.consistency, low=0.0, high=1.0) or None,
+        nis=n.number("nis", default=d.nis, low=0.0, high=1.0) or None)
     if out.r_min >= out.r_max:
         raise ScenarioError("integrity.r_min", "r_min %g must be below r_max %g" % (out.r_min, out.r_max))
     n.done()

@@ -146,11 +146,24 @@ class RobotMotion:
 
 
 @dataclass(frozen=True)
+class MeasurementOutliers:
+    """``truth.outliers:``: gross errors of simulated linear measurements (motion-capture
+    glitches): with probability ``prob`` a measurement jumps by ``jump_min``..``jump_max`` [m] in a
+    uniformly random direction (drawn from a stream of its own, so the other draws of a seed
+    are unchanged)."""
+
+    prob: float = 0.0
+    jump_min: float = 5.0
+    jump_max: float = 10.0
+
+
+@dataclass(frozen=True)
 class TruthSettings:
-    """``truth:``: target and robot motion of simulated runs."""
+    """``truth:``: target and robot motion of simulated runs, and measurement outliers."""
 
     targets: TargetMotion = field(default_factory=TargetMotion)
     robots: RobotMotion = field(default_factory=RobotMotion)
+    outliers: MeasurementOutliers = field(default_factory=MeasurementOutliers)
 
 
 @dataclass(frozen=True)
@@ -189,6 +202,9 @@ class IntegritySettings:
     consistency : float or None
         Confidence of the track-to-track chi-square test of every fusion message against the
         robot's own estimate of the common variables (``inconsistent``); None or 0 turns it off.
+    nis : float or None
+        Confidence of the NIS gate of each (linear) measurement against the predicted estimate
+        in the fusion node (``gated``, counted per sensor); None or 0 turns it off.
     """
 
     information_max: float = 1e12
@@ -200,3 +216,4 @@ class IntegritySettings:
     stamp_future: float = 1.0
     max_pending: int = 10000
     consistency: Optional[float] = 0.999999
+    nis: Optional[float] = 0.999999

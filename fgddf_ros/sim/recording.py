@@ -13,7 +13,7 @@ from ..engine.errors import NotPositiveDefiniteError
 from ..engine.linalg import is_psd_spectrum
 
 #: stream indices spawned from a run's seed
-TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM = 0, 1, 2
+TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM, OUTLIER_STREAM = 0, 1, 2, 3
 
 
 def streams(seed):
@@ -167,6 +167,9 @@ def simulate(sc, seed, steps=None):
         controls.append(u_k)
     truth.update(X)
     meas = {}
+    out = sc.truth.outliers
+    rng_o = np.random.default_rng([int(seed), OUTLIER_STREAM]) if out.prob > 0 else None
+    n_outliers = 0
     for rname, robot in sc.robots.items():
         per_step = []
         models = robot.models
@@ -177,7 +180,13 @@ def simulate(sc, seed, steps=None):
                 z = m.h([truth[v][k] for v in m.variables]) + L.dot(rng_m.standard_normal(m.dim))
                 for i in m.angle_indices:
                     z[i] = wrap_angle(z[i])
+                if rng_o is not None and m.linear and m.dim == 2 and rng_o.random() < out.prob:
+                    a, r = rng_o.uniform(0, 2 * math.pi), rng_o.uniform(out.jump_min, out.jump_max)
+                    z = z + r * np.array([math.cos(a), math.sin(a)])   # a motion-capture glitch
+                    n_outliers += 1
                 zs.append(Measurement.trusted(m, z))
             per_step.append(zs)
         meas[rname] = per_step
-    return Recording(sc, seed, truth, controls, meas)
+    r = Recording(sc, seed, truth, controls, meas)
+    r.outliers = n_outliers
+    return r

@@ -66,12 +66,13 @@ def _store(res, name, agent, k):
 
 
 def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None, ci_criterion=None,
-             robots=None):
+             robots=None, nis=None):
     """Run every robot of ``sc`` with ``rule`` on recording ``rec``.
 
     Message delivery is drawn per message from the drop stream of ``seed`` (default:
     the recording's seed), with probability ``success_prob`` (default: scenario's).
     The sender is told whether its message was delivered (:meth:`Agent.confirm`).
+    ``nis``: confidence of the measurement NIS gate the fusion node applies (default off here).
     """
     rule = rule or sc.rule
     p = sc.success_prob if success_prob is None else float(success_prob)
@@ -92,7 +93,8 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
         for r, a in agents.items():
             t0 = clock()
             a.predict(controls=u)
-            a.update(rec.measurements[r][k])
+            ms = rec.measurements[r][k]
+            a.update(a.gate_measurements(ms, nis) if nis else ms)
             if a.rule.communicates:
                 for msg in a.outgoing_all(stamp=(k + 1) * sc.dt):
                     outbox.append(msg)

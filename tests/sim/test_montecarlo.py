@@ -120,3 +120,40 @@ def test_console_script_is_installed():
     exe = os.path.join(os.path.dirname(sys.executable), "fgddf")
     out = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and "montecarlo" in out.stdout
+
+
+def test_gross_measurement_outliers_barely_move_the_targets_and_clean_data_is_never_gated():
+    """1 % of the motion-capture measurements jump by 5-10 m (truth.outliers); with the NIS gate
+    the fusion node applies (integrity.nis = 1 - 1e-6), every target's position RMSE over 20
+    seeded HS-CF runs stays within 10 % of the outlier-free run, and on the outlier-free run the
+    gate rejects nothing (false-rejection rate 0 of 32,000). Oracle: the truth of each run."""
+    import copy
+    import yaml
+    from fgddf_ros.sim.recording import simulate
+    from fgddf_ros.sim.team import run_team
+    raw = yaml.safe_load(open(os.path.join(CONFIG, "hardware_2r5t.yaml")))
+    sq, gated, outliers = {}, {}, {}
+    for label, prob in (("clean", 0.0), ("outliers", 0.01)):
+        r = copy.deepcopy(raw)
+        r["truth"]["outliers"] = {"prob": prob}
+        sc = load_scenario(r)
+        nis = sc.integrity.nis
+        gated[label] = outliers[label] = 0
+        for seed in range(20):
+            rec = simulate(sc, 500 + seed)
+            outliers[label] += rec.outliers
+            res = run_team(sc, rec, rule="hs_cf", nis=nis)
+            for rob, rb in sc.robots.items():
+                gated[label] += sum(res.diagnostics[rob]["gated"].values())
+                for v in rb.variables:
+                    if v.kind.value != "target":
+                        continue
+                    pos = list(sc.specs[v].position)
+                    mu = res.joint_mean[rob][:, res.scopes[rob].indices([v])][:, pos]
+                    sq.setdefault((label, rob, v.name), []).append(np.sum((rec.truth[v][1:, pos] - mu) ** 2, axis=1))
+    assert outliers["clean"] == 0 and outliers["outliers"] > 200
+    assert gated["clean"] == 0 and gated["outliers"] > 0, gated
+    for (label, rob, name), e in sq.items():
+        if label == "outliers":
+            ratio = np.sqrt(np.mean(e)) / np.sqrt(np.mean(sq[("clean", rob, name)]))
+            assert ratio <= 1.10, (rob, name, ratio)
