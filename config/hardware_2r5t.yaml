@@ -94,3 +94,17 @@ vicon:
   topic_prefix: /vrpn_client_node
   frame_id: world
   bodies: {T1: target1, T2: target2, T3: target3, T4: target4, T5: target5}
+
+# What a robot accepts from the network (all optional; these are the defaults). A violation is
+# a counted rejection with its reason in /diagnostics, never a state change (docs/ros.md).
+integrity:
+  information_max: 1.0e+12   # largest |zeta_i|, |Lambda_ij| of a fusion message
+  mean_max: 1.0e+5           # largest |mean| after fusing a message [m]
+  r_min: 1.0e-10            # eigenvalue range of a measurement's R [m^2]
+  r_max: 1.0e+10
+  value_max: 1.0e+5          # largest |z| of a measurement or a motion-capture position [m]
+  future_steps: 5           # fusion messages at most this many steps ahead are buffered
+  stamp_future: 1.0         # measurements and poses stamped further ahead of the clock are rejected [s]
+  max_pending: 10000        # measurements queued at most
+  consistency: 0.999999     # track-to-track chi-square gate of fusion messages (0: off)
+  nis: 0.999999             # NIS gate of each measurement in the fusion node (0: off)

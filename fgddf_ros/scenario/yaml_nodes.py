@@ -72,7 +72,14 @@ class Node:
             return v
         p = join(self.path, key)
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ScenarioError(p, "expected a number, got %r" % (v,))
+            hint = ""
+            if isinstance(v, str):
+                try:
+                    float(v)
+                    hint = " (YAML 1.1 reads an exponent without a sign as text: write 1.0e+12, not 1.0e12)"
+                except ValueError:
+                    pass
+            raise ScenarioError(p, "expected a number, got %r%s" % (v, hint))
         if integer and int(v) != v:
             raise ScenarioError(p, "expected an integer, got %r" % (v,))
         if not np.isfinite(v):
