@@ -1,11 +1,23 @@
 """Shared helpers for the test-suite (pure engine tests need no ROS)."""
 import os
+import time
 
 import numpy as np
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(ROOT, "config")
+
+
+def wait_until(pred, timeout, what, poll=0.05):
+    """``pred()`` once it is truthy, polled every ``poll`` s; AssertionError after ``timeout`` s."""
+    t_end = time.time() + timeout
+    while time.time() < t_end:
+        v = pred()
+        if v:
+            return v
+        time.sleep(poll)
+    raise AssertionError("timed out after %.0f s waiting for %s" % (timeout, what))
 
 
 def require_ros():

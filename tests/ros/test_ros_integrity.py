@@ -22,23 +22,13 @@ from fgddf_ros.analysis.evaluate import scenario_of
 from fgddf_ros.analysis.replay import REPLAY_RTOL, ReplayCheck, reconstruct
 from fgddf_ros.ros import processes
 
-from conftest import CONFIG, ROOT, require_ros
+from conftest import CONFIG, ROOT, require_ros, wait_until
 
 require_ros()
 
 HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
 LAUNCH = os.path.join(ROOT, "launch")
 N_FORGED = 100
-
-
-def wait_until(pred, timeout, what):
-    t_end = time.time() + timeout
-    while time.time() < t_end:
-        v = pred()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise AssertionError("timed out after %.0f s waiting for %s" % (timeout, what))
 
 
 def _forged(FusionMsg, step, seq):

@@ -25,7 +25,7 @@ import pytest
 from fgddf_ros.ros import processes
 from fgddf_ros.scenario.loader import load_scenario
 
-from conftest import CONFIG, ROOT, require_ros
+from conftest import CONFIG, ROOT, require_ros, wait_until
 
 require_ros()
 
@@ -36,16 +36,6 @@ DT = 0.1
 #: an epoch-sized first stamp that is not a multiple of dt (as a real mocap recording)
 T0 = 1765900000.037
 ROBOTS = ("robot1", "robot2")
-
-
-def wait_until(pred, timeout, what):
-    t_end = time.time() + timeout
-    while time.time() < t_end:
-        v = pred()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise AssertionError("timed out after %.0f s waiting for %s" % (timeout, what))
 
 
 def write_mocap_bag(path, duration, rate=100.0):
