@@ -63,7 +63,7 @@ class ViconNode:
                 truth = self._truth(s)
                 topic = "%s/%s/pose" % (prefix, sc.vicon.bodies[t])
                 self.subs.append(rospy.Subscriber(topic, PoseStamped, self._target_cb,
-                                                  callback_args=(sensor, m, truth), queue_size=20))
+                                                  callback_args=(sensor, m, truth), queue_size=200))
                 rospy.loginfo("%s: %s from %s" % (robot, m.name, topic))
             elif sensor.kind == "bias":
                 bias_sensors.append((sensor, m, self._truth(m.variables[0])))
@@ -73,7 +73,7 @@ class ViconNode:
             if rb.vicon_body:
                 topic = "%s/%s/pose" % (prefix, rb.vicon_body)
                 self.subs.append(rospy.Subscriber(topic, PoseStamped, self._own_cb, callback_args=bias_sensors,
-                                                  queue_size=20))
+                                                  queue_size=200))
             else:
                 self.timer = rospy.Timer(rospy.Duration(sc.dt), lambda e: self._bias(bias_sensors,
                                                                                      rospy.Time.now()))

@@ -107,10 +107,12 @@ def subscribed(master, topic, node):
     return any(t == topic and node in nodes for t, nodes in subs)
 
 
-def run_on_mocap_bag(env, d, rospy, name, duration=8.0, seed=5, stall=None):
+def run_on_mocap_bag(env, d, rospy, name, duration=8.0, seed=5, stall=None, during=None, launch_args=None):
     """README procedure: robots (use_sim_time) first, then ``rosbag play --clock`` of a mocap bag.
 
-    ``stall=(after, seconds)`` SIGSTOPs robot1's fusion node ``after`` s into the playback.
+    ``stall=(after, seconds)`` SIGSTOPs robot1's fusion node ``after`` s into the playback;
+    ``during(col)`` runs while the bag plays (e.g. a flood of garbage); ``launch_args`` are
+    added to each robot.launch.
     Returns the Collector (after SIGINT to the robots, so the last estimates are in)."""
     import rosgraph
     bag = os.path.join(d, name + ".bag")
@@ -123,8 +125,9 @@ def run_on_mocap_bag(env, d, rospy, name, duration=8.0, seed=5, stall=None):
         for r in ROBOTS:
             robots.append(processes.roslaunch(
                 os.path.join(LAUNCH, "robot.launch"),
-                {"robot": r, "config": HW, "rule": "hs_cf", "seed": seed, "use_sim_time": "true",
-                 "start_time": "%.3f" % T0}, env, os.path.join(d, "%s_%s.log" % (name, r))))
+                dict({"robot": r, "config": HW, "rule": "hs_cf", "seed": seed, "use_sim_time": "true",
+                      "start_time": "%.3f" % T0}, **(launch_args or {})), env,
+                os.path.join(d, "%s_%s.log" % (name, r))))
         for r in ROBOTS:
             wait_until(lambda: subscribed(master, "/vrpn_client_node/target3/pose", "/%s/vicon" % r), 40,
                        "%s's Vicon node" % r)
@@ -143,6 +146,8 @@ def run_on_mocap_bag(env, d, rospy, name, duration=8.0, seed=5, stall=None):
                 time.sleep(seconds)
             finally:
                 os.kill(pid, signal.SIGCONT)
+        if during:
+            during(col)
         wait_until(lambda: play.proc.poll() is not None, duration + 40, "rosbag play to finish")
         # the last step the clock reaches is published only when the node stops (SIGINT flush)
         last = int(duration / DT) - 2
@@ -304,3 +309,150 @@ def test_a_relaunched_robot_does_not_inherit_the_previous_parameters(ros_master,
     sc = load_scenario(HW)
     assert got[0]["rule"] == "isolated" and got[0]["success_prob"] == 0.0
     assert got[1]["rule"] == sc.rule and got[1]["success_prob"] == sc.success_prob, got[1]
+
+
+def _flood(rospy, n_each):
+    """``n_each`` malformed messages of each kind - fusion message, ack, measurement, pose - for
+    robot2, published at about 1000/s while the bag plays; returns what was sent, by expected reason."""
+    from geometry_msgs.msg import PoseStamped
+    from fgddf_ros.msg import FusionAck, Measurement
+    from fgddf_ros.msg import FusionMessage as FusionMsg
+    pubs = {"fusion": rospy.Publisher("/robot1/fusion/to_robot2", FusionMsg, queue_size=1000),
+            "ack": rospy.Publisher("/robot1/fusion/ack_to_robot2", FusionAck, queue_size=1000),
+            "meas": rospy.Publisher("/robot2/measurements", Measurement, queue_size=1000),
+            "pose": rospy.Publisher("/vrpn_client_node/target3/pose", PoseStamped, queue_size=1000)}
+    # every subscriber connected before the first message (the test's own collector listens to
+    # /robot2/measurements too; both Vicon nodes to the pose topic)
+    need = {"fusion": 1, "ack": 1, "meas": 2, "pose": 2}
+    wait_until(lambda: all(pubs[k].get_num_connections() >= n for k, n in need.items()), 20,
+               "the flood's subscribers")
+    time.sleep(0.5)
+    rng = np.random.default_rng(99)
+    sent = {}
+
+    def fusion(reason, i):
+        m = FusionMsg()
+        m.header.stamp = rospy.Time.from_sec(T0 + 1.0)
+        m.sender, m.recipient, m.step, m.rule, m.seq = "robot1", "robot2", 10, "hs_cf", 10 ** 6 + i
+        m.variables, m.dims = ["T3"], [4]
+        z, L = rng.normal(0, 1, 4), np.eye(4)
+        if reason == "non_finite":
+            z[1] = np.nan
+        elif reason == "not_symmetric":
+            L[0, 1] = 0.5
+        elif reason == "out_of_bounds":
+            L = L * 1e300
+        elif reason == "step_window":
+            m.step = 2 ** 32 - 1
+        elif reason == "wrong_dims":
+            m.dims = [3]
+        elif reason == "unknown_variable":
+            m.variables = ["T9"]
+        elif reason == "wrong_recipient":
+            m.recipient = "robot7"
+        m.information_vector, m.information_matrix = z.tolist(), L.ravel().tolist()
+        return m
+
+    def measurement(reason, i):
+        m = Measurement()
+        m.header.stamp = rospy.Time.from_sec(T0 + 2.0)
+        m.source, m.seq, m.sensor, m.variables, m.landmark = "flood", i, "bias", ["S2"], -1
+        m.value, m.covariance = [1.0, 2.0], [1.0, 0.0, 0.0, 1.0]
+        if reason == "rejected:non_finite":
+            m.value = [float("nan"), 1.0]
+        elif reason == "rejected:unknown_sensor":
+            m.sensor = "sonar"
+        elif reason == "rejected:wrong_dims":
+            m.covariance = [1.0, 0.0, 0.0]
+        elif reason == "rejected:out_of_bounds":
+            m.covariance = [1e-320, 0.0, 0.0, 1e-320]
+        elif reason == "rejected:future_stamp":
+            m.header.stamp = rospy.Time.from_sec(T0 + 1e6)
+        elif reason == "stale":
+            m.header.stamp = rospy.Time.from_sec(T0 - 100.0)
+        return m
+
+    def pose(i):
+        p = PoseStamped()
+        p.header.stamp = rospy.Time.from_sec(T0 + 1.0 + 1e6 * (i % 3 == 2))
+        p.pose.position.x = [float("nan"), 1e300, 1.0][i % 3]
+        p.pose.orientation.w = 1.0
+        return p
+
+    f_reasons = ["non_finite", "not_symmetric", "out_of_bounds", "step_window", "wrong_dims", "unknown_variable",
+                 "wrong_recipient", "unknown_sender"]
+    m_reasons = ["rejected:non_finite", "rejected:unknown_sensor", "rejected:wrong_dims", "rejected:out_of_bounds",
+                 "rejected:future_stamp", "stale"]
+    t0 = time.time()
+    for i in range(n_each):
+        r = f_reasons[i % len(f_reasons)]
+        if r == "unknown_sender":
+            m = fusion("x", i)
+            m.sender = "robot9"                 # on robot1's topic, claiming another sender
+            pubs["fusion"].publish(m)
+        else:
+            pubs["fusion"].publish(fusion(r, i))
+        sent[("fusion", r)] = sent.get(("fusion", r), 0) + 1
+        a = FusionAck(sender="robot1", recipient="robot2", step=int(rng.integers(0, 2 ** 31)), seq=10 ** 6 + i,
+                      fused=bool(i % 2), reason="")
+        pubs["ack"].publish(a)
+        sent[("ack", "late_ack")] = sent.get(("ack", "late_ack"), 0) + 1
+        r = m_reasons[i % len(m_reasons)]
+        pubs["meas"].publish(measurement(r, i))
+        sent[("meas", r)] = sent.get(("meas", r), 0) + 1
+        pubs["pose"].publish(pose(i))
+        sent[("pose", "rejected")] = sent.get(("pose", "rejected"), 0) + 1
+        if i % 10 == 9:
+            time.sleep(max(0.0, t0 + (i + 1) * 4e-3 - time.time()))   # ~250 of each kind per second
+    time.sleep(1.0)
+    for p in pubs.values():
+        p.unregister()
+    return sent
+
+
+def test_a_flood_of_garbage_is_counted_and_changes_nothing(two_runs, ros_master, rospy_node):
+    """10^4 malformed messages - 2,500 each of fusion messages, acks, measurements and poses - into
+    the running team (check_publisher off, so that the content checks are what stops them): both
+    nodes stay alive, every fusion message and measurement is counted under the reason it was
+    built with, nothing forged is acked as fused, and robot2's estimates equal the clean run's
+    (same seeds and bag) to 1e-9 wherever the two runs used the same inputs."""
+    env, d = ros_master
+    sent = {}
+    t = {}
+
+    def during(col):
+        t["start"] = time.time()
+        sent.update(_flood(rospy_node, 2500))
+        t["flood"] = time.time() - t["start"]
+
+    col = run_on_mocap_bag(env, d, rospy_node, "flood", duration=14.0, during=during,
+                           launch_args={"check_publisher": "false"})
+    assert sum(sent.values()) == 10000 and t["flood"] <= 60.0, (sent, t)
+    c = final_counts(col, "robot2")
+    for (kind, reason), n in sent.items():
+        if kind == "fusion":
+            key = "unknown_sender" if reason == "unknown_sender" else "robot1/rejected/%s" % reason
+            assert int(c.get(key, 0)) == n, (reason, n, c.get(key))
+        elif kind == "meas":
+            extra = sum(1 for m in col.meas["robot2"] if m.source != "flood" and m.header.stamp.to_sec() <= T0 + 1e-4) \
+                if reason == "stale" else 0
+            assert int(c.get("measurements/%s" % reason, 0)) == n + extra, (reason, n, c.get("measurements/" + reason))
+    assert int(c["robot1/late_ack"]) >= sent[("ack", "late_ack")]
+    clean = two_runs[0]
+    # the garbage poses made no measurement: robot2 accepted exactly the clean run's measurements
+    genuine = lambda col_: {(tuple(m.variables), m.header.stamp.to_nsec()) for m in col_.meas["robot2"]
+                            if m.source != "flood" and m.header.stamp.to_sec() <= T0 + 7.9}
+    assert genuine(col) == genuine(clean)
+    ea, eb = by_step(clean.est["robot2"]), by_step(col.est["robot2"])
+    same = 0
+    for k in sorted(set(ea) & set(eb)):
+        x, y = ea[k], eb[k]
+        if list(x.measurement_seqs) == list(y.measurement_seqs) and list(x.fused_seqs) == list(y.fused_seqs):
+            assert np.abs(np.array(x.mean) - np.array(y.mean)).max() <= 1e-9 * max(1.0, np.abs(x.mean).max()), k
+            same += 1
+        else:
+            break
+    assert same >= 70, same
+    assert not any(seq >= 10 ** 6 for e in col.est["robot2"] for seq in e.fused_seqs)
+    print("flood: %d messages in %.1f s; robot2 counted %s" % (sum(sent.values()), t["flood"],
+          {k: v for k, v in c.items() if "rejected" in k or k in ("unknown_sender", "robot1/late_ack")}))
