@@ -354,10 +354,19 @@ class FusionNode:
                 out.append("%d rejected from %s" % (bad - prev["rejected"], nb))
             if unauth > prev["unauth"]:
                 out.append("%d unauthenticated as %s" % (unauth - prev["unauth"], nb))
+            if c["missing"] > prev.get("missing", 0):
+                out.append("%d messages from %s missing (lost, or dropped by a full subscriber queue)"
+                           % (c["missing"] - prev.get("missing", 0), nb))
+            prev["missing"] = c["missing"]
             if c["late_ack_fused"] > prev["desync"]:
                 out.append("channel filter to %s desynchronised (%d late positive acks)"
                            % (nb, c["late_ack_fused"] - prev["desync"]))
             prev["rejected"], prev["unauth"], prev["desync"] = bad, unauth, c["late_ack_fused"]
+        lost = d["measurements"].get("missing", 0)
+        if lost > self.diag_state.get("measurements_missing", 0):
+            out.append("%d measurements missing (lost, or dropped by a full subscriber queue)"
+                       % (lost - self.diag_state.get("measurements_missing", 0)))
+        self.diag_state["measurements_missing"] = lost
         return out
 
     # -- main loop -----------------------------------------------------------------------------

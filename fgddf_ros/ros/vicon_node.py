@@ -85,7 +85,12 @@ class ViconNode:
                                     "motion-capture data)" % (rospy.resolve_name("~scenario"), s.name))
         return v
 
-    def _publish(self, sensor, model, stamp, z, seq):
+    def _publish(self, sensor, model, stamp, z, _due=None):
+        with self.lock:   # numbered and sent in one step: a gap at the fusion node is a lost measurement
+            self.seq += 1
+            self._publish_locked(sensor, model, stamp, z, self.seq)
+
+    def _publish_locked(self, sensor, model, stamp, z, seq):
         msg = MeasurementMsg()
         msg.header = convert.header(stamp, self.frame)
         msg.source = "%s/vicon" % self.robot
@@ -98,14 +103,13 @@ class ViconNode:
         self.pub.publish(msg)
 
     def _take(self, key, stamp):
-        """The next seq if a measurement of sensor ``key`` is due at ``stamp`` (rate limit), else None."""
+        """True if a measurement of sensor ``key`` is due at ``stamp`` (rate limit), else None."""
         with self.lock:
             last = self.last.get(key)
             if last is not None and stamp - last < self.min_period - 1e-9:
                 return None
             self.last[key] = stamp
-            self.seq += 1
-            return self.seq
+            return True
 
     def _noise(self, model, stamp):
         """:math:`v = L e`, :math:`LL^T = R`, :math:`e \\sim N(0, I)` drawn from (seed, robot, sensor, stamp)."""

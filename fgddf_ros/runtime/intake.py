@@ -51,6 +51,7 @@ class MeasurementIntake:
         self.models = self._model_table(scenario, robot)
         self.custom = OrderedDict()   # (sensor key, R bytes) -> model, LRU-bounded
         self.pending = []      # (stamp, source, seq, Measurement)
+        self.last_seq = {}     # source -> highest seq accepted (missing measurements)
 
     @staticmethod
     def _model_table(sc, robot):
@@ -133,6 +134,13 @@ class MeasurementIntake:
             return "rejected: queue_full: %d measurements queued" % len(self.pending)
         self.queue(stamp, source, seq, m)
         self.counters.measurement("accepted")
+        last = self.last_seq.get(source)   # producers number their measurements 1, 2, 3, ...
+        if last is not None and seq > last + 1:
+            self.counters.measurement("missing", seq - last - 1)
+        if last is None or seq > last or seq < last - 100000:
+            if last is None and len(self.last_seq) >= MODEL_CACHE:   # bounded: a flood of sources
+                self.last_seq.pop(next(iter(self.last_seq)))
+            self.last_seq[source] = seq
         return "queued"
 
     def queue(self, stamp, source, seq, m):

@@ -60,6 +60,7 @@ class MessageProtocol:
         self.on_fused = on_fused
         self.on_confirmed = on_confirmed or (lambda recipient, seq, delivered: None)
         self.future = {nb: {} for nb in agent.links}
+        self.last_seq = {}   # neighbour -> highest seq seen (for missing messages)
 
     def _ack(self, msg, fused, reason, now):
         return Ack(self.robot, msg.sender, msg.step, msg.seq, fused, reason, now)
@@ -90,6 +91,8 @@ class MessageProtocol:
         except MessageError as e:
             return self._ack(msg, False, e.reason, now)
         c["last_age"] = now - msg.stamp
+        if self.agent.step - self.future_steps <= msg.step <= self.agent.step + self.future_steps:
+            self._track_seq(c, msg.sender, msg.seq)
         if self.success_prob < 1.0 and not self.drop_rngs[msg.sender].random() < self.success_prob:
             c["dropped"] += 1
             return self._ack(msg, False, "dropped", now)
@@ -112,6 +115,17 @@ class MessageProtocol:
             c["late"] += 1
             return self._ack(msg, False, "late", now)
         return self._fuse(msg, checked, now)
+
+    def _track_seq(self, c, sender, seq):
+        """Count the messages of a link that never arrived (``missing``): the sender numbers its
+        messages 1, 2, 3, ... per link, so a gap is a message lost on the way or dropped by a full
+        subscriber queue (rospy counts neither). A seq far below the last one is a restarted
+        sender: tracking starts again."""
+        last = self.last_seq.get(sender)
+        if last is not None and seq > last + 1:
+            c["missing"] += seq - last - 1
+        if last is None or seq > last or seq < last - 1000:
+            self.last_seq[sender] = seq
 
     def unauthenticated(self, sender):
         """Count a message or ack whose sender failed authentication (never acked)."""

@@ -89,7 +89,7 @@ def total_counts(rt):
     """Inputs counted so far: measurement outcomes, unknown senders, fusion messages received
     and ack outcomes (each input adds exactly one)."""
     c = rt.counters
-    n = sum(c.measurements.values()) + c.unknown_sender
+    n = sum(v for k, v in c.measurements.items() if k != "missing") + c.unknown_sender   # missing: a gap, not an input
     for l in c.links.values():
         n += l["received"] + l["late_ack"] + l["acked_fused"] + l["acked_not_fused"] + l["ack_unauthenticated"]
     return n

@@ -172,3 +172,26 @@ def test_a_compromised_teammate_is_rejected_as_inconsistent_and_changes_nothing(
     assert a.diagnostics()["links_runtime"]["robot2"]["rejected_reasons"] == {"inconsistent": 1}
     # the genuine message of the same step is still fused afterwards
     assert a.on_fusion_message(good[0], now).fused
+
+
+def test_gaps_in_the_sequence_numbers_are_counted_as_missing():
+    """A sender numbers its messages per link and a producer its measurements: the runtime
+    counts the numbers it never saw (a message lost, or dropped by a full subscriber queue,
+    which rospy does not count), and a restarted sender does not count as a gap."""
+    sc = load_scenario(HW)
+    a = RobotRuntime(sc, "robot1", start_time=T0, seed=5)
+    b = RobotRuntime(sc, "robot2", start_time=T0, seed=5)
+    rec = simulate(sc, 8, steps=8)
+    for k in range(1, 8):
+        feed(a, sc, rec, "robot1", k)
+        feed(b, sc, rec, "robot2", k)
+        now = a.step_time(k) + a.latency
+        a.tick(now)
+        mb, _ = b.tick(now)
+        if k not in (3, 4):                      # two of robot2's messages never arrive
+            a.on_fusion_message(mb[0], now)
+    assert a.links["robot2"]["missing"] == 2
+    # measurements: feed() numbers step k's n measurements 100 k + i, so from one step to the next
+    # 100 - n numbers are skipped: 6 transitions in 7 steps
+    n = len(rec.measurements["robot1"][0])
+    assert a.meas_counts["missing"] == 6 * (100 - n)
