@@ -125,11 +125,18 @@ def reconstruct(bag, sc, robot, check=None):
             ms = [meas[key] for key in rec.measurements]
             if ms:
                 agent.update(ms)
-            for nb in agent.links:
-                sent = mine[nb].get(k)
-                if sent is None:
+            if rec.sent is not None:   # the node recorded what it sent: replay exactly that
+                plan = [(nb, seq, mine[nb].get(k)) for nb, seq in rec.sent]
+            else:                      # older bags: the messages the bag holds
+                plan = [(nb, None, mine[nb][k]) for nb in agent.links if k in mine[nb]]
+            for nb, seq, sent in plan:
+                m = agent.outgoing(nb, stamp=sent.stamp if sent is not None else rec.stamp)
+                if seq is not None and m.seq != seq:
+                    raise BagError("%s: step %d: the engine numbers its message to %s %d, the node sent %d; "
+                                   "the bag is missing steps" % (robot, k, nb, m.seq, seq))
+                if sent is None:       # sent, but not recorded (the recorder connected late)
+                    agent.confirm(m, any(r == nb and q == m.seq and d for r, q, d in rec.confirmed or []))
                     continue
-                m = agent.outgoing(nb, stamp=sent.stamp)
                 if check is not None:
                     check.messages += 1
                     check.compare("message", k, "zeta to %s" % nb, m.zeta, sent.zeta)

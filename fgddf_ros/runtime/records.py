@@ -33,6 +33,9 @@ class EstimateRecord:
         each (NaN for other rules).
     measurements : list of (source, seq)
         Measurements used in this step, in update order.
+    sent : list of (recipient, seq) or None
+        The robot's own fusion messages of this step (empty for a step caught up without a
+        fusion phase); None when unknown (older bags).
     confirmed : list of (recipient, seq, delivered) or None
         The robot's own messages of this step whose ack it applied (in time), and what the
         ack said; None when unknown (bags recorded before this field existed).
@@ -51,6 +54,7 @@ class EstimateRecord:
     fused_omegas: List[float] = field(default_factory=list)
     measurements: List[Tuple[str, int]] = field(default_factory=list)
     confirmed: Optional[List[Tuple[str, int, bool]]] = field(default_factory=list)
+    sent: Optional[List[Tuple[str, int]]] = field(default_factory=list)
 
     def block(self, name):
         """The slice of variable ``name`` in :attr:`mean` (exact name)."""

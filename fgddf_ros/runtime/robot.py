@@ -178,7 +178,9 @@ class RobotRuntime:
         outgoing = []
         if self.agent.rule.communicates:
             for nb in self.agent.links:
-                outgoing.append(self.agent.outgoing(nb, stamp=self.clock.step_time(due)))
+                msg = self.agent.outgoing(nb, stamp=self.clock.step_time(due))
+                outgoing.append(msg)
+                self.record.sent.append((nb, msg.seq))
                 self.counters.link(nb, "sent")
         return outgoing, self.protocol.buffered_due(due, now)
 

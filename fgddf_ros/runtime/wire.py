@@ -74,7 +74,9 @@ def decode_estimate(msg):
         measurements=list(zip(msg.measurement_sources, [int(x) for x in msg.measurement_seqs])),
         confirmed=(list(zip(msg.confirmed_recipients, [int(x) for x in msg.confirmed_seqs],
                             [bool(x) for x in msg.confirmed_delivered]))
-                   if hasattr(msg, "confirmed_seqs") else None))
+                   if hasattr(msg, "confirmed_seqs") else None),
+        sent=(list(zip(msg.sent_recipients, [int(x) for x in msg.sent_seqs]))
+              if hasattr(msg, "sent_seqs") else None))
 
 
 def decode_measurement(msg, robot):

@@ -131,6 +131,14 @@ def test_replay_equivalence_hs_cf(hs_cf_bag):
         fused += sum(len(rec.fused) for rec, _, _ in res)
         assert sum(1 for rec, _, _ in res if rec.measurements) >= 30
     assert fused >= 60
+    # a recorder that connected late misses a robot's first messages: the replay still follows the
+    # node (each Estimate says what it sent and which acks it applied) and equals the recording
+    sent = bag.fusion[("robot1", "robot2")]
+    bag.fusion[("robot1", "robot2")] = sent[10:]
+    check = ReplayCheck("robot1")
+    reconstruct(bag, sc, "robot1", check)
+    assert check.scaled <= REPLAY_RTOL and len(sent) - 11 <= check.messages <= len(sent) - 10, check.line()
+    bag.fusion[("robot1", "robot2")] = sent
     # after a complete exchange both robots hold the same marginal of the common target
     e1 = {e.step: e for e in bag.estimates["robot1"]}
     e2 = {e.step: e for e in bag.estimates["robot2"]}
