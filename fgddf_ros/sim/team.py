@@ -66,20 +66,23 @@ def _store(res, name, agent, k):
 
 
 def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None, ci_criterion=None,
-             robots=None, nis=None):
+             robots=None, nis=None, consistency=None):
     """Run every robot of ``sc`` with ``rule`` on recording ``rec``.
 
     Message delivery is drawn per message from the drop stream of ``seed`` (default:
     the recording's seed), with probability ``success_prob`` (default: scenario's).
     The sender is told whether its message was delivered (:meth:`Agent.confirm`).
-    ``nis``: confidence of the measurement NIS gate the fusion node applies (default off here).
+    ``nis``, ``consistency``: confidences of the measurement NIS gate and of the track-to-track
+    message gate that the fusion nodes apply (default off here: the Monte Carlo study and
+    ``make bench`` measure the filter itself; the gates' false-rejection rates are in docs/ros.md).
     """
     rule = rule or sc.rule
     p = sc.success_prob if success_prob is None else float(success_prob)
     seed = rec.seed if seed is None else seed
     drops = streams(seed)[2]
     names = list(robots or sc.robots)
-    agents = {r: sc.make_agent(r, rule=rule, conservative=conservative, ci_criterion=ci_criterion)
+    agents = {r: sc.make_agent(r, rule=rule, conservative=conservative, ci_criterion=ci_criterion,
+                               consistency=consistency)
               for r in names}
     steps = rec.steps
     res = RunResult(rule)

@@ -157,3 +157,23 @@ def test_gross_measurement_outliers_barely_move_the_targets_and_clean_data_is_ne
         if label == "outliers":
             ratio = np.sqrt(np.mean(e)) / np.sqrt(np.mean(sq[("clean", rob, name)]))
             assert ratio <= 1.10, (rob, name, ratio)
+
+
+def test_the_consistency_gate_never_rejects_genuine_messages():
+    """The fusion nodes' track-to-track gate (integrity.consistency = 1 - 1e-6) on honest
+    traffic: HS-CF and HS-CI, p = 1 and 0.5, 10 seeded runs of the hardware scenario: 0 of the
+    ~12,000 messages rejected (the oracle: every genuine message is consistent)."""
+    from fgddf_ros.sim.recording import simulate
+    from fgddf_ros.sim.team import run_team
+    sc = load_scenario(os.path.join(CONFIG, "hardware_2r5t.yaml"))
+    received = rejected = 0
+    for seed in range(10):
+        rec = simulate(sc, 1000 + seed)
+        for rule in ("hs_cf", "hs_ci"):
+            for p in (1.0, 0.5):
+                res = run_team(sc, rec, rule=rule, success_prob=p, consistency=sc.integrity.consistency)
+                for d in res.diagnostics.values():
+                    for link in d["links"].values():
+                        received += link["received"]
+                        rejected += link["rejected"]["inconsistent"]
+    assert received > 10000 and rejected == 0, (received, rejected)
