@@ -94,7 +94,7 @@ class FusionNode:
         self.check_publisher = bool(params.get("check_publisher", True))
         self.publisher_pattern = str(params.get("publisher_pattern", "/{robot}/fusion"))
         self.throttle = ReasonThrottle(rospy.logwarn, 5.0)
-        self.diag_state = {}    # link -> (fused count, ROS time it last changed) and rejection totals
+        self.diag_state = {}    # (link, counter) -> value at the last diagnostics; (link, "since") -> last fusion
         self.max_catchup = params.number("max_catchup", 30.0, sc.dt)
         self.max_start_wait = params.number("max_start_wait", 600.0, 0.0)
         self.grace = params.number("shutdown_grace", 0.3, 0.0, 5.0)
@@ -339,34 +339,34 @@ class FusionNode:
         desyncs (a positive ack after its step). Runs once per period (publish_diagnostics)."""
         now = rospy.get_rostime().to_sec()
         out = []
+
+        def increase(key, value):   # growth of a counter since the last period
+            before = self.diag_state.get(key, 0)
+            self.diag_state[key] = value
+            return value - before
+
         for nb, c in d["links_runtime"].items():
-            prev = self.diag_state.get(nb)
             unauth = c["rejected_reasons"].get("unauthenticated", 0) + c["ack_unauthenticated"]
-            bad = c["rejected"] - unauth
-            if prev is None:
-                prev = self.diag_state[nb] = {"fused": c["fused"], "since": now, "rejected": 0, "unauth": 0,
-                                              "desync": 0}
-            if c["fused"] != prev["fused"]:
-                prev["fused"], prev["since"] = c["fused"], now
-            if self.rt.agent.rule.communicates and self.rt.agent.step > 0 and now - prev["since"] > 1.0:
-                out.append("link %s fused nothing for %.1f s" % (nb, now - prev["since"]))
-            if bad - prev["rejected"] > self.REJECTION_RATE_WARN:
-                out.append("%d rejected from %s" % (bad - prev["rejected"], nb))
-            if unauth > prev["unauth"]:
-                out.append("%d unauthenticated as %s" % (unauth - prev["unauth"], nb))
-            if c["missing"] > prev.get("missing", 0):
-                out.append("%d messages from %s missing (lost, or dropped by a full subscriber queue)"
-                           % (c["missing"] - prev.get("missing", 0), nb))
-            prev["missing"] = c["missing"]
-            if c["late_ack_fused"] > prev["desync"]:
-                out.append("channel filter to %s desynchronised (%d late positive acks)"
-                           % (nb, c["late_ack_fused"] - prev["desync"]))
-            prev["rejected"], prev["unauth"], prev["desync"] = bad, unauth, c["late_ack_fused"]
-        lost = d["measurements"].get("missing", 0)
-        if lost > self.diag_state.get("measurements_missing", 0):
-            out.append("%d measurements missing (lost, or dropped by a full subscriber queue)"
-                       % (lost - self.diag_state.get("measurements_missing", 0)))
-        self.diag_state["measurements_missing"] = lost
+            if increase((nb, "fused"), c["fused"]) or (nb, "since") not in self.diag_state:
+                self.diag_state[(nb, "since")] = now
+            quiet = now - self.diag_state[(nb, "since")]
+            if self.rt.agent.rule.communicates and self.rt.agent.step > 0 and quiet > 1.0:
+                out.append("link %s fused nothing for %.1f s" % (nb, quiet))
+            n = increase((nb, "rejected"), c["rejected"] - unauth)
+            if n > self.REJECTION_RATE_WARN:
+                out.append("%d rejected from %s" % (n, nb))
+            n = increase((nb, "unauthenticated"), unauth)
+            if n > 0:
+                out.append("%d unauthenticated as %s" % (n, nb))
+            n = increase((nb, "missing"), c["missing"])
+            if n > 0:
+                out.append("%d messages from %s missing (lost, or dropped by a full subscriber queue)" % (n, nb))
+            n = increase((nb, "desync"), c["late_ack_fused"])
+            if n > 0:
+                out.append("channel filter to %s desynchronised (%d late positive acks)" % (nb, n))
+        n = increase("measurements_missing", d["measurements"].get("missing", 0))
+        if n > 0:
+            out.append("%d measurements missing (lost, or dropped by a full subscriber queue)" % n)
         return out
 
     # -- main loop -----------------------------------------------------------------------------

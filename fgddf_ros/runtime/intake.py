@@ -22,6 +22,8 @@ from ..engine.models import LinearMeasurement, RangeBearing
 #: models with a message-specific R kept at most (an attacker sending 10^5 distinct valid R
 #: must not grow memory)
 MODEL_CACHE = 64
+#: measurement sources whose numbering is followed at most (for ``missing``)
+MAX_SOURCES = 64
 
 
 class MeasurementRejected(InputError):
@@ -138,7 +140,7 @@ class MeasurementIntake:
         if last is not None and seq > last + 1:
             self.counters.measurement("missing", seq - last - 1)
         if last is None or seq > last or seq < last - 100000:
-            if last is None and len(self.last_seq) >= MODEL_CACHE:   # bounded: a flood of sources
+            if last is None and len(self.last_seq) >= MAX_SOURCES:   # bounded: a flood of sources
                 self.last_seq.pop(next(iter(self.last_seq)))
             self.last_seq[source] = seq
         return "queued"
@@ -154,7 +156,3 @@ class MeasurementIntake:
             self.pending = [p for p in self.pending if not self.clock.in_step(p[0], k)]
             use.sort(key=lambda p: (p[0], p[1], p[2]))
         return use
-
-    def newest_stamp(self):
-        """Stamp of the latest queued measurement, None if none is queued."""
-        return max((p[0] for p in self.pending), default=None)

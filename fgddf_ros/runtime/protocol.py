@@ -76,13 +76,13 @@ class MessageProtocol:
     def received(self, msg, now, authenticated=True):
         """Handle a decoded fusion message; returns its :class:`Ack`, or None (buffered,
         duplicate, unauthenticated, unknown sender, wrong recipient: never acked)."""
+        if not authenticated:
+            self.unauthenticated(msg.sender)
+            return None
         c = self._link(msg.sender)
         if c is None:
             return None
         c["received"] += 1
-        if not authenticated:
-            self.agent.reject(msg.sender, "unauthenticated")
-            return None
         if msg.recipient != self.robot:
             self.agent.reject(msg.sender, "wrong_recipient")
             return None

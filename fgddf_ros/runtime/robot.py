@@ -118,10 +118,6 @@ class RobotRuntime:
         """Queue an already built engine measurement (replay)."""
         self.intake.queue(stamp, source, seq, m)
 
-    def newest_pending_stamp(self):
-        """Stamp of the latest queued measurement, None if none is queued."""
-        return self.intake.newest_stamp()
-
     # -- ticks ----------------------------------------------------------------------------------
     def _new_record(self, k):
         return EstimateRecord(robot=self.robot, step=k, stamp=self.clock.step_time(k), rule=self.agent.rule.name,

@@ -39,8 +39,9 @@ class Recording:
         ``measurements[robot][k - 1]`` are the robot's measurements at step k.
     """
 
-    def __init__(self, scenario, seed, truth, controls, measurements):
+    def __init__(self, scenario, seed, truth, controls, measurements, outliers=0):
         self.scenario = scenario
+        self.outliers = outliers     # measurements given a gross error (truth.outliers)
         self.seed = seed
         self.truth = truth
         self.controls = controls
@@ -187,6 +188,4 @@ def simulate(sc, seed, steps=None):
                 zs.append(Measurement.trusted(m, z))
             per_step.append(zs)
         meas[rname] = per_step
-    r = Recording(sc, seed, truth, controls, meas)
-    r.outliers = n_outliers
-    return r
+    return Recording(sc, seed, truth, controls, meas, n_outliers)
