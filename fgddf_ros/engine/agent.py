@@ -26,7 +26,8 @@ from scipy.stats import chi2
 
 from .conservative import ConservativeLayout, make_scheme
 from .errors import InputError, MessageError, PhaseError, UnknownVariableError
-from .fusion import ChannelFilter, FusionMessage, make_rule
+from .channel import FALLBACK_REASONS, FUSED_CF, FUSED_CI, NOT_FUSED, PRIOR, Header, LinkStep
+from .fusion import FusionMessage, ci_combine, ci_weight, make_rule
 from .gaussian import schur_marginal, trailing_marginal
 from .information_filter import InformationFilter
 from .errors import NotPositiveDefiniteError
@@ -84,9 +85,10 @@ _MEASURE, _FUSION = "measure", "fusion"
 
 
 class Link:
-    """State of one link: common scope, channel filter, outbox and counters."""
+    """State of one link: common scope, the account of the last step, outbox and counters."""
 
     def __init__(self, owner, neighbour, common, scope):
+        self.owner = owner
         self.neighbour = neighbour
         self.common = common
         self.block = scope.block(common)
@@ -96,24 +98,77 @@ class Link:
         #: start of the common block when it is the last block of the scope (marginal by Cholesky)
         self.trailing = b.start if (b.__class__ is slice and b.stop == scope.dim) else None
         self.label_rest = "%s: information of the variables not common with %s" % (owner, neighbour)
-        self.channel = None
+        self.incarnation = 0
+        self.static = False       # every common variable is static (no process noise, identity model)
+        self.prior = None         # (zeta, Lambda) of the common prior
+        self.predictor = None     # filter over the common variables that predicts a common part
+        self.controls = None      # controls of the agent's last prediction
+        self.deflation = 1.0      # the agent's last deflation if its scheme deflates channel filters
+        self.previous = None      # LinkStep: this end's account of the last closed step
         self.seq = 0
         self.outbox = None
         self.marginal = (-1, None, None)
+        self.pristine = False     # nothing fused into the agent yet in this step
         self.outbox_counted = False
         self.confirmed = False
         self.received_step = None
+        self._open_step()
         self.sent = 0
         self.delivered = 0
         self.received = 0
+        self.fused_cf = 0
+        self.fused_ci = 0
+        self.fallback = dict.fromkeys(FALLBACK_REASONS, 0)
         self.rejected = dict.fromkeys(REJECT_REASONS, 0)
         self.omega = None
         self.last_stamp = None
+
+    def _open_step(self):
+        self.mode = NOT_FUSED
+        self.peer = None
+        self.peer_incarnation = 0
+        self.channel_used = None
+
+    def close_step(self, step, clean):
+        """Record this end's account of ``step`` (:class:`.channel.LinkStep`) and start the next."""
+        own = self.marginal[1:] if self.outbox is not None and self.outbox.step == step else None
+        self.previous = LinkStep(step, self.mode, own, self.peer, self.peer_incarnation, self.channel_used, clean)
+        self._open_step()
+
+    def predict_common(self, common):
+        """A common part ``(zeta, Lambda)`` of the last step predicted to this one.
+
+        Same models and controls as the agent's own prediction (the common variables' dynamics do
+        not depend on local variables; ``conditional`` leaves the common marginal unchanged).
+        """
+        f = self.predictor
+        f.set_information(common[0], common[1])
+        f.predict(self.controls)
+        if self.deflation != 1.0:
+            return self.deflation * f.zeta, self.deflation * f.Lambda
+        return f.zeta, f.Lambda
+
+    def intersect(self, marg_z, marg_L, z_in, L_in):
+        """Covariance-intersection factor ``(dz, dL, omega)`` of a received marginal.
+
+        Before anything else was fused in the step (:attr:`pristine`) both ends combine the two
+        sent marginals in the same order (:func:`.fusion.ci_combine`), so both hold the same
+        result; later in the step the robot's current marginal is intersected with the message.
+        """
+        if self.pristine:
+            own, other = (marg_z, marg_L), (z_in, L_in)
+            z, L, w = ci_combine(own, other) if self.owner < self.neighbour else ci_combine(other, own)
+            if self.owner > self.neighbour:
+                w = 1.0 - w
+            return z - marg_z, L - marg_L, w
+        w = ci_weight(marg_L, L_in)
+        return (1.0 - w) * (z_in - marg_z), (1.0 - w) * (L_in - marg_L), w
 
     def snapshot(self):
         """Counters as a plain dict."""
         return {"neighbour": self.neighbour, "common": list(self.common.names),
                 "sent": self.sent, "delivered": self.delivered, "received": self.received,
+                "fused_cf": self.fused_cf, "fused_ci": self.fused_ci, "fallback": dict(self.fallback),
                 "rejected": dict(self.rejected), "omega": self.omega,
                 "last_stamp": self.last_stamp}
 
@@ -142,11 +197,19 @@ class Agent:
         Keyword options of the rule (``{"criterion": "trace"}`` for ``hs_ci``).
     filter_options : dict, optional
         Options of the :class:`~.graph.InformationFilter` (``max_iterations``, ``tolerance``).
+    gates : MessageGates, optional
+    incarnation : int
+        Id of this run of the robot, carried by its messages (a restarted robot picks a new one;
+        0 offline).
+    start_step : int
+        Step of the prior (the team's step grid; later robots start later).
     """
 
     def __init__(self, name, prior, dynamics, neighbours=None, rule="hs_cf",
-                 conservative="conditional", holders=None, rule_options=None, filter_options=None, gates=None):
+                 conservative="conditional", holders=None, rule_options=None, filter_options=None, gates=None,
+                 incarnation=0, start_step=0):
         self.name = str(name)
+        self.incarnation = int(incarnation)
         self.gates = gates or MessageGates()
         self.rule = make_rule(rule, **(rule_options or {}))
         self.scheme = make_scheme(conservative)
@@ -167,6 +230,7 @@ class Agent:
         order = Scope([v for v in prior.scope if v not in set(shared)] + shared)
         self.filter = InformationFilter(prior.reordered(order), dynamics, label=self.name,
                                         **(filter_options or {}))
+        self.filter.step = int(start_step)
         self.scope = self.filter.scope
         self.links = {}
         for nb, common in neighbours.items():
@@ -177,10 +241,15 @@ class Agent:
             if not len(common):
                 raise InputError("%s: link to %s has no common variables" % (self.name, nb))
             link = Link(self.name, nb, common, self.scope)
+            link.incarnation = self.incarnation
+            link.static = all(dynamics[v].static for v in common)
             if self.rule.uses_channel_filter:
-                link.channel = ChannelFilter(InformationFilter(
-                    prior.marginal(common), {v: dynamics[v] for v in common},
-                    label="%s: channel filter to %s" % (self.name, nb)))
+                cp = prior.marginal(common)
+                link.prior = (cp.zeta.copy(), cp.Lambda.copy())
+                link.predictor = InformationFilter(cp, {v: dynamics[v] for v in common},
+                                                   label="%s: channel filter to %s" % (self.name, nb))
+                if link.static:   # (dynamic links: the first exchange is by CI, docs/conservative.md)
+                    link.previous = LinkStep(self.step, PRIOR, own=link.prior, clean=True)
             self.links[nb] = link
         if holders is None:
             holders = {v: {self.name} | {nb for nb, l in self.links.items() if v in l.common}
@@ -196,6 +265,7 @@ class Agent:
         self.phase = _MEASURE
         self.rejected_unknown = dict.fromkeys(REJECT_REASONS, 0)
         self.gated = {}    # measurement model name -> measurements left out by gate_measurements
+        self._fused_now = set()   # neighbours fused in the current step
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -245,6 +315,13 @@ class Agent:
             self._predict_once(controls)
 
     def _predict_once(self, controls):
+        fused = self._fused_now
+        for nb, link in self.links.items():   # close the step being left: each end's account
+            prev = link.previous
+            if prev is not None and prev.mode == PRIOR and prev.step == self.step and link.outbox is None:
+                continue   # static common variables: still the common prior (measurements only add to it)
+            link.close_step(self.step, clean=not (fused - {nb}))
+        self._fused_now = set()
         p = self.filter.propagate(controls)
         res = self.scheme.apply(p, self.layout)
         if res is None:
@@ -254,10 +331,8 @@ class Agent:
             z, L, lam = res
             self.filter.commit_information(z, L)
         for link in self.links.values():
-            if link.channel is not None:
-                link.channel.predict(controls)
-                if self.scheme.deflates_channel_filters:
-                    link.channel.deflate(float(lam))
+            link.controls = controls
+            link.deflation = float(lam) if self.scheme.deflates_channel_filters else 1.0
             link.outbox = None
             link.outbox_counted = False
             link.confirmed = False
@@ -302,7 +377,8 @@ class Agent:
             pz, pL = self.rule.outgoing(link, mz, mL)
             link.seq += 1
             link.outbox = FusionMessage(self.name, link.neighbour, self.step, self.rule.name,
-                                        link.common.variables, pz, pL, seq=link.seq, stamp=stamp)
+                                        link.common.variables, pz, pL, seq=link.seq, stamp=stamp,
+                                        header=Header.of(link.previous, self.step, self.incarnation))
         self.phase = _FUSION
 
     def outgoing(self, neighbour, stamp=0.0):
@@ -436,8 +512,6 @@ class Agent:
         marginal is the message itself (``hs_ci``, ``naive``) or, for ``hs_cf``, the message plus
         the link's channel filter. Rejects ``inconsistent``.
         """
-        if link.channel is not None:
-            z_in, L_in = z_in + link.channel.zeta, L_in + link.channel.Lambda
         try:
             c_i = cholesky(mL, "own common marginal")
             c_j = cholesky(L_in, "sender's common marginal")
@@ -480,8 +554,9 @@ class Agent:
         b = link.block
         info = {}
         gate = self.gates.consistency_threshold(link.common.dim)
+        link.pristine = link.marginal[0] == f.version   # state unchanged since the outbox
         if self.rule.needs_own_marginal or gate is not None:
-            if link.marginal[0] == f.version:   # state unchanged since the outbox
+            if link.pristine:
                 _, mz, mL = link.marginal
             else:
                 mz, mL = schur_marginal(Z, Lam, b, link.rest, link.label_rest)
@@ -490,7 +565,7 @@ class Agent:
         if gate is not None:
             self._check_consistency(msg.sender, link, mz, mL, z_in, L_in, gate)
         try:
-            dz, dL, info = self.rule.fuse(link, mz, mL, z_in, L_in)
+            dz, dL, info = self.rule.fuse(link, mz, mL, z_in, L_in, msg)
         except InputError as e:
             self._reject(msg.sender, "not_positive_definite", str(e))
         newL = Lam.copy()
@@ -511,6 +586,17 @@ class Agent:
                          % (np.abs(mu).max(), self.gates.mean_max))
         f.set_information(newz, newL, chol=c)
         self.rule.received(link, z_in, L_in)
+        mode = info.pop("mode", None)
+        if mode is not None:   # hs_cf: this end's account of the step (channel.LinkStep)
+            link.peer, link.peer_incarnation = (z_in, L_in), msg.incarnation
+            if mode == "cf":
+                link.mode, link.channel_used = FUSED_CF, info.pop("channel")
+                link.fused_cf += 1
+            else:
+                link.mode = FUSED_CI
+                link.fused_ci += 1
+                link.fallback[info.pop("reason")] += 1
+        self._fused_now.add(link.neighbour)
         link.received_step = self.step
         link.received += 1
         link.last_stamp = msg.stamp

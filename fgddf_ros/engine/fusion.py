@@ -9,10 +9,10 @@ block replaces the common marginal by the fused one and keeps the conditional
 (paper, eq. 1).
 
 ``hs_cf``  channel filter per link (Grime & Durrant-Whyte 1994; paper eq. 3):
-           message :math:`\\delta^i = \\bar{\\mathcal N}^i_C / p_c^{ij}`, fused
-           :math:`\\bar\\Lambda_f = \\bar\\Lambda^i_C + \\bar\\Lambda^j_C - \\Lambda_c^{ij}`.
-           The channel filter is updated only with information that was actually
-           delivered (the sender's own message when confirmed, the peer's on receipt).
+           fused :math:`\\bar\\Lambda_f = \\bar\\Lambda^i_C + \\bar\\Lambda^j_C - \\Lambda_c^{ij}`
+           when both ends know the common part :math:`\\Lambda_c^{ij}` exactly, else
+           covariance intersection on that link (:mod:`.channel`: the message carries the
+           sender's marginal and its account of the previous step; no acknowledgement needed).
 ``hs_ci``  covariance intersection on the common states only (paper eqs. 4-5):
            :math:`\\bar\\Lambda_f = \\omega\\bar\\Lambda^i_C + (1-\\omega)\\bar\\Lambda^j_C`, with
            :math:`\\omega\\in[0,1]` minimizing log det or trace of the fused covariance.
@@ -22,6 +22,7 @@ block replaces the common marginal by the fused one and keeps the conditional
 """
 import numpy as np
 
+from .channel import Header, common_information
 from .errors import InputError, NotPositiveDefiniteError
 from .linalg import generalized_eigh
 
@@ -39,19 +40,22 @@ class FusionMessage:
     variables : tuple of Variable
         The common variables, in the order of the arrays.
     zeta : ndarray (n,)
-        Information vector (``hs_cf``: the difference to the channel filter;
-        ``hs_ci``/``naive``: the sender's marginal).
+        Information vector of the sender's marginal over the common variables (before any
+        fusion of the step).
     Lambda : ndarray (n, n)
         Information matrix, same convention.
     seq : int
         Sender-side sequence number (per link).
     stamp : float
         Time of validity in seconds (ROS time), 0 if unknown.
+    header : channel.Header or None
+        The sender's account of the previous step and its incarnation (``hs_cf``; None: an
+        empty account, incarnation 0).
     """
 
-    __slots__ = ("sender", "recipient", "step", "rule", "variables", "zeta", "Lambda", "seq", "stamp")
+    __slots__ = ("sender", "recipient", "step", "rule", "variables", "zeta", "Lambda", "seq", "stamp", "header")
 
-    def __init__(self, sender, recipient, step, rule, variables, zeta, Lambda, seq=0, stamp=0.0):
+    def __init__(self, sender, recipient, step, rule, variables, zeta, Lambda, seq=0, stamp=0.0, header=None):
         self.sender = sender
         self.recipient = recipient
         self.step = int(step)
@@ -61,13 +65,19 @@ class FusionMessage:
         self.Lambda = Lambda
         self.seq = int(seq)
         self.stamp = float(stamp)
+        self.header = header
+
+    @property
+    def incarnation(self):
+        """The sender's incarnation (0 without a header)."""
+        return 0 if self.header is None else self.header.incarnation
 
     def with_stamp(self, stamp):
         """The same message (arrays shared, not copied) with another :attr:`stamp`."""
         m = FusionMessage.__new__(FusionMessage)   # fields are already validated: no conversions
         m.sender, m.recipient, m.step, m.rule = self.sender, self.recipient, self.step, self.rule
         m.variables, m.zeta, m.Lambda, m.seq = self.variables, self.zeta, self.Lambda, self.seq
-        m.stamp = float(stamp)
+        m.stamp, m.header = float(stamp), self.header
         return m
 
     def __repr__(self):
@@ -184,6 +194,18 @@ def ci_weight(La, Lb, criterion="logdet", tol=CI_WEIGHT_TOL):
     return x
 
 
+def ci_combine(first, second):
+    """Covariance intersection of two marginals in a fixed order (both ends get the same bits).
+
+    .. math:: \\omega = \\arg\\min_\\omega \\log\\det(\\omega\\Lambda_1 + (1-\\omega)\\Lambda_2)^{-1},\\qquad
+              (\\zeta_f, \\Lambda_f) = \\omega(\\zeta_1, \\Lambda_1) + (1-\\omega)(\\zeta_2, \\Lambda_2)
+
+    ``first`` is the marginal of the robot whose name sorts first.
+    """
+    w = ci_weight(first[1], second[1])
+    return w * first[0] + (1.0 - w) * second[0], w * first[1] + (1.0 - w) * second[1], w
+
+
 def ci_objective(La, Lb, w, criterion="logdet"):
     """:math:`J(\\omega)` evaluated directly (for tests and diagnostics)."""
     L = w * La + (1.0 - w) * Lb
@@ -215,7 +237,7 @@ class FusionRule:
         """Payload ``(zeta, Lambda)`` to send on ``link`` given the own common marginal."""
         raise NotImplementedError
 
-    def fuse(self, link, marg_z, marg_L, z_in, L_in):
+    def fuse(self, link, marg_z, marg_L, z_in, L_in, msg=None):
         """Fusion factor ``(dz, dL, info)`` from a received payload; ``info`` holds e.g. omega."""
         raise NotImplementedError
 
@@ -227,23 +249,32 @@ class FusionRule:
 
 
 class HsCf(FusionRule):
-    """Heterogeneous-state channel filter (HS-CF)."""
+    """Heterogeneous-state channel filter (HS-CF), reconciled at both ends of each link.
+
+    The message is the sender's common marginal; the receiver subtracts the common part
+    that :func:`.channel.common_information` finds from both ends' accounts of the previous
+    step, and fuses by covariance intersection when that part is unknown (docs/conservative.md,
+    "HS-CF under loss"). ``info`` of :meth:`fuse` holds ``mode`` (``cf`` or ``ci``), ``omega`` for
+    ``ci`` and the fallback ``reason``.
+    """
 
     name = "hs_cf"
     uses_channel_filter = True
+    needs_own_marginal = True
 
     def outgoing(self, link, marg_z, marg_L):
-        cf = link.channel
-        return marg_z - cf.zeta, marg_L - cf.Lambda
+        return marg_z, marg_L
 
-    def fuse(self, link, marg_z, marg_L, z_in, L_in):
-        return z_in, L_in, {}
-
-    def delivered(self, link, z_out, L_out):
-        link.channel.add(z_out, L_out)
-
-    def received(self, link, z_in, L_in):
-        link.channel.add(z_in, L_in)
+    def fuse(self, link, marg_z, marg_L, z_in, L_in, msg=None):
+        header = msg.header if msg is not None and msg.header is not None else Header()
+        common, reason = common_information(link.previous, header, link.owner, link.neighbour,
+                                            link.incarnation, header.incarnation, link.prior, ci_combine,
+                                            link.static)
+        if common is not None:
+            cz, cL = link.predict_common(common)
+            return z_in - cz, L_in - cL, {"mode": "cf", "channel": (cz, cL)}
+        dz, dL, w = link.intersect(marg_z, marg_L, z_in, L_in)
+        return dz, dL, {"mode": "ci", "omega": w, "reason": reason}
 
 
 class HsCi(FusionRule):
@@ -266,7 +297,7 @@ class HsCi(FusionRule):
     def outgoing(self, link, marg_z, marg_L):
         return marg_z, marg_L
 
-    def fuse(self, link, marg_z, marg_L, z_in, L_in):
+    def fuse(self, link, marg_z, marg_L, z_in, L_in, msg=None):
         w = ci_weight(marg_L, L_in, self.criterion)
         # fused - own = (w - 1) own + (1 - w) in
         return (1.0 - w) * (z_in - marg_z), (1.0 - w) * (L_in - marg_L), {"omega": w}
@@ -280,7 +311,7 @@ class Naive(FusionRule):
     def outgoing(self, link, marg_z, marg_L):
         return marg_z, marg_L
 
-    def fuse(self, link, marg_z, marg_L, z_in, L_in):
+    def fuse(self, link, marg_z, marg_L, z_in, L_in, msg=None):
         return z_in, L_in, {}
 
 
@@ -293,7 +324,7 @@ class Isolated(FusionRule):
     def outgoing(self, link, marg_z, marg_L):  # pragma: no cover - never called
         raise InputError("the isolated rule sends no messages")
 
-    def fuse(self, link, marg_z, marg_L, z_in, L_in):  # pragma: no cover
+    def fuse(self, link, marg_z, marg_L, z_in, L_in, msg=None):  # pragma: no cover
         raise InputError("the isolated rule fuses nothing")
 
 
@@ -309,36 +340,6 @@ def make_rule(name, **options):
     except KeyError:
         raise InputError("unknown fusion rule %r (known: %s)" % (name, ", ".join(sorted(RULES))))
     return cls(**options)
-
-
-class ChannelFilter:
-    """The common information :math:`p_c^{ij}(\\chi_C^{ij})` of one link, in information form.
-
-    It starts from the common prior, is predicted with the common variables' own
-    dynamics (which must not depend on local variables) and receives only what was
-    delivered on the link.
-    """
-
-    def __init__(self, filt):
-        self.filter = filt
-
-    @property
-    def zeta(self):
-        return self.filter.zeta
-
-    @property
-    def Lambda(self):
-        return self.filter.Lambda
-
-    def predict(self, controls=None):
-        self.filter.predict(controls)
-
-    def add(self, dz, dL):
-        self.filter.set_information(self.filter.zeta + dz, self.filter.Lambda + dL)
-
-    def deflate(self, lam):
-        """Multiply :math:`\\zeta_c, \\Lambda_c` by :math:`\\lambda` (the paper's ``updateGraph``)."""
-        self.filter.set_information(lam * self.filter.zeta, lam * self.filter.Lambda)
 
 
 def message_floats(n):

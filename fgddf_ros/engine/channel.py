@@ -1,0 +1,158 @@
+"""What both ends of a link know they have in common: the reconciled channel filter of HS-CF.
+
+The channel filter :math:`p_c^{ij}` of a link is the information both robots hold on
+their common variables :math:`\\chi_C^{ij}`. HS-CF fuses exactly,
+
+.. math:: \\bar\\Lambda_f = \\bar\\Lambda^i_C + \\bar\\Lambda^j_C - \\Lambda_c^{ij},
+
+only when :math:`\\Lambda_c^{ij}` is the predicted common part of the two ends' last
+estimates *and* one end's last estimate was that common part (docs/conservative.md,
+"HS-CF under loss": otherwise the prediction of two estimates that both hold
+information the other lacks over-counts the process noise they share).
+
+Neither end can see the other's state, so each message carries the sender's account of
+the previous step (:class:`Header`): how it fused the recipient's message (not at all,
+by the channel filter or by covariance intersection), whether it fused any other link
+(``clean``: its common estimate was then exactly the common part), and the incarnations
+involved. With its own account (:class:`LinkStep`) the receiver computes the common part
+with :func:`common_information`; both ends apply the same function to the same facts, so
+they agree without acknowledgements. When it is unknown (a message lost in both
+directions, an account lost with its message, a restart) the link falls back to
+covariance intersection, which needs no common part, and the next complete exchange
+re-forms it.
+"""
+
+#: how one end fused the other's message in a step (``Header.prev_mode``, ``LinkStep.mode``)
+NOT_FUSED, PRIOR, FUSED_CF, FUSED_CI = 0, 1, 2, 3
+MODE_NAMES = {NOT_FUSED: "none", PRIOR: "prior", FUSED_CF: "cf", FUSED_CI: "ci"}
+
+#: why a link fused by covariance intersection instead of the channel filter (diagnostics)
+FALLBACK_REASONS = ("no_account", "restart", "not_exchanged", "both_fused_elsewhere", "mixed_rules")
+
+
+class LinkStep:
+    """One end's account of one step of a link (immutable by convention).
+
+    Attributes
+    ----------
+    step : int
+    mode : int
+        :data:`NOT_FUSED`, :data:`PRIOR` (the step the robot started from its prior),
+        :data:`FUSED_CF` or :data:`FUSED_CI`: how the peer's message was fused.
+    own : tuple (zeta, Lambda) or None
+        The own common marginal sent in the step (before any fusion), None if nothing was sent.
+    peer : tuple (zeta, Lambda) or None
+        The peer's common marginal fused in the step.
+    peer_incarnation : int
+        Incarnation of the peer that sent it (0: none fused).
+    channel : tuple (zeta, Lambda) or None
+        The predicted channel filter the fusion used (:data:`FUSED_CF`).
+    clean : bool
+        No other link was fused in the step: the end's common estimate after the step is
+        its own marginal combined with this link's fusion only.
+    """
+
+    __slots__ = ("step", "mode", "own", "peer", "peer_incarnation", "channel", "clean")
+
+    def __init__(self, step, mode, own=None, peer=None, peer_incarnation=0, channel=None, clean=True):
+        self.step, self.mode, self.own, self.peer = int(step), int(mode), own, peer
+        self.peer_incarnation, self.channel, self.clean = int(peer_incarnation), channel, bool(clean)
+
+
+class Header:
+    """The sender's account of the previous step, carried by every fusion message.
+
+    Attributes
+    ----------
+    prev_mode : int
+        How the sender fused the recipient's message of the previous step (:data:`MODE_NAMES`).
+    prev_clean : bool
+        The sender fused no other link in the previous step.
+    incarnation : int
+        Random id the sender chose at start-up (0 offline).
+    peer_incarnation : int
+        Incarnation of the recipient whose message the sender fused in the previous step.
+    """
+
+    __slots__ = ("prev_mode", "prev_clean", "incarnation", "peer_incarnation")
+
+    def __init__(self, prev_mode=NOT_FUSED, prev_clean=False, incarnation=0, peer_incarnation=0):
+        self.prev_mode, self.prev_clean = int(prev_mode), bool(prev_clean)
+        self.incarnation, self.peer_incarnation = int(incarnation), int(peer_incarnation)
+
+    @classmethod
+    def of(cls, account, step, incarnation):
+        """The header of a step-``step`` message from the sender's account of step ``step - 1``."""
+        if account is None or account.step != step - 1:
+            return cls(NOT_FUSED, False, incarnation, 0)
+        return cls(account.mode, account.clean, incarnation, account.peer_incarnation)
+
+
+def common_information(mine, header, me, peer, my_incarnation, peer_incarnation, prior, combine, static=False):
+    """The common part of both ends' estimates after step ``mine.step``, or why it is unknown.
+
+    Parameters
+    ----------
+    mine : LinkStep or None
+        This end's account of the step before the received message's step.
+    header : Header
+        The peer's account of the same step (from its message).
+    me, peer : str
+        Robot names (fix the order of the sums, so both ends compute the same bits).
+    my_incarnation, peer_incarnation : int
+        This robot's incarnation and the one of the received message.
+    prior : tuple (zeta, Lambda)
+        The common prior (both ends started from it at the same step: :data:`PRIOR`).
+    combine : callable(first, second) -> (zeta, Lambda, omega)
+        The covariance intersection both ends use (:func:`.fusion.ci_combine`).
+    static : bool
+        All common variables are static: prediction is the identity, sums of information stay
+        exact under it, and neither end needs to be clean.
+
+    Returns
+    -------
+    tuple
+        ``((zeta, Lambda), None)`` with the common information at step ``mine.step``, or
+        ``(None, reason)`` with one of :data:`FALLBACK_REASONS`.
+
+    Notes
+    -----
+    With :math:`m^i, m^j` the marginals the ends sent, :math:`c` the channel filter they used
+    and the modes :math:`(a_i, a_j)` of how each fused the other's message
+    (docs/conservative.md, "HS-CF under loss"):
+
+    ========================  =========================================  ====================
+    modes                     common part                                exact if clean
+    ========================  =========================================  ====================
+    prior, prior              the common prior                           always
+    cf, cf                    :math:`m^i + m^j - c`                      :math:`i` or :math:`j`
+    ci, ci                    :math:`\\mathrm{CI}(m^i, m^j)` (fixed order) :math:`i` or :math:`j`
+    none at i, cf at j        :math:`m^i`                                :math:`i`
+    cf at i, none at j        :math:`m^j`                                :math:`j`
+    anything else             unknown                                    -
+    ========================  =========================================  ====================
+    """
+    if mine is None:
+        return None, "no_account"
+    if (mine.peer is not None and mine.peer_incarnation != peer_incarnation) or \
+            (header.prev_mode in (FUSED_CF, FUSED_CI) and header.peer_incarnation != my_incarnation):
+        return None, "restart"
+    a, b = mine.mode, header.prev_mode
+    if a == PRIOR and b == PRIOR:
+        return prior, None
+    if a == b and a in (FUSED_CF, FUSED_CI):
+        if not (static or mine.clean or header.prev_clean):
+            return None, "both_fused_elsewhere"
+        lo, hi = (mine.own, mine.peer) if me < peer else (mine.peer, mine.own)
+        if a == FUSED_CF:
+            c = mine.channel
+            return ((lo[0] + hi[0]) - c[0], (lo[1] + hi[1]) - c[1]), None
+        z, L, _ = combine(lo, hi)
+        return (z, L), None
+    if a == NOT_FUSED and b == FUSED_CF and mine.own is not None:
+        return (mine.own, None) if (static or mine.clean) else (None, "both_fused_elsewhere")
+    if a == FUSED_CF and b == NOT_FUSED:
+        return (mine.peer, None) if (static or header.prev_clean) else (None, "both_fused_elsewhere")
+    if a in (FUSED_CF, FUSED_CI) and b in (FUSED_CF, FUSED_CI):
+        return None, "mixed_rules"
+    return None, "not_exchanged"
