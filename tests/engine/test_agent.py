@@ -96,16 +96,18 @@ def test_phases_are_enforced(pair):
         a.predict(to_step=a.step)
 
 
-def test_lost_message_leaves_the_senders_channel_filter_unchanged(pair):
+def test_hs_cf_message_is_the_senders_marginal_with_its_account(pair):
+    """The message carries the sender's common marginal (oracle: Schur complement of its joint)
+    and its account of the previous step; an ack changes nothing in the filter."""
     sc, a, b = pair
-    cf = a.links["robot2"].channel
-    L0 = cf.Lambda.copy()
+    T3 = sc.variable("T3")
+    info = a.information()
     m = a.outgoing("robot2")
+    np.testing.assert_allclose(m.Lambda, info.marginal([T3]).Lambda, rtol=1e-10)
+    assert m.header.incarnation == 0 and m.header.prev_mode == 0   # nothing exchanged before
+    version = a.filter.version
     a.confirm(m, False)
-    np.testing.assert_array_equal(cf.Lambda, L0)
-    b2 = b.outgoing("robot1")
-    a.receive(b2)
-    np.testing.assert_allclose(cf.Lambda, L0 + b2.Lambda)
+    assert a.filter.version == version
 
 
 def test_estimates_by_variable_and_by_exact_name(pair):

@@ -95,48 +95,62 @@ def test_without_conservative_filtering_hs_cf_is_over_confident():
     assert gaps.max() > 1.01    # hidden dependencies are double counted
 
 
-def test_paper_uniform_deflation_is_not_conservative_in_early_steps():
-    """Characterizes the paper's scheme here (docs/theory.md §6.3): over-confident at first."""
-    gaps = _information_gaps("hs_cf", "uniform")
-    assert gaps[:5].max() > 1.0 + 1e-6
+def test_paper_uniform_deflation_is_conservative_but_deflates_more_than_needed():
+    """Characterizes the paper's scheme (docs/conservative.md): with the first exchange by CI it is
+    never more confident than the centralized filter here, but it gives up information that the
+    conditional scheme keeps (its gaps stay well below 1)."""
+    uni, cond = _information_gaps("hs_cf", "uniform"), _information_gaps("hs_cf", "conditional")
+    assert uni.max() <= 1.0 + 1e-9
+    assert uni[10:].mean() < cond[10:].mean() - 0.02
 
 
-def test_channel_filters_agree_at_both_ends_with_drops():
+def test_both_ends_use_the_same_common_part_under_drops_and_no_acks():
+    """Half the messages lost and no sender ever told (no confirm): whenever both ends fuse a
+    step by the channel filter they subtract the same common part, and lost steps fall back to
+    CI with a counted reason."""
     sc = load_scenario(HW)
     rec = simulate(sc, 4, steps=80)
     a, b = sc.make_agent("robot1"), sc.make_agent("robot2")
     drops = np.random.default_rng(9)
-    lost = {"robot1": 0, "robot2": 0}
+    both_cf = 0
     for k in range(80):
         for ag, r in ((a, "robot1"), (b, "robot2")):
             ag.predict(controls=rec.controls[k])
             ag.update(rec.measurements[r][k])
         msgs = [a.outgoing("robot2"), b.outgoing("robot1")]
         for m in msgs:
-            ok = bool(drops.random() < 0.5)
-            lost[m.sender] += not ok
-            (a if m.sender == "robot1" else b).confirm(m, ok)
-            if ok:
+            if drops.random() < 0.5:
                 (b if m.sender == "robot1" else a).receive(m)
-        ca, cb = a.links["robot2"].channel, b.links["robot1"].channel
-        np.testing.assert_allclose(ca.Lambda, cb.Lambda, rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(ca.zeta, cb.zeta, rtol=1e-12, atol=1e-12)
-    assert 20 < lost["robot1"] + lost["robot2"] < 140
-    assert a.diagnostics()["links"]["robot2"]["delivered"] == 80 - lost["robot1"]
-    assert b.diagnostics()["links"]["robot1"]["received"] == 80 - lost["robot1"]
+        la, lb = a.links["robot2"], b.links["robot1"]
+        if la.channel_used is not None and lb.channel_used is not None:
+            both_cf += 1
+            np.testing.assert_allclose(la.channel_used[1], lb.channel_used[1], rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(la.channel_used[0], lb.channel_used[0], rtol=1e-12, atol=1e-9)
+    d = a.diagnostics()["links"]["robot2"]
+    assert both_cf > 5 and d["fused_cf"] > 5 and d["fused_ci"] > 5
+    assert d["fallback"]["not_exchanged"] > 0 and d["delivered"] == 0
 
 
-def test_uniform_deflation_deflates_channel_filters_by_the_same_lambda():
+@pytest.mark.parametrize("p", [0.1, 0.5])
+def test_hs_cf_under_loss_is_never_more_confident_than_centralized(p):
+    """Worst direction against the centralized filter with lost messages (it was 1.46-1.71 at
+    p = 0.1 and 1.06 at p = 0.5 before the reconciliation)."""
+    assert _information_gaps("hs_cf", "conditional", p=p).max() <= 1.0 + 1e-9
+
+
+def test_uniform_deflation_deflates_the_predicted_common_part_by_the_same_lambda():
     sc = load_scenario(HW)
     rec = simulate(sc, 1, steps=5)
     a = sc.make_agent("robot1", conservative="uniform")
     for k in range(3):
         a.predict()
         a.update(rec.measurements["robot1"][k])
-    cf = a.links["robot2"].channel.filter
-    ref = type(cf)(cf.information(), cf.dynamics)
-    ref.predict()
     a.predict()
-    assert 0.0 < a.lam < 1.0
-    np.testing.assert_allclose(cf.Lambda, a.lam * ref.Lambda, rtol=1e-12)
-    np.testing.assert_allclose(cf.zeta, a.lam * ref.zeta, rtol=1e-12)
+    link = a.links["robot2"]
+    assert 0.0 < a.lam < 1.0 and link.deflation == a.lam
+    ref = type(link.predictor)(a.information().marginal(link.common), link.predictor.dynamics)
+    z0, L0 = ref.zeta.copy(), ref.Lambda.copy()
+    ref.predict()
+    z, L = link.predict_common((z0, L0))
+    np.testing.assert_allclose(L, a.lam * ref.Lambda, rtol=1e-12)
+    np.testing.assert_allclose(z, a.lam * ref.zeta, rtol=1e-12, atol=1e-12)

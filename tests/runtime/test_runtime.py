@@ -66,15 +66,20 @@ def exchange(sc, a, b, rec, k, deliver=True):
     return ma[0], mb[0], acks
 
 
-def test_exchange_confirms_and_keeps_channel_filters_equal(pair):
+def test_exchange_confirms_and_both_ends_use_the_same_channel_filter(pair):
     sc, a, b = pair
     rec = simulate(sc, 2, steps=6)
     for k in range(1, 6):
         ma, mb, acks = exchange(sc, a, b, rec, k)
         assert all(x.fused for x in acks)
-        np.testing.assert_allclose(a.agent.links["robot2"].channel.Lambda,
-                                   b.agent.links["robot1"].channel.Lambda, rtol=1e-12)
+        la, lb = a.agent.links["robot2"], b.agent.links["robot1"]
+        if k == 1:   # the first exchange of a dynamic link is by CI (no common part known yet)
+            assert la.channel_used is None and lb.channel_used is None
+        else:
+            np.testing.assert_allclose(la.channel_used[1], lb.channel_used[1], rtol=1e-12)
+            np.testing.assert_allclose(la.channel_used[0], lb.channel_used[0], rtol=1e-12, atol=1e-12)
     assert a.links["robot2"]["fused"] == 5 and a.links["robot2"]["acked_fused"] == 5
+    assert a.agent.links["robot2"].fused_cf == 4 and a.agent.links["robot2"].fused_ci == 1
 
 
 def test_early_late_stale_and_duplicate_messages(pair):
@@ -158,9 +163,8 @@ def test_a_compromised_teammate_is_rejected_as_inconsistent_and_changes_nothing(
     L = np.diag([400.0, 40.0, 400.0, 40.0])
     mu_b, _ = b.agent.estimate(T3)
     bad_mu = mu_b + np.array([3.0, 0.0, 3.0, 0.0])
-    cf = a.agent.links["robot2"].channel           # hs_cf: the message is the difference to it
-    forged = FusionMessage("robot2", "robot1", 31, "hs_cf", [T3], L @ bad_mu - cf.zeta, L - cf.Lambda,
-                           seq=good[0].seq, stamp=good[0].stamp)
+    forged = FusionMessage("robot2", "robot1", 31, "hs_cf", [T3], L @ bad_mu, L,   # hs_cf sends the marginal
+                           seq=good[0].seq, stamp=good[0].stamp, header=good[0].header)
     mu_a, P_a = a.agent.estimate(T3)
     d = bad_mu - mu_a
     chi = d @ np.linalg.solve(P_a + np.linalg.inv(L), d)
