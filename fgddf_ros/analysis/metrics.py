@@ -37,3 +37,19 @@ def consistency(avg_nees, runs, dim, alpha=0.05):
 def rmse(sq_err):
     """Root of the mean of squared errors."""
     return float(np.sqrt(np.mean(sq_err)))
+
+
+def worst_direction(cov_robot, cov_central):
+    """Largest generalized eigenvalue of a robot's information against the centralized one.
+
+    .. math:: \\rho = \\lambda_{\\max}\\big(\\Sigma_i^{-1}, (\\Sigma^{cen}_{\\chi^i})^{-1}\\big)
+              = \\max_{x\\ne0}\\frac{x^T\\Sigma_i^{-1}x}{x^T(\\Sigma^{cen}_{\\chi^i})^{-1}x}
+
+    with :math:`\\Sigma^{cen}_{\\chi^i}` the centralized filter's marginal over the robot's variables
+    :math:`\\chi^i`. Above 1 the robot claims more information in some direction than the optimal
+    filter has (docs/conservative.md). Computed as :math:`\\lambda_{\\max}(C^{-1}\\Sigma^{cen}C^{-T})`
+    with :math:`\\Sigma_i = CC^T` (equal to the pencil's largest eigenvalue).
+    """
+    C = np.linalg.cholesky(cov_robot)
+    X = np.linalg.solve(C, np.linalg.solve(C, cov_central).T)
+    return float(np.linalg.eigvalsh(0.5 * (X + X.T)).max())

@@ -88,3 +88,29 @@ def line_figure(xs, series, xlabel, ylabel, title, path, logy=False):
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def losssweep_figure(summary, rules, probs, acks, path, title):
+    """Worst direction (left) and shared-variable RMSE / centralized (right) against the success
+    probability, one line per rule and ack-loss level, worst robot of each point."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for rule in rules:
+        for ack in acks:
+            pts = [summary[(rule, p, ack)] for p in probs]
+            wd = [max(r["worst_direction_max"] for r in s.values()) for s in pts]
+            rm = [max(r.get("rmse_shared_to_centralized", float("nan")) for r in s.values()) for s in pts]
+            lab = rule if not ack else "%s, %.0f %% acks lost" % (rule, 100 * ack)
+            ls = "-" if not ack else "--"
+            axes[0].plot(probs, wd, ls, marker="o", color=COLORS.get(rule), label=lab)
+            axes[1].plot(probs, rm, ls, marker="o", color=COLORS.get(rule), label=lab)
+    axes[0].axhline(1.0, color="k", lw=0.8)
+    axes[0].set_ylabel("worst direction (max over runs, robots, steps)")
+    axes[1].set_ylabel("shared-variable RMSE / centralized (worst robot)")
+    for ax in axes:
+        ax.set_xlabel("message success probability p")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

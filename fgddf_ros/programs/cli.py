@@ -6,6 +6,7 @@ montecarlo CONFIG   seeded Monte Carlo study of fusion rules (parallel over runs
 scaling             per-robot step time of chain networks of growing size
 evaluate BAG...     errors, NEES, lambda/omega and link counts of recorded runs
 replay BAG          re-run the engine on a bag's measurements (same or other settings)
+losssweep CONFIG    worst direction and accuracy of rules under message and ack loss
 """
 import os
 
@@ -23,6 +24,7 @@ from ..engine.errors import FgddfError  # noqa: E402
 from ..engine.fusion import RULES, message_floats  # noqa: E402
 from ..analysis.runkey import RunKey  # noqa: E402
 from ..sim.montecarlo import CENTRAL, aggregate, run_once  # noqa: E402
+from ..sim.losssweep import summarize, sweep_run  # noqa: E402
 from ..analysis.report import fmt, markdown_table, progress, text_table  # noqa: E402
 from ..scenario.loader import load_scenario  # noqa: E402
 
@@ -337,7 +339,75 @@ def build_parser():
     r.add_argument("--conservative", default=None, choices=["none", "uniform", "conditional"])
     r.add_argument("--out", default="out/replay", help="output directory (default %(default)s)")
     r.set_defaults(func=cmd_replay)
+    ls = sub.add_parser("losssweep", help="worst direction and accuracy under message and ack loss")
+    ls.add_argument("config", help="scenario YAML")
+    ls.add_argument("--rules", default="hs_cf,hs_ci", help="comma-separated fusing rules (default hs_cf,hs_ci)")
+    ls.add_argument("--success-prob", default="0.05,0.1,0.3,0.5,0.9,1.0",
+                    help="comma-separated message success probabilities")
+    ls.add_argument("--ack-loss", default="0", help="comma-separated ack-loss probabilities (default 0)")
+    ls.add_argument("--runs", type=int, default=20, help="seeded runs (default 20)")
+    ls.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    ls.add_argument("--steps", type=int, default=None, help="steps per run (default: the scenario's)")
+    ls.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    ls.add_argument("--out", default="losssweep", help="output directory (default ./losssweep)")
+    ls.set_defaults(func=cmd_losssweep)
     return p
+
+
+def _ls_worker(args):
+    config, seed, rules, probs, acks, steps = args
+    sc = _WORKER.get(config)
+    if sc is None:
+        sc = _WORKER[config] = load_scenario(config)
+    return sweep_run(sc, seed, rules, probs, acks, steps=steps)
+
+
+def cmd_losssweep(a):
+    from ..analysis.plots import losssweep_figure
+    sc = load_scenario(a.config)
+    rules = _rules(a.rules)
+    if CENTRAL in rules or "isolated" in rules:
+        raise UsageError("--rules: give fusing rules only (centralized and isolated are the references)")
+    probs = _floats(a.success_prob, "success-prob")
+    acks = _floats(a.ack_loss, "ack-loss")
+    if a.runs < 1:
+        raise UsageError("--runs: must be at least 1, got %d" % a.runs)
+    steps = a.steps or sc.steps
+    jobs = a.jobs or os.cpu_count() or 1
+    os.makedirs(a.out, exist_ok=True)
+    tasks = [(os.path.abspath(a.config), seed, rules, probs, acks, steps) for seed in range(a.seed, a.seed + a.runs)]
+    if jobs == 1:
+        runs = [_ls_worker(t) for t in progress(tasks, len(tasks), "runs")]
+    else:
+        with multiprocessing.get_context("fork").Pool(jobs) as pool:
+            runs = list(progress(pool.imap(_ls_worker, tasks), len(tasks), "runs"))
+    summary = summarize(runs)
+    doc = {"scenario": sc.name, "config": os.path.basename(a.config), "runs": a.runs, "first_seed": a.seed,
+           "steps": steps, "results": [{"rule": k[0], "success_prob": k[1], "ack_loss": k[2], "robots": v}
+                                       for k, v in summary.items()]}
+    with open(os.path.join(a.out, "losssweep.json"), "w") as f:
+        json.dump(doc, f, indent=1, sort_keys=True)
+    header = ["rule", "p", "acks lost", "worst direction (max)", "median", "shared RMSE / cen",
+              "shared RMSE / iso", "all RMSE / iso (worst)", "NEES/dim", "fused cf / ci"]
+    rows = []
+    for (rule, p, ack), robots in summary.items():
+        rs = robots.values()
+        rows.append([rule, "%g" % p, "%.0f %%" % (100 * ack), "%.6f" % max(r["worst_direction_max"] for r in rs),
+                     "%.6f" % max(r["worst_direction_median"] for r in rs),
+                     fmt(max(r.get("rmse_shared_to_centralized", float("nan")) for r in rs), "%.3f"),
+                     fmt(max(r.get("rmse_shared_to_isolated", float("nan")) for r in rs), "%.3f"),
+                     fmt(max(r["rmse_all_to_isolated"] for r in rs), "%.3f"),
+                     fmt(max(r["nees_per_dim"] for r in rs), "%.2f"),
+                     "%d / %d" % (sum(r["fused_cf"] for r in rs), sum(r["fused_ci"] for r in rs))])
+    title = "%s: %d runs x %d steps (seeds %d-%d); worst robot per row" % (sc.name, a.runs, steps, a.seed,
+                                                                             a.seed + a.runs - 1)
+    with open(os.path.join(a.out, "table.md"), "w") as f:
+        f.write("# %s\n\n%s\n" % (title, markdown_table(header, rows)))
+    print(title)
+    print(text_table(header, rows))
+    losssweep_figure(summary, rules, probs, acks, os.path.join(a.out, "losssweep.png"), title)
+    print("wrote %s" % ", ".join(os.path.join(a.out, f) for f in ("losssweep.json", "table.md", "losssweep.png")))
+    return 0
 
 
 def main(argv=None):

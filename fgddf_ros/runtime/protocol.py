@@ -193,3 +193,15 @@ def drop_generators(scenario, robot, neighbours, seed):
     """Seeded drop draws per link: generator ``[seed, index(neighbour), index(robot)]``."""
     order = list(scenario.robots)
     return {nb: np.random.default_rng([int(seed), order.index(nb), order.index(robot)]) for nb in neighbours}
+
+
+#: stream tag of the offline ack-loss draws (distinct from any robot index)
+ACK_STREAM = 1 << 20
+
+
+def ack_drop_generators(scenario, robot, neighbours, seed):
+    """Seeded ack-loss draws of ``robot``'s own messages per link (offline loss sweeps):
+    generator ``[seed, ACK_STREAM, index(robot), index(neighbour)]``."""
+    order = list(scenario.robots)
+    return {nb: np.random.default_rng([int(seed), ACK_STREAM, order.index(robot), order.index(nb)])
+            for nb in neighbours}

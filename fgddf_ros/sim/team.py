@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from .recording import streams
+from ..runtime.protocol import ack_drop_generators, drop_generators
 
 
 class RunResult:
@@ -66,12 +66,15 @@ def _store(res, name, agent, k):
 
 
 def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None, ci_criterion=None,
-             robots=None, nis=None, consistency=None):
+             robots=None, nis=None, consistency=None, ack_loss=0.0):
     """Run every robot of ``sc`` with ``rule`` on recording ``rec``.
 
-    Message delivery is drawn per message from the drop stream of ``seed`` (default:
-    the recording's seed), with probability ``success_prob`` (default: scenario's).
-    The sender is told whether its message was delivered (:meth:`Agent.confirm`).
+    Message delivery is drawn by the recipient, per link, with probability ``success_prob``
+    (default: scenario's), from the same seeded generators the ROS node uses
+    (:func:`~fgddf_ros.runtime.protocol.drop_generators` of ``seed``, default the recording's
+    seed): one seed gives one drop pattern offline and over ROS. The sender is told whether
+    its message was delivered (:meth:`Agent.confirm`) unless the ack is lost (probability
+    ``ack_loss``, drawn per link from :func:`~fgddf_ros.runtime.protocol.ack_drop_generators`).
     ``nis``, ``consistency``: confidences of the measurement NIS gate and of the track-to-track
     message gate that the fusion nodes apply (default off here: the Monte Carlo study and
     ``make bench`` measure the filter itself; the gates' false-rejection rates are in docs/ros.md).
@@ -79,8 +82,9 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
     rule = rule or sc.rule
     p = sc.success_prob if success_prob is None else float(success_prob)
     seed = rec.seed if seed is None else seed
-    drops = streams(seed)[2]
     names = list(robots or sc.robots)
+    drops = {r: drop_generators(sc, r, sc.neighbours(r), seed) for r in names}
+    ack_drops = {r: ack_drop_generators(sc, r, sc.neighbours(r), seed) for r in names}
     agents = {r: sc.make_agent(r, rule=rule, conservative=conservative, ci_criterion=ci_criterion,
                                consistency=consistency)
               for r in names}
@@ -105,10 +109,12 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
                     res.messages_sent[r] += 1
             res.step_time[r][k] += clock() - t0
         for msg in outbox:
-            delivered = bool(drops.random() < p)
+            rcv_drops = drops.get(msg.recipient)
+            delivered = p >= 1.0 or (rcv_drops is not None and bool(rcv_drops[msg.sender].random() < p))
             sender = agents[msg.sender]
             t0 = clock()
-            sender.confirm(msg, delivered)
+            if not (ack_loss > 0.0 and ack_drops[msg.sender][msg.recipient].random() < ack_loss):
+                sender.confirm(msg, delivered)
             res.step_time[msg.sender][k] += clock() - t0
             if delivered and msg.recipient in agents:
                 rcv = agents[msg.recipient]

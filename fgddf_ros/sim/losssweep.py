@@ -1,0 +1,88 @@
+"""Loss sweep: how conservative and how accurate each rule stays as messages and acks are lost.
+
+For every run (seeded), rule, success probability :math:`p` and ack-loss probability, the team is
+run on the same simulated data as the centralized and the isolated filters, with the recipient-side
+per-link drop draws the ROS node uses (:func:`~fgddf_ros.sim.team.run_team`). Per robot it keeps
+
+* the worst direction :func:`~fgddf_ros.analysis.metrics.worst_direction` over all steps (> 1: more
+  confident than the centralized filter somewhere);
+* the position RMSE of its shared variables and of all its variables, and their ratios to the
+  centralized and isolated filters' RMSE on the same variables;
+* the average NEES of its whole state.
+"""
+import numpy as np
+
+from ..analysis.metrics import worst_direction
+from .montecarlo import CENTRAL, error_series
+from .recording import simulate
+from .team import run_centralized, run_team
+
+
+def _worst(res, robot, cen, gidx):
+    covs, ccov = res.joint_cov[robot], cen.joint_cov[CENTRAL]
+    return max(worst_direction(covs[k], ccov[k][np.ix_(gidx, gidx)]) for k in range(len(covs)))
+
+
+def sweep_run(sc, seed, rules, probs, ack_losses, steps=None):
+    """One seeded run of every (rule, p, ack loss); returns ``{(rule, p, ack): {robot: figures}}``."""
+    rec = simulate(sc, seed, steps=steps)
+    cen = run_centralized(sc, rec)
+    gscope = cen.scopes[CENTRAL]
+    robot_vars = {r: list(rb.variables) for r, rb in sc.robots.items()}
+    holders = sc.holders
+    shared = {r: [v.name for v in vs if len(holders[v]) > 1] for r, vs in robot_vars.items()}
+    base = {"cen": error_series(sc, rec, cen, robot_vars),
+            "iso": error_series(sc, rec, run_team(sc, rec, rule="isolated"), robot_vars)}
+    gidx = {r: None for r in sc.robots}
+    out = {}
+    for rule in rules:
+        for p in probs:
+            for ack in ack_losses:
+                res = run_team(sc, rec, rule=rule, success_prob=p, seed=seed, ack_loss=ack)
+                err = error_series(sc, rec, res, robot_vars)
+                figs = {}
+                for r in sc.robots:
+                    if gidx[r] is None:
+                        gidx[r] = gscope.indices(res.scopes[r])
+                    f = {"worst_direction": _worst(res, r, cen, gidx[r]),
+                         "nees": float(np.mean(err[(r, None)]["nees"])) / err[(r, None)]["dim"]}
+                    for label, names in (("shared", shared[r]), ("all", [v.name for v in robot_vars[r]])):
+                        if not names:
+                            continue
+                        sq = {k: np.mean([np.mean(e[(r, n)]["sq_pos"]) for n in names])
+                              for k, e in (("rule", err), ("cen", base["cen"]), ("iso", base["iso"]))}
+                        f["rmse_%s" % label] = float(np.sqrt(sq["rule"]))
+                        f["rmse_%s_cen" % label] = float(np.sqrt(sq["cen"]))
+                        f["rmse_%s_iso" % label] = float(np.sqrt(sq["iso"]))
+                    d = res.diagnostics[r]["links"]
+                    f["fused_cf"] = sum(l["fused_cf"] for l in d.values())
+                    f["fused_ci"] = sum(l["fused_ci"] for l in d.values())
+                    figs[r] = f
+                out[(rule, p, ack)] = figs
+    return out
+
+
+def summarize(runs):
+    """Per (rule, p, ack) and robot: max/median worst direction over runs, RMSE ratios of the
+    run-pooled RMSE (shared and all variables) to centralized and isolated, mean NEES per dim."""
+    summary = {}
+    for key in runs[0]:
+        robots = {}
+        for r in runs[0][key]:
+            rows = [run[key][r] for run in runs]
+            wd = [x["worst_direction"] for x in rows]
+            e = {"worst_direction_max": max(wd), "worst_direction_median": float(np.median(wd)),
+                 "nees_per_dim": float(np.mean([x["nees"] for x in rows])),
+                 "fused_cf": int(sum(x["fused_cf"] for x in rows)),
+                 "fused_ci": int(sum(x["fused_ci"] for x in rows))}
+            for label in ("shared", "all"):
+                if "rmse_%s" % label not in rows[0]:
+                    continue
+                pooled = {k: float(np.sqrt(np.mean([x["rmse_%s%s" % (label, k)] ** 2 for x in rows])))
+                          for k in ("", "_cen", "_iso")}
+                e["rmse_%s" % label] = pooled[""]
+                e["rmse_%s_to_centralized" % label] = pooled[""] / pooled["_cen"]
+                e["rmse_%s_to_isolated" % label] = pooled[""] / pooled["_iso"]
+            robots[r] = e
+        summary[key] = robots
+    return summary
