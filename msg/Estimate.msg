@@ -2,7 +2,7 @@
 # its variables, so bags decode without guessing. Published on /<robot>/estimate.
 std_msgs/Header header          # stamp = time of validity of the estimate (the step's time)
 string robot
-uint32 step                     # filter step (step 0 = ~start_time)
+uint64 step                     # step on the team grid (valid at ~start_time + step dt)
 string rule                     # fusion rule
 string[] variables              # variable names, in array order
 uint32[] dims                   # their dimensions

@@ -4,8 +4,12 @@ std_msgs/Header header          # stamp = time of validity (the filter step's ti
 string sender                   # robot name of the sender (its namespace without the slash)
 string recipient                # robot name of the recipient
 uint32 seq                      # sender-side counter per link (rospy overwrites header.seq)
-uint32 step                     # filter step the information is valid at (step 0 = ~start_time)
-string rule                     # hs_cf: difference to the sender's channel filter; hs_ci, naive: marginal
+uint64 step                     # step on the team grid: valid at ~start_time + step dt (docs/ros.md)
+string rule                     # fusion rule; the arrays are the sender's marginal over the common variables
+uint32 incarnation              # random id of this run of the sender (a restarted robot picks a new one)
+uint8 prev_mode                 # how the sender fused the recipient's previous-step message: 0 not, 1 prior, 2 cf, 3 ci
+bool prev_clean                 # the sender fused no other link in the previous step
+uint32 peer_incarnation         # the recipient's incarnation in that previous-step message (0: none fused)
 string[] variables              # common variable names, in array order
 uint32[] dims                   # their dimensions
 float64[] information_vector    # zeta, length sum(dims)

@@ -30,7 +30,7 @@ def _measurement_index(bag, rt, robot):
 def _fusion_index(bag, scope, sender, recipient):
     """Recorded messages ``sender -> recipient`` by seq, variables resolved in ``scope`` (exact names)."""
     return {m.seq: FusionMessage(m.sender, m.recipient, m.step, m.rule, [scope.by_name(n) for n in m.variables],
-                                 m.zeta, m.Lambda, seq=m.seq, stamp=m.stamp)
+                                 m.zeta, m.Lambda, seq=m.seq, stamp=m.stamp, header=m.header)
             for m in bag.fusion.get((sender, recipient), [])}
 
 
@@ -108,7 +108,8 @@ def reconstruct(bag, sc, robot, check=None):
     one into it (nothing is asserted here: see :func:`check_replay`).
     """
     st = _settings(bag, robot)
-    rt = RobotRuntime(sc, robot, rule=st["rule"], conservative=st["conservative"])
+    rt = RobotRuntime(sc, robot, rule=st["rule"], conservative=st["conservative"],
+                      start_step=st.get("start_step", 0), incarnation=st.get("incarnation", 0))
     agent = rt.agent
     meas = _measurement_index(bag, rt, robot)
     incoming = {nb: _fusion_index(bag, agent.scope, nb, robot) for nb in agent.links}
@@ -190,15 +191,18 @@ def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
         settings[r] = st
         rts[r] = RobotRuntime(sc, r, rule=st["rule"], conservative=st["conservative"],
                               success_prob=st["success_prob"], seed=st["seed"], start_time=st["start_time"],
-                              latency=st.get("latency"), late_margin=st.get("late_margin"))
+                              latency=st.get("latency"), late_margin=st.get("late_margin"),
+                              start_step=st.get("start_step", 0), incarnation=st.get("incarnation", 0))
         idx = _measurement_index(bag, rts[r], r)
         meas[r] = {rec.step: [(key, idx[key]) for key in rec.measurements] for rec in bag.estimates[r]}
     last = min(bag.estimates[r][-1].step for r in robots)
     out = {r: [] for r in robots}
-    for k in range(1, last + 1):
+    for k in range(min(rt.agent.step for rt in rts.values()) + 1, last + 1):
         outbox = []
         for r in robots:
             rt = rts[r]
+            if rt.agent.step >= k:    # joined the team later
+                continue
             now = rt.step_time(k) + rt.latency
             for key, m in meas[r].get(k, []):
                 rt.queue_measurement(rt.step_time(k), key[0], key[1], m)

@@ -32,7 +32,8 @@ def fusion_fields(m):
     """The canonical bytes (runtime.auth) of a ``fgddf_ros/FusionMessage``."""
     return auth.fusion_bytes(m.sender, m.recipient, m.seq, m.step, m.rule, list(m.variables), list(m.dims),
                              stamp_ns(m.header), np.asarray(m.information_vector, dtype=float),
-                             np.asarray(m.information_matrix, dtype=float))
+                             np.asarray(m.information_matrix, dtype=float),
+                             (m.incarnation, m.prev_mode, m.prev_clean, m.peer_incarnation))
 
 
 def ack_fields(m):
@@ -50,6 +51,10 @@ def fusion_to_msg(m, frame_id="world", key=None):
     out.dims = [v.dim for v in m.variables]
     out.information_vector = np.asarray(m.zeta, dtype=float).tolist()
     out.information_matrix = np.asarray(m.Lambda, dtype=float).ravel().tolist()
+    h = m.header
+    if h is not None:
+        out.incarnation, out.prev_mode, out.prev_clean = h.incarnation, h.prev_mode, h.prev_clean
+        out.peer_incarnation = h.peer_incarnation
     out.auth = auth.sign(key, fusion_fields(out)) if key is not None else b""
     return out
 

@@ -8,15 +8,21 @@ Private parameters (``~name``, type, default):
 * ``~conservative`` (str, scenario's): ``conditional``, ``uniform`` or ``none``.
 * ``~success_prob`` (float in [0, 1], scenario's): probability a received fusion message is kept.
 * ``~seed`` (int, 0): seeds the drop draws.
-* ``~start_time`` (float, s of ROS time, 0): time of step 0, the same for every robot
-  of the team; 0 means the next multiple of dt after start-up (fine for one robot only).
+* ``~start_time`` (float, s of ROS time, 0): the epoch of the team's step grid: step k is valid
+  at ``start_time + k dt``. The default 0 puts the grid on multiples of dt of ROS time (the Unix
+  epoch on wall time), so robots started in any order, at any time, with nothing else agree on
+  step numbers. A node joins at the grid step due when it starts (no catching up from the epoch);
+  a start time in the future is waited for.
 * ``~latency`` (float s, 0.3 dt): a step is processed this long after its time.
 * ``~late_margin`` (float s, 0.3 dt): fusion messages of step k are fused until
   ``t_{k+1} - late_margin`` so that their acks reach the sender within the step.
 * ``~max_catchup`` (float s, 30): the largest gap between the node's clock and the step
   due that the node catches up (after a stall, step by step, with the queued measurements).
-  A start time further in the past, or a clock jump larger than this, ends the node with an
-  error naming ``~start_time``, the clock (wall or sim) and both times: no silent busy loop.
+  A clock jump larger than this ends the node with an error naming the clock (wall or sim) and
+  both times: no silent busy loop.
+* ``~clock_offset`` (float s, 0): added to every ROS time the node reads (its own clock only;
+  stamps it receives are unchanged): emulates a robot whose clock is off by this much (chrony
+  over WiFi: tens of ms) when all robots share one machine's clock.
 * ``~max_start_wait`` (float s, 600): a start time further in the future of the clock is an
   error (nearer ones are waited for, logged once).
 * ``~shutdown_grace`` (float s, 0.3): on SIGINT/SIGTERM the node finishes the current step,
@@ -41,7 +47,7 @@ publishes ``fusion/to_<peer>``, ``fusion/ack_to_<peer>``, ``estimate`` (fgddf_ro
 ``targets/<variable>`` (geometry_msgs/PoseWithCovarianceStamped), ``ellipses``
 (visualization_msgs/MarkerArray, 2-sigma) and ``/diagnostics``.
 """
-import math
+import os
 import signal
 import threading
 import time
@@ -60,6 +66,7 @@ from ..msg import Estimate as EstimateMsg
 from ..msg import FusionAck as AckMsg
 from ..msg import FusionMessage as FusionMsg
 from ..msg import Measurement as MeasurementMsg
+from ..runtime.clock import StepClock
 from ..runtime.robot import RobotRuntime
 from ..runtime import auth
 from . import convert, params
@@ -103,13 +110,15 @@ class FusionNode:
         self.last_intake = time.monotonic()
         self.newest_intake = None   # stamp of the newest measurement received (any status)
         self.catchups = 0           # times the loop caught up several steps (stall, late start)
-        if not start:   # (with ~start_time set, nothing waits: topics come up before /clock does)
-            start = math.ceil(self._wait_for_time() / sc.dt) * sc.dt
-            rospy.logwarn("%s: ~start_time not set; step 0 is at %.3f (set the same ~start_time on every "
-                          "robot of the team)" % (robot, start))
+        self.clock_offset = params.number("clock_offset", 0.0, -10.0, 10.0)
+        now = self._wait_for_time()
+        first = max(0, StepClock(start, sc.dt, latency, late).due_step(now))   # the grid step due now
+        # a random id of this run: a neighbour that sees it change resets the link (docs/conservative.md)
+        self.incarnation = int.from_bytes(os.urandom(4), "little") or 1
         self.sc, self.robot = sc, robot
         self.rt = RobotRuntime(sc, robot, rule=rule, conservative=cons, success_prob=p, seed=seed,
-                               start_time=start, latency=latency, late_margin=late)
+                               start_time=start, latency=latency, late_margin=late, start_step=first,
+                               incarnation=self.incarnation)
         self.lock = threading.Lock()
         self.pub_est = rospy.Publisher("estimate", EstimateMsg, queue_size=20)
         self.pub_ell = rospy.Publisher("ellipses", MarkerArray, queue_size=5)
@@ -132,6 +141,7 @@ class FusionNode:
                                               queue_size=100))
         self.settings = {"robot": robot, "scenario_name": sc.name, "rule": rule, "conservative": cons,
                          "success_prob": p, "seed": seed, "start_time": start, "dt": sc.dt,
+                         "start_step": first, "incarnation": self.incarnation, "clock_offset": self.clock_offset,
                          "latency": latency, "late_margin": late, "neighbours": list(self.rt.agent.links),
                          "check_publisher": self.check_publisher, "publisher_pattern": self.publisher_pattern,
                          "team_key": self.key is not None,
@@ -143,15 +153,18 @@ class FusionNode:
                       % (robot, sc.name, rule, cons, p, seed, start, sc.dt, latency, late,
                          ", ".join(self.rt.agent.links)))
 
+    def now(self):
+        """ROS time as this node sees it: the clock plus ``~clock_offset``."""
+        return rospy.get_rostime().to_sec() + self.clock_offset
+
     def _running(self):
         return not self.stop.is_set() and not rospy.is_shutdown()
 
     def _wait_for_time(self):
         """Wait until ROS time is non-zero (sim time starts at 0 until /clock arrives)."""
         while self._running():
-            t = rospy.get_rostime().to_sec()
-            if t > 0:
-                return t
+            if rospy.get_rostime().to_sec() > 0:
+                return self.now()
             self.stop.wait(0.01)
         return 0.0
 
@@ -159,12 +172,12 @@ class FusionNode:
         """Wait until ROS time ``t`` or a stop request; wall waits are short so SIGINT acts at once."""
         wall = rospy.rostime.is_wallclock()
         while self._running():
-            now = rospy.get_rostime().to_sec()
+            now = self.now()
             if now >= t:
                 return now
             # sim time may run faster than the wall: poll it at 100 Hz; wall time: sleep the rest
             self.stop.wait(min(t - now, 0.1) if wall else 0.01)
-        return rospy.get_rostime().to_sec()
+        return self.now()
 
     def clock_name(self):
         return "wall time" if rospy.rostime.is_wallclock() else "sim time (/clock)"
@@ -199,7 +212,7 @@ class FusionNode:
         t = m.header.stamp.to_sec()
         if self.newest_intake is None or t > self.newest_intake:
             self.newest_intake = t
-        now = rospy.get_rostime().to_sec()
+        now = self.now()
         with self.lock:
             status = self.rt.on_measurement(t, m.source, m.seq, m.sensor, list(m.variables), m.landmark,
                                             list(m.value), list(m.covariance), now=now if now > 0 else None)
@@ -214,7 +227,7 @@ class FusionNode:
         return caller == self.publisher_pattern.format(robot=sender)
 
     def on_fusion(self, m):
-        now = rospy.get_rostime().to_sec()
+        now = self.now()
         if not (self._publisher_ok(m, m.sender) and
                 (self.key is None or auth.verify(self.key, convert.fusion_fields(m), m.auth))):
             with self.lock:
@@ -248,7 +261,7 @@ class FusionNode:
                               % (self.robot, ack.recipient, ack.reason, detail))
 
     def on_ack(self, m):
-        now = rospy.get_rostime().to_sec()
+        now = self.now()
         ok = self._publisher_ok(m, m.sender) and (self.key is None or auth.verify(self.key, convert.ack_fields(m),
                                                                                    m.auth))
         with self.lock:
@@ -337,7 +350,7 @@ class FusionNode:
         """What is wrong since the last diagnostics: links that fused nothing for more than 1 s,
         rejections above REJECTION_RATE_WARN per period, unauthenticated traffic, channel-filter
         desyncs (a positive ack after its step). Runs once per period (publish_diagnostics)."""
-        now = rospy.get_rostime().to_sec()
+        now = self.now()
         out = []
 
         def increase(key, value):   # growth of a counter since the last period
@@ -381,7 +394,7 @@ class FusionNode:
         t0 = time.monotonic()
         self.stop.wait(0.2)
         while self._running() and time.monotonic() - t0 < 1.0:
-            now = rospy.get_rostime().to_sec()
+            now = self.now()
             if self.newest_intake is not None and self.newest_intake >= now - 2.0 * self.rt.dt:
                 return
             if time.monotonic() - max(self.last_intake, t0 + 0.2) > 0.1:
@@ -397,7 +410,7 @@ class FusionNode:
         last = now
         next_diag = now + self.diag_period
         while self._running():
-            now = rospy.get_rostime().to_sec()
+            now = self.now()
             if now + 1e-6 < last:
                 rospy.logerr("%s: ROS time moved backwards (%.3f -> %.3f); stopping (restart the node, e.g. "
                              "after restarting rosbag play)" % (self.robot, last, now))
@@ -417,7 +430,7 @@ class FusionNode:
                 self.catchups += 1
                 self._drain()
                 self.loop_wall = time.monotonic()
-                now = max(now, rospy.get_rostime().to_sec())
+                now = max(now, self.now())
             with self.lock:
                 outgoing, acks = self.rt.tick(now)
                 records = self.rt.take_finished()

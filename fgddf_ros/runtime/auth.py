@@ -60,9 +60,10 @@ def _nanoseconds(stamp):
     return int(round(float(stamp) * 1e9))
 
 
-def fusion_bytes(sender, recipient, seq, step, rule, names, dims, stamp, zeta, Lambda):
-    """Canonical bytes of a fusion message."""
-    parts = [b"fgddf/FusionMessage", sender, recipient, seq, step, rule, len(names)] + list(names) + \
+def fusion_bytes(sender, recipient, seq, step, rule, names, dims, stamp, zeta, Lambda, account=(0, 0, 0, 0)):
+    """Canonical bytes of a fusion message (``account``: incarnation, prev_mode, prev_clean, peer_incarnation)."""
+    parts = [b"fgddf/FusionMessage", sender, recipient, seq, step, rule] + [int(x) for x in account] + \
+        [len(names)] + list(names) + \
         [len(dims)] + [int(d) for d in dims] + [_nanoseconds(stamp), np.asarray(zeta, dtype=float),
                                                 np.asarray(Lambda, dtype=float)]
     return b"".join(_field(p) for p in parts)

@@ -19,9 +19,11 @@ Rule (every message is counted exactly once, under one reason; see
 * a second message for a step already fused is a ``duplicate``; invalid content is
   rejected by the engine with its reason (:data:`~fgddf_ros.engine.REJECT_REASONS`);
 * every fusion message that is not a duplicate gets an ack saying whether it was
-  fused. The sender adds its own message to the channel filter only on a positive ack
-  received while it is still in that step; a positive ack that arrives later is
-  counted as ``late_ack_fused`` (the two channel filters then differ).
+  fused. Acks feed the counters and the recorded delivery only: ``hs_cf`` reconciles its
+  channel filters from the accounts the messages carry (:mod:`fgddf_ros.engine.channel`),
+  so a lost or late ack (``late_ack``, ``late_ack_fused``) changes no estimate;
+* a new incarnation of a sender (it restarted) is counted (``peer_restarts``) and its
+  message numbering is tracked afresh; the engine treats the link as reset.
 """
 import numpy as np
 
@@ -61,6 +63,7 @@ class MessageProtocol:
         self.on_confirmed = on_confirmed or (lambda recipient, seq, delivered: None)
         self.future = {nb: {} for nb in agent.links}
         self.last_seq = {}   # neighbour -> highest seq seen (for missing messages)
+        self.incarnations = {}   # neighbour -> incarnation of its last valid message
 
     def _ack(self, msg, fused, reason, now):
         return Ack(self.robot, msg.sender, msg.step, msg.seq, fused, reason, now)
@@ -91,6 +94,13 @@ class MessageProtocol:
         except MessageError as e:
             return self._ack(msg, False, e.reason, now)
         c["last_age"] = now - msg.stamp
+        inc = msg.incarnation
+        known = self.incarnations.get(msg.sender)
+        if known != inc:   # first message, or the sender restarted: its numbering starts again
+            if known is not None:
+                c["peer_restarts"] += 1
+                self.last_seq.pop(msg.sender, None)
+            self.incarnations[msg.sender] = inc
         if self.agent.step - self.future_steps <= msg.step <= self.agent.step + self.future_steps:
             self._track_seq(c, msg.sender, msg.seq)
         if self.success_prob < 1.0 and not self.drop_rngs[msg.sender].random() < self.success_prob:

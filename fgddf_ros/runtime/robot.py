@@ -39,13 +39,19 @@ class RobotRuntime:
         Seconds; default ``0.3 dt`` each (see the module docstring).
     max_buffer : int
         Future messages kept per link.
+    start_step : int
+        The step of the team grid the robot starts from (its prior); the first step processed is
+        the next one. A robot that starts late (or restarts) joins at the grid step due.
+    incarnation : int
+        Random id of this run of the robot, carried by its fusion messages (0 offline).
     """
 
     def __init__(self, scenario, robot, rule=None, conservative=None, success_prob=None, seed=0,
-                 start_time=0.0, latency=None, late_margin=None, max_buffer=10):
+                 start_time=0.0, latency=None, late_margin=None, max_buffer=10, start_step=0, incarnation=0):
         self.sc = scenario
         self.robot = robot
-        self.agent = scenario.make_agent(robot, rule=rule, conservative=conservative)
+        self.agent = scenario.make_agent(robot, rule=rule, conservative=conservative,
+                                         incarnation=incarnation, start_step=start_step)
         dt = scenario.dt
         self.clock = StepClock(start_time, dt, 0.3 * dt if latency is None else latency,
                                0.3 * dt if late_margin is None else late_margin)
@@ -59,7 +65,7 @@ class RobotRuntime:
                                         self._record_fused, scenario.integrity.future_steps,
                                         self._record_confirmed)
         self.nis = scenario.integrity.nis
-        self.record = self._new_record(0)
+        self.record = self._new_record(self.agent.step)
         self._fill_record()
         self.finished = []                     # EstimateRecords waiting to be published
 

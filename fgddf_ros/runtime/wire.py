@@ -9,6 +9,7 @@ matched exactly against a scope and sizes are checked; a bad message raises
 import numpy as np
 
 from ..engine import FusionMessage, MessageError
+from ..engine.channel import MODE_NAMES, Header
 from .records import Ack, EstimateRecord, MeasurementRecord
 
 
@@ -51,8 +52,13 @@ def decode_fusion(msg, scope=None):
     if z.size != n:
         raise MessageError("wrong_dims", "information vector has %d values for dimension %d" % (z.size, n))
     L = _matrix(msg.information_matrix, n, "information matrix")
+    mode = int(getattr(msg, "prev_mode", 0))
+    if mode not in MODE_NAMES:
+        raise MessageError("wrong_dims", "prev_mode %d is none of %s" % (mode, sorted(MODE_NAMES)))
+    header = Header(mode, bool(getattr(msg, "prev_clean", False)), int(getattr(msg, "incarnation", 0)),
+                    int(getattr(msg, "peer_incarnation", 0)))
     return FusionMessage(msg.sender, msg.recipient, int(msg.step), msg.rule, variables, z, L, seq=int(msg.seq),
-                         stamp=stamp_of(msg.header))
+                         stamp=stamp_of(msg.header), header=header)
 
 
 def decode_ack(msg):

@@ -135,11 +135,13 @@ class Scenario:
         return product_of([InfoGaussian.from_moments([v], self.specs[v].prior_mean, self.specs[v].prior_cov)
                            for v in variables])
 
-    def make_agent(self, robot, rule=None, conservative=None, ci_criterion=None, consistency=True):
+    def make_agent(self, robot, rule=None, conservative=None, ci_criterion=None, consistency=True,
+                   incarnation=0, start_step=0):
         """The :class:`~fgddf_ros.engine.Agent` of ``robot`` with this scenario's settings.
 
         ``consistency``: True for the scenario's track-to-track message gate
         (``integrity.consistency``, what the fusion nodes run), None for none, or a confidence.
+        ``incarnation``, ``start_step``: see :class:`~fgddf_ros.engine.Agent`.
         """
         if robot not in self.robots:
             raise ScenarioError("robots", "unknown robot %r (known: %s)" % (robot, ", ".join(self.robots)))
@@ -150,7 +152,8 @@ class Scenario:
                      self.neighbours(robot), rule=rule, conservative=conservative or self.conservative,
                      holders=self.holders, rule_options=opts, filter_options=self.filter_options,
                      gates=MessageGates(self.integrity.information_max, self.integrity.mean_max,
-                                        self.integrity.consistency if consistency is True else consistency))
+                                        self.integrity.consistency if consistency is True else consistency),
+                     incarnation=incarnation, start_step=start_step)
 
     def make_centralized(self):
         """The centralized estimator over :attr:`global_variables`, fed every robot's data."""
