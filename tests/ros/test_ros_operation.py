@@ -8,7 +8,8 @@
 * a fusion node stopped (SIGSTOP) for 5 s: the queued measurements are used, not dropped;
 * SIGINT: the last step's estimate and the final diagnostics still reach a subscriber, and
   the node is gone within 1 s;
-* a start time far from the node's clock: a clear error naming ~start_time and the clock.
+* a start time far in the future of the node's clock: a clear error naming ~start_time and the clock
+  (one in the past is the epoch of the step grid: the node joins at the step due).
 
 Every process is stopped by ``Managed.stop`` (process groups); every wait is bounded.
 """
@@ -275,7 +276,7 @@ def test_sigint_ends_a_waiting_node_within_one_second(ros_master):
         node.stop()
 
 
-@pytest.mark.parametrize("offset, words", [(-1e6, "in the past"), (1e6, "in the future")])
+@pytest.mark.parametrize("offset, words", [(1e6, "in the future")])   # a past one joins the grid
 def test_unreachable_start_time_is_a_clear_error(ros_master, offset, words):
     env, d = ros_master
     name = "far_start_%d" % (offset > 0)
