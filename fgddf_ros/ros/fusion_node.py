@@ -111,7 +111,10 @@ class FusionNode:
         self.newest_intake = None   # stamp of the newest measurement received (any status)
         self.catchups = 0           # times the loop caught up several steps (stall, late start)
         self.clock_offset = params.number("clock_offset", 0.0, -10.0, 10.0)
-        now = self._wait_for_time()
+        if start and not rospy.get_rostime().to_sec() > 0:
+            now = start   # sim time before /clock, start time set: nothing waits (topics come up first)
+        else:
+            now = self._wait_for_time()
         first = max(0, StepClock(start, sc.dt, latency, late).due_step(now))   # the grid step due now
         # a random id of this run: a neighbour that sees it change resets the link (docs/conservative.md)
         self.incarnation = int.from_bytes(os.urandom(4), "little") or 1

@@ -92,7 +92,7 @@ def test_a_restarted_robot_rejoins_at_once_and_nothing_is_counted_twice(restart_
             ag.predict(controls=rec.controls[k])
             ag.update(rec.measurements[r][k])
         ma, mb = a.outgoing("robot2"), b.outgoing("robot1")
-        info = a.receive(mb)
+        a.receive(mb)
         b.receive(ma)
         modes[step] = a.links["robot2"].mode
         assert a.step == b.step == step
