@@ -16,6 +16,6 @@ string[] measurement_sources    # measurements used in this step: Measurement.so
 uint32[] measurement_seqs       # ... and Measurement.seq
 string[] confirmed_recipients   # own fusion messages of this step whose ack was applied: recipients ...
 uint32[] confirmed_seqs         # ... their seq numbers
-bool[] confirmed_delivered      # ... and whether the ack said fused (the channel filter counts them)
+bool[] confirmed_delivered      # ... and whether the ack said fused (counters; no filter depends on acks)
 string[] sent_recipients        # own fusion messages sent in this step (none in a caught-up step): recipients ...
 uint32[] sent_seqs              # ... and their seq numbers

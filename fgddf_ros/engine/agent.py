@@ -27,7 +27,7 @@ from scipy.stats import chi2
 from .conservative import ConservativeLayout, make_scheme
 from .errors import InputError, MessageError, PhaseError, UnknownVariableError
 from .channel import FALLBACK_REASONS, FUSED_CF, FUSED_CI, NOT_FUSED, PRIOR, Header, LinkStep
-from .fusion import FusionMessage, ci_combine, ci_weight, make_rule
+from .fusion import FusionMessage, ci_combine, ci_factor, ci_weight, make_rule
 from .gaussian import schur_marginal, trailing_marginal
 from .information_filter import InformationFilter
 from .errors import NotPositiveDefiniteError
@@ -162,7 +162,7 @@ class Link:
                 w = 1.0 - w
             return z - marg_z, L - marg_L, w
         w = ci_weight(marg_L, L_in)
-        return (1.0 - w) * (z_in - marg_z), (1.0 - w) * (L_in - marg_L), w
+        return ci_factor(marg_z, marg_L, z_in, L_in, w) + (w,)
 
     def snapshot(self):
         """Counters as a plain dict."""
@@ -402,8 +402,9 @@ class Agent:
     def confirm(self, message, delivered):
         """Tell the agent whether its outgoing ``message`` was delivered.
 
-        Must be called in the step the message was produced in. ``hs_cf`` adds a
-        delivered message to the link's channel filter; a lost one leaves it as is.
+        Must be called in the step the message was produced in. It feeds the link's counters
+        only: no rule's estimate depends on it (``hs_cf`` reconciles from the messages' accounts,
+        :mod:`.channel`).
         """
         link = self._link(message.recipient)
         out = link.outbox
@@ -415,7 +416,6 @@ class Agent:
                              % (self.name, message.recipient, message.step))
         link.confirmed = True
         if delivered:
-            self.rule.delivered(link, out.zeta, out.Lambda)
             link.delivered += 1
 
     def acknowledge(self, neighbour, step, seq, delivered):
@@ -509,8 +509,7 @@ class Agent:
         (Bar-Shalom, Li & Kirubarajan 2001, 11.2.2; docs/theory.md §10): :math:`P_i + P_j` bounds
         the covariance of the difference when the two estimates are positively correlated
         (they share the common information), so the test is conservative. The sender's
-        marginal is the message itself (``hs_ci``, ``naive``) or, for ``hs_cf``, the message plus
-        the link's channel filter. Rejects ``inconsistent``.
+        marginal is the message itself (every rule sends its marginal). Rejects ``inconsistent``.
         """
         try:
             c_i = cholesky(mL, "own common marginal")
@@ -585,7 +584,6 @@ class Agent:
             self._reject(msg.sender, "out_of_bounds", "fused mean up to %.3g, bound %.3g"
                          % (np.abs(mu).max(), self.gates.mean_max))
         f.set_information(newz, newL, chol=c)
-        self.rule.received(link, z_in, L_in)
         mode = info.pop("mode", None)
         if mode is not None:   # hs_cf: this end's account of the step (channel.LinkStep)
             link.peer, link.peer_incarnation = (z_in, L_in), msg.incarnation

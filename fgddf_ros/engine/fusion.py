@@ -206,6 +206,12 @@ def ci_combine(first, second):
     return w * first[0] + (1.0 - w) * second[0], w * first[1] + (1.0 - w) * second[1], w
 
 
+def ci_factor(marg_z, marg_L, z_in, L_in, w):
+    """The fusion factor of covariance intersection with weight ``w`` on the own marginal:
+    fused minus own, :math:`(1-\omega)\,(\zeta_{in}-\zeta, \Lambda_{in}-\Lambda)`."""
+    return (1.0 - w) * (z_in - marg_z), (1.0 - w) * (L_in - marg_L)
+
+
 def ci_objective(La, Lb, w, criterion="logdet"):
     """:math:`J(\\omega)` evaluated directly (for tests and diagnostics)."""
     L = w * La + (1.0 - w) * Lb
@@ -240,12 +246,6 @@ class FusionRule:
     def fuse(self, link, marg_z, marg_L, z_in, L_in, msg=None):
         """Fusion factor ``(dz, dL, info)`` from a received payload; ``info`` holds e.g. omega."""
         raise NotImplementedError
-
-    def delivered(self, link, z_out, L_out):
-        """Book-keeping once the caller confirms an outgoing payload was delivered."""
-
-    def received(self, link, z_in, L_in):
-        """Book-keeping after a received payload was fused."""
 
 
 class HsCf(FusionRule):
@@ -299,8 +299,7 @@ class HsCi(FusionRule):
 
     def fuse(self, link, marg_z, marg_L, z_in, L_in, msg=None):
         w = ci_weight(marg_L, L_in, self.criterion)
-        # fused - own = (w - 1) own + (1 - w) in
-        return (1.0 - w) * (z_in - marg_z), (1.0 - w) * (L_in - marg_L), {"omega": w}
+        return ci_factor(marg_z, marg_L, z_in, L_in, w) + ({"omega": w},)
 
 
 class Naive(FusionRule):

@@ -379,7 +379,7 @@ class FusionNode:
                 out.append("%d messages from %s missing (lost, or dropped by a full subscriber queue)" % (n, nb))
             n = increase((nb, "desync"), c["late_ack_fused"])
             if n > 0:
-                out.append("channel filter to %s desynchronised (%d late positive acks)" % (nb, n))
+                out.append("%d positive acks from %s arrived after their step" % (n, nb))
         n = increase("measurements_missing", d["measurements"].get("missing", 0))
         if n > 0:
             out.append("%d measurements missing (lost, or dropped by a full subscriber queue)" % n)
