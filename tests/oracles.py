@@ -46,3 +46,91 @@ class OracleKF:
     def get(self, name):
         o, d = self.off[name], self.dim[name]
         return self.x[o:o + d].copy(), self.P[o:o + d, o:o + d].copy()
+
+    def block(self, names):
+        """Mean and joint covariance of ``names`` (in that order)."""
+        idx = np.concatenate([np.arange(self.off[n], self.off[n] + self.dim[n]) for n in names])
+        return self.x[idx].copy(), self.P[np.ix_(idx, idx)].copy()
+
+    def add_prior(self, raw, name):
+        """Condition on the prior of ``name`` as an independent observation of its whole block
+        (a robot that starts or restarts brings its prior into the team)."""
+        o, d = self.off[name], self.dim[name]
+        pr = raw["variables"][name]["prior"]
+        H = np.zeros((d, len(self.x)))
+        H[:, o:o + d] = np.eye(d)
+        R = pr["cov"] * np.eye(d)
+        S = H @ self.P @ H.T + R
+        K = self.P @ H.T @ np.linalg.inv(S)
+        self.x = self.x + K @ (np.broadcast_to(pr["mean"], d) - H @ self.x)
+        I_KH = np.eye(len(self.x)) - K @ H
+        self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
+
+
+def sensor_of(raw, robot, m):
+    """The scenario's sensor entry of a recorded measurement, with the recorded R."""
+    for s in raw["robots"][robot]["sensors"]:
+        names = ([s["target"]] if s["type"] == "biased_position" else []) + [s["bias"]]
+        if s["type"] == m.sensor and names == list(m.variables):
+            s = dict(s)
+            s["R"] = np.diag(np.asarray(m.cov).reshape(2, 2)).tolist()
+            return s
+    raise KeyError(m.sensor)
+
+
+def team_worst_directions(bag, raw, dt):
+    """Worst direction of every recorded estimate against a centralized covariance-form Kalman
+    filter that knows everything the team knew:
+
+    * the prior of each robot's variables at the step each run of its node started
+      (``start_step`` of each recorded settings message: a restart is a new run);
+    * at each step, every measurement a robot's node used (the recorded Estimate lists) and, for
+      a step a run processed but did not record (before the recorder connected, or the steps
+      before it was killed), every measurement stamped in that step (a superset: still a bound).
+
+    Returns ``{robot: [(step, worst direction)]}``; worst direction = largest generalized
+    eigenvalue of (recorded information, oracle information) on the robot's variables.
+    """
+    from scipy.linalg import eigh
+    robots = sorted(bag.estimates)
+    recs = {r: {} for r in robots}
+    for r in robots:
+        for e in bag.estimates[r]:
+            recs[r].setdefault(e.step, e)   # the shutdown flush repeats the current step
+    starts = {r: sorted(int(st["start_step"]) for st in bag.settings_history[r]) for r in robots}
+    # steps each robot processed: from each run's start to the next run's start (or the end)
+    last_seen = {r: max(list(recs[r]) + [m.step for (s, _), ms in bag.fusion.items() if s == r for m in ms])
+                 for r in robots}
+    meas = {r: {m.key: m for m in bag.measurements.get(r, [])} for r in robots}
+    by_stamp = {}
+    for r in robots:
+        t0 = bag.settings[r]["start_time"]
+        for m in bag.measurements.get(r, []):
+            by_stamp.setdefault((r, int(round((m.stamp - t0) / dt))), []).append(m)
+    cen = OracleKF(raw, list(raw["variables"]))
+    first = min(min(v) for v in starts.values())
+    last = max(last_seen.values())
+    out = {r: [] for r in robots}
+    for k in range(first, last + 1):
+        if k > first:
+            cen.predict()
+        for r in robots:
+            if k in starts[r] and k > first:   # at the first step the oracle's own prior is theirs
+                for name in raw["robots"][r]["variables"]:
+                    cen.add_prior(raw, name)
+            if k in recs[r]:
+                ms = [meas[r][key] for key in recs[r][k].measurements]
+            elif starts[r][0] < k <= last_seen[r]:
+                ms = by_stamp.get((r, k), [])
+            else:
+                ms = []
+            for m in ms:
+                cen.update(sensor_of(raw, r, m), m.value)
+        for r in robots:
+            e = recs[r].get(k)
+            if e is None:
+                continue
+            _, Pc = cen.block(list(e.variables))
+            w = eigh(np.linalg.inv(e.cov), np.linalg.inv(Pc), eigvals_only=True)
+            out[r].append((k, float(w.max())))
+    return out

@@ -34,8 +34,12 @@ class BagData:
     acks : dict (sender, recipient) -> list of Ack
     measurements : dict robot -> list of MeasurementRecord
     mocap : dict body -> (stamps, xy) arrays
-    settings : dict robot -> dict (the fusion node's latched settings)
+    settings : dict robot -> dict (the fusion node's latched settings; the last run's)
+    settings_history : dict robot -> list of dict, one per run of the node (incarnation) in the
+        order recorded: a robot that restarted has several (each with its ``start_step``)
     diagnostics : dict status name -> dict key -> value (last message)
+    diagnostic_levels : dict status name -> list of (stamp, level, message), every message in order
+        (level 0 OK, 1 WARN, 2 ERROR)
     foreign : dict (sender, recipient) -> int
         Fusion messages and acks recorded from a publisher that was not the sender's node
         (removed from ``fusion`` and ``acks``).
@@ -45,6 +49,8 @@ class BagData:
         self.path = path
         self.estimates, self.fusion, self.acks, self.measurements = {}, {}, {}, {}
         self.mocap, self.settings, self.diagnostics = {}, {}, {}
+        self.diagnostic_levels = {}
+        self.settings_history = {}
         self.foreign = {}   # (sender, recipient) -> fusion messages and acks from another publisher
         self.topics = {}
 
@@ -163,7 +169,11 @@ def _collect(out, topic, msgtype, m):
             out.mocap.setdefault(parts[-2], []).append((stamp(m.header), m.pose.position.x, m.pose.position.y))
     elif msgtype == "std_msgs/msg/String" and topic.endswith("/settings"):
         robot = topic.strip("/").split("/")[0]
-        out.settings[robot] = yaml.safe_load(m.data)
+        st = out.settings[robot] = yaml.safe_load(m.data)
+        hist = out.settings_history.setdefault(robot, [])
+        if not hist or hist[-1].get("incarnation") != st.get("incarnation"):
+            hist.append(st)
     elif msgtype == "diagnostic_msgs/msg/DiagnosticArray":
         for st in m.status:
             out.diagnostics[st.name] = {kv.key: kv.value for kv in st.values}
+            out.diagnostic_levels.setdefault(st.name, []).append((stamp(m.header), int(st.level), st.message))

@@ -13,6 +13,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from .bagio import BagError, read_bag
+from .centralized import NoCommonStart, compare_to_centralized
 from ..engine import message_floats
 from .metrics import nees, nees_bounds
 from .report import fmt, text_table
@@ -41,6 +42,10 @@ def evaluate_bag(path, alpha=0.05, truth=None):
     summary["bag"] = os.path.basename(path)
     summary["links"] = link_counts(bag)
     summary["diagnostics"] = bag.diagnostics
+    try:
+        summary["centralized"] = compare_to_centralized(bag, sc, from_bag_data(bag) if truth is None else truth)
+    except NoCommonStart as e:
+        summary["centralized"] = {"unavailable": str(e)}
     return summary, series, sc
 
 
@@ -141,6 +146,16 @@ def print_summary(summary):
     if summary.get("truth_out_of_time"):
         print("truth for %s has no sample within 1 ms of any estimate stamp (%s): check that truth and "
               "bag use the same clock" % (", ".join(summary["truth_out_of_time"]), summary.get("truth")))
+    cen = summary.get("centralized", {})
+    if "unavailable" in cen:
+        print("\nno centralized reference: %s" % cen["unavailable"])
+    elif cen:
+        print("\nagainst the centralized filter on the recorded measurements (worst direction > 1: the robot "
+              "claims more than the optimal filter knows)")
+        print(text_table(["robot", "steps", "worst direction max", "median", "RMSE / centralized"],
+                         [[r, c["steps"], fmt(c["worst_direction_max"], "%.6f"), fmt(c["worst_direction_median"], "%.6f"),
+                           ", ".join("%s %.3f" % kv for kv in c["rmse_to_centralized"].items()) or "-"]
+                          for r, c in cen.items()]))
     lrows = [[k, v["messages"], v["floats_sent"], v["fused"], sum(v["not_fused"].values()),
               ", ".join("%s %d" % kv for kv in sorted(v["not_fused"].items())) or "-"]
              for k, v in summary.get("links", {}).items()]

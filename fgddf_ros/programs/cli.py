@@ -7,6 +7,8 @@ scaling             per-robot step time of chain networks of growing size
 evaluate BAG...     errors, NEES, lambda/omega and link counts of recorded runs
 replay BAG          re-run the engine on a bag's measurements (same or other settings)
 losssweep CONFIG    worst direction and accuracy of rules under message and ack loss
+experiment CONFIG   the whole team over ROS (private roscore, one robot.launch per robot,
+                    recorder), then its evaluation; needs ROS (the only subcommand that does)
 """
 import os
 
@@ -21,6 +23,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..engine.errors import FgddfError  # noqa: E402
+from . import experiment  # noqa: E402
 from ..engine.fusion import RULES, message_floats  # noqa: E402
 from ..analysis.runkey import RunKey  # noqa: E402
 from ..sim.montecarlo import CENTRAL, aggregate, run_once  # noqa: E402
@@ -351,6 +354,11 @@ def build_parser():
     ls.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
     ls.add_argument("--out", default="losssweep", help="output directory (default ./losssweep)")
     ls.set_defaults(func=cmd_losssweep)
+    x = sub.add_parser("experiment", help="run a scenario's whole team over ROS, then evaluate the bag")
+    experiment.add_arguments(x)
+    x.add_argument("--out", default="out/experiment", help="output directory (default %(default)s)")
+    x.add_argument("--conservative", default=None, choices=["none", "uniform", "conditional"])
+    x.set_defaults(func=experiment.run_and_evaluate)
     return p
 
 

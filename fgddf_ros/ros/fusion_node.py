@@ -14,8 +14,10 @@ Private parameters (``~name``, type, default):
   step numbers. A node joins at the grid step due when it starts (no catching up from the epoch);
   a start time in the future is waited for.
 * ``~latency`` (float s, 0.3 dt): a step is processed this long after its time.
-* ``~late_margin`` (float s, 0.3 dt): fusion messages of step k are fused until
-  ``t_{k+1} - late_margin`` so that their acks reach the sender within the step.
+* ``~late_margin`` (float s, 0): fusion messages of step k are fused until
+  ``t_{k+1} - late_margin``. Acks change no estimate (HS-CF reconciles from the accounts the
+  messages carry), so the window runs to the next step's time by default; a margin only makes an
+  ack more likely to arrive before the sender's next step (its counters).
 * ``~max_catchup`` (float s, 30): the largest gap between the node's clock and the step
   due that the node catches up (after a stall, step by step, with the queued measurements).
   A clock jump larger than this ends the node with an error naming the clock (wall or sim) and
@@ -91,7 +93,7 @@ class FusionNode:
         self.frame = params.get("frame_id", "world")
         start = params.number("start_time", 0.0, low=0.0)
         latency = params.number("latency", 0.3 * sc.dt, 0.0, sc.dt)
-        late = params.number("late_margin", 0.3 * sc.dt, 0.0, sc.dt)
+        late = params.number("late_margin", 0.0, 0.0, sc.dt)
         self.diag_period = params.number("diagnostics_period", 1.0, 0.01)
         key_file = params.get("team_key_file", "")
         try:

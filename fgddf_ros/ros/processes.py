@@ -74,12 +74,24 @@ class Managed:
                 self.proc.wait(wait)
             except subprocess.TimeoutExpired:
                 continue
-        try:   # children that outlived the leader
+        # children that outlived the leader (rosbag's wrapper exits before its recorder has
+        # closed the bag): a few seconds to finish, then SIGKILL
+        t_end = time.time() + 5.0
+        while time.time() < t_end and self._group_alive():
+            time.sleep(0.05)
+        try:
             os.killpg(self.proc.pid, signal.SIGKILL)
         except (ProcessLookupError, PermissionError):
             pass
         self.log.close()
         return self.proc.returncode
+
+    def _group_alive(self):
+        try:
+            os.killpg(self.proc.pid, 0)
+            return True
+        except (ProcessLookupError, PermissionError):
+            return False
 
     def output(self):
         with open(self.log_path, "rb") as f:

@@ -18,7 +18,11 @@ subscriber threads run, and whichever poses the rate limit skipped.
 
 Private parameters: ``~scenario`` (required), ``~robot`` (required), ``~seed`` (int, 0),
 ``~topic_prefix`` (scenario's ``vicon.topic_prefix``), ``~min_period`` (float s, 0.5 dt:
-per sensor, poses closer than this to the previous measurement are skipped).
+per sensor, poses closer than this to the previous measurement are skipped), ``~connect_wait``
+(float s, 2.0: before it takes the first pose, the node waits at most this long (wall) for the
+subscribers of ``measurements`` that the master already lists - the fusion node, a recorder - to
+connect, so that a robot started after the recorder has its first measurements in the bag; a
+replay needs every measurement the fusion node used).
 """
 import math
 import threading
@@ -46,6 +50,7 @@ class ViconNode:
         self.seed, self.robot_index = seed, list(sc.robots).index(robot)
         # queue: ~20-100 measurements/s; 1000 keeps 10 s of them for a subscriber that stalls
         self.pub = rospy.Publisher("measurements", MeasurementMsg, queue_size=1000)
+        self._wait_for_subscribers(params.number("connect_wait", 2.0, 0.0))
         self.lock = threading.Lock()   # seq and the rate limiter are shared by subscriber threads
         self.seq = 0
         self.rejected = {}    # reason -> poses rejected
@@ -160,6 +165,24 @@ class ViconNode:
             seq = self._take(model.name, st.to_sec())
             if seq is not None:
                 self._publish(sensor, model, st.to_sec(), bias + self._noise(model, st), seq)
+
+
+    def _wait_for_subscribers(self, timeout):
+        """Until every subscriber of ``measurements`` known to the master has connected (bounded)."""
+        import time
+        import rosgraph   # a rospy dependency
+        topic = self.pub.resolved_name
+        t_end = time.monotonic() + timeout
+        master = rosgraph.Master(rospy.get_name())
+        while time.monotonic() < t_end and not rospy.is_shutdown():
+            try:
+                _, subs, _ = master.getSystemState()
+            except (OSError, rosgraph.MasterException):   # master unreachable: nothing to wait for
+                return
+            known = sum(len(nodes) for t, nodes in subs if t == topic)
+            if self.pub.get_num_connections() >= known:
+                return
+            time.sleep(0.05)
 
 
 def main():

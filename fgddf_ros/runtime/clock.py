@@ -3,7 +3,7 @@
 All robots share ``start_time`` (ROS time of step 0) and ``dt``: step :math:`k` is valid at
 :math:`t_k = t_0 + k\\,dt`, processed at :math:`t_k + \\text{latency}` (so that its
 measurements can arrive) and fuses neighbours' step-:math:`k` messages until
-:math:`t_{k+1} - \\text{late margin}` (so that the acks reach the senders within the step).
+:math:`t_{k+1} - \\text{late margin}` (default margin 0: acks change no estimate).
 See docs/ros.md, "Steps and the shared clock".
 """
 import math

@@ -36,7 +36,7 @@ class RobotRuntime:
     start_time : float
         ROS time [s] of step 0, shared by all robots.
     latency, late_margin : float, optional
-        Seconds; default ``0.3 dt`` each (see the module docstring).
+        Seconds; default ``0.3 dt`` and 0 (see the module docstring).
     max_buffer : int
         Future messages kept per link.
     start_step : int
@@ -54,7 +54,7 @@ class RobotRuntime:
                                          incarnation=incarnation, start_step=start_step)
         dt = scenario.dt
         self.clock = StepClock(start_time, dt, 0.3 * dt if latency is None else latency,
-                               0.3 * dt if late_margin is None else late_margin)
+                               0.0 if late_margin is None else late_margin)
         self.success_prob = scenario.success_prob if success_prob is None else float(success_prob)
         if not 0.0 <= self.success_prob <= 1.0:
             raise InputError("success_prob must be in [0, 1], got %r" % (self.success_prob,))
