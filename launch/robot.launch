@@ -14,6 +14,7 @@
   <arg name="check_publisher" default="true" doc="accept robot R's messages only from node /R/fusion"/>
   <arg name="vicon" default="true" doc="run the Vicon measurement node"/>
   <arg name="vicon_prefix" default="/vrpn_client_node" doc="vrpn_client_ros topic prefix"/>
+  <arg name="latency" default="-1" doc="seconds after a step's time at which it is processed (-1: 0.3 dt); more than the robot's clock is ahead of the sensors' stamps"/>
   <arg name="clock_offset" default="0.0" doc="seconds added to every ROS time the fusion node reads (emulates a robot's clock offset)"/>
   <arg name="output" default="screen"/>
 
@@ -34,6 +35,7 @@
       <param name="team_key_file" value="$(arg team_key_file)"/>
       <param name="check_publisher" type="bool" value="$(arg check_publisher)"/>
       <param name="clock_offset" type="double" value="$(arg clock_offset)"/>
+      <param name="latency" type="double" value="$(arg latency)" if="$(eval float(arg('latency')) != -1)"/>
     </node>
     <node if="$(arg vicon)" pkg="fgddf_ros" type="vicon_measurement_node" name="vicon" output="$(arg output)"
           clear_params="true">

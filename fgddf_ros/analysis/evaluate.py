@@ -14,6 +14,7 @@ from scipy.stats import chi2
 
 from .bagio import BagError, read_bag
 from .centralized import NoCommonStart, compare_to_centralized
+from .latency import fusion_latencies, latency_summary
 from ..engine import message_floats
 from .metrics import nees, nees_bounds
 from .report import fmt, text_table
@@ -41,6 +42,7 @@ def evaluate_bag(path, alpha=0.05, truth=None):
     summary, series = evaluate_estimates(bag, sc, bag.estimates, bag.settings, alpha, truth)
     summary["bag"] = os.path.basename(path)
     summary["links"] = link_counts(bag)
+    summary["latency"] = latency_summary(fusion_latencies(bag, sc.dt))
     summary["diagnostics"] = bag.diagnostics
     try:
         summary["centralized"] = compare_to_centralized(bag, sc, from_bag_data(bag) if truth is None else truth)
@@ -156,12 +158,21 @@ def print_summary(summary):
                          [[r, c["steps"], fmt(c["worst_direction_max"], "%.6f"), fmt(c["worst_direction_median"], "%.6f"),
                            ", ".join("%s %.3f" % kv for kv in c["rmse_to_centralized"].items()) or "-"]
                           for r, c in cen.items()]))
+    lat = summary.get("latency", {})
+
+    def ms(link, key):
+        v = lat.get(link, {}).get(key)
+        return "-" if v is None else "%.1f" % (1e3 * v)
+
     lrows = [[k, v["messages"], v["floats_sent"], v["fused"], sum(v["not_fused"].values()),
-              ", ".join("%s %d" % kv for kv in sorted(v["not_fused"].items())) or "-"]
+              ", ".join("%s %d" % kv for kv in sorted(v["not_fused"].items())) or "-", ms(k, "p50"), ms(k, "p99")]
              for k, v in summary.get("links", {}).items()]
     if lrows:
         print()
-        print(text_table(["link", "messages", "floats", "fused", "not fused", "why not"], lrows))
+        print(text_table(["link", "messages", "floats", "fused", "not fused", "why not", "latency p50 [ms]",
+                          "p99 [ms]"], lrows))
+        print("(latency: from the sender's scheduled send, t_k + latency, to the recipient's fusion, in true "
+              "time with the recorded clock offsets)")
 
 
 def error_plot(results, path):

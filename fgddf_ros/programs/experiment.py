@@ -47,21 +47,25 @@ def parse_offsets(text, sc):
     return out
 
 
-def write_launch(sc, config, out, clock_offsets=None):
+def write_launch(sc, config, out, clock_offsets=None, topics=None):
     """The scenario's launch file in ``out``; returns its path."""
     from ..ros.launchgen import write_experiment_launch
     return write_experiment_launch(sc, os.path.abspath(config), os.path.join(out, "experiment_%s.launch" % sc.name),
-                                   clock_offsets)
+                                   clock_offsets, topics)
 
 
 def run(config, out, rule="hs_cf", success_prob=1.0, duration=20.0, warmup=None, seed=0, bag=None,
-        clock_offsets=None, conservative=None):
-    """Run the experiment of ``config`` over ROS; returns the bag path (see the module docstring)."""
+        clock_offsets=None, conservative=None, topics=None, on_tick=None):
+    """Run the experiment of ``config`` over ROS; returns the bag path (see the module docstring).
+
+    ``topics``: what to record (default: :func:`~fgddf_ros.ros.launchgen.record_topics`);
+    ``on_tick(out, start, end)``: called about once a second while the launch runs (the bench reads
+    the nodes' CPU times through it)."""
     from ..ros import processes
     sc = load_scenario(config)
     out = os.path.abspath(out)
     os.makedirs(out, exist_ok=True)
-    launch_file = write_launch(sc, config, out, clock_offsets)
+    launch_file = write_launch(sc, config, out, clock_offsets, topics)
     warmup = default_warmup(len(sc.robots)) if warmup is None else warmup
     port = processes.free_port()
     env = processes.ros_env(port, os.path.join(out, "ros_home"))
@@ -85,6 +89,8 @@ def run(config, out, rule="hs_cf", success_prob=1.0, duration=20.0, warmup=None,
         for _ in progress(range(total), total, "experiment"):
             if not launch.alive():
                 raise RuntimeError("roslaunch exited early; see %s" % launch.log_path)
+            if on_tick is not None:
+                on_tick(out, start, end)
             time.sleep(max(0.0, min(1.0, end - time.time())))
     finally:
         if launch is not None:

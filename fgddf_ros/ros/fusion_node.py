@@ -15,9 +15,10 @@ Private parameters (``~name``, type, default):
   a start time in the future is waited for.
 * ``~latency`` (float s, 0.3 dt): a step is processed this long after its time.
 * ``~late_margin`` (float s, 0): fusion messages of step k are fused until
-  ``t_{k+1} - late_margin``. Acks change no estimate (HS-CF reconciles from the accounts the
-  messages carry), so the window runs to the next step's time by default; a margin only makes an
-  ack more likely to arrive before the sender's next step (its counters).
+  ``t_{k+1} + latency - late_margin``, i.e. until the node processes step k+1. Acks change no
+  estimate (HS-CF reconciles from the accounts the messages carry), so the window runs to the
+  next step by default; a margin only makes an ack more likely to reach the sender before its
+  next step (its counters).
 * ``~max_catchup`` (float s, 30): the largest gap between the node's clock and the step
   due that the node catches up (after a stall, step by step, with the queued measurements).
   A clock jump larger than this ends the node with an error naming the clock (wall or sim) and

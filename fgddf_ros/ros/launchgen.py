@@ -7,7 +7,6 @@ arguments as ``experiment.launch``, so that ``roslaunch FILE start_time:=T bag:=
 Per-robot values that differ between robots in the field (the clock offset) are given as a
 mapping and written into the file.
 """
-import re
 import xml.etree.ElementTree as ET
 
 #: the arguments of the generated file (name, default, doc); those without a default are required
@@ -29,20 +28,13 @@ ROBOT_ARGS = ("rule", "conservative", "success_prob", "seed", "start_time", "out
               "check_publisher")
 
 
-def record_pattern(sc):
-    """The recorder's topic regex: the motion capture, every robot's namespace, /diagnostics
-    (experiment.launch's pattern, with the scenario's own robot names and topic prefix)."""
-    names = "|".join(re.escape(r) for r in sc.robots)
-    return "%s/.*|/(%s)/.*|/diagnostics" % (re.escape(sc.vicon.topic_prefix.rstrip("/")), names)
-
-
 def record_topics(sc):
     """The topics an evaluation or replay needs, by name: every robot's measurements, estimate,
     settings, fusion messages and acks, /diagnostics and the motion capture of every body.
 
     ``rosbag record`` subscribes to named topics at once, before anyone publishes them, so a
     robot that starts after the recorder is recorded from its first message; with a pattern
-    (:func:`record_pattern`) the recorder finds new topics only when it next polls the master.
+    (``-e``, as experiment.launch) the recorder finds new topics only when it next polls the master.
     """
     prefix = sc.vicon.topic_prefix.rstrip("/")
     out = []
@@ -55,7 +47,7 @@ def record_topics(sc):
     return out + ["/diagnostics"]
 
 
-def experiment_launch(sc, config_path, clock_offsets=None):
+def experiment_launch(sc, config_path, clock_offsets=None, topics=None):
     """The launch XML of the experiment of scenario ``sc`` (loaded from ``config_path``).
 
     Parameters
@@ -65,6 +57,9 @@ def experiment_launch(sc, config_path, clock_offsets=None):
         Absolute path of the scenario YAML, passed to every node.
     clock_offsets : dict, optional
         ``{robot: seconds}``: the ``~clock_offset`` of each robot's fusion node (default 0).
+    topics : list of str, optional
+        What the recorder records (default :func:`record_topics`: by name, so that nothing a
+        late node publishes first is missed).
 
     Returns
     -------
@@ -100,15 +95,16 @@ def experiment_launch(sc, config_path, clock_offsets=None):
             ET.SubElement(inc, "arg", name=name, value="$(arg %s)" % name)
         if robot in offsets:
             ET.SubElement(inc, "arg", name="clock_offset", value=repr(float(offsets[robot])))
+    topics = record_topics(sc) if topics is None else list(topics)
     ET.SubElement(root, "node", {"if": "$(arg record)", "pkg": "rosbag", "type": "record", "name": "record",
-                                 "output": "$(arg output)", "args": "--lz4 -O $(arg bag) -e '%s'" % record_pattern(sc)})
+                                 "output": "$(arg output)", "args": "--lz4 -O $(arg bag) " + " ".join(topics)})
     if hasattr(ET, "indent"):   # Python >= 3.9; on 3.8 the file is valid on one line
         ET.indent(root)
     return ET.tostring(root, encoding="unicode") + "\n"
 
 
-def write_experiment_launch(sc, config_path, path, clock_offsets=None):
+def write_experiment_launch(sc, config_path, path, clock_offsets=None, topics=None):
     """Write :func:`experiment_launch` to ``path``; returns ``path``."""
     with open(path, "w") as f:
-        f.write(experiment_launch(sc, config_path, clock_offsets))
+        f.write(experiment_launch(sc, config_path, clock_offsets, topics))
     return path

@@ -2,8 +2,11 @@
 
 All robots share ``start_time`` (ROS time of step 0) and ``dt``: step :math:`k` is valid at
 :math:`t_k = t_0 + k\\,dt`, processed at :math:`t_k + \\text{latency}` (so that its
-measurements can arrive) and fuses neighbours' step-:math:`k` messages until
-:math:`t_{k+1} - \\text{late margin}` (default margin 0: acks change no estimate).
+measurements can arrive) and fuses neighbours' step-:math:`k` messages until it processes
+step :math:`k+1`, less the late margin: :math:`t_{k+1} + \\text{latency} - \\text{late margin}`
+(default margin 0; acks change no estimate, so nothing needs the time back). A neighbour's
+clock may then lag this robot's by up to about :math:`dt` less the transport time before its
+messages are late (docs/ros.md, "Clocks").
 See docs/ros.md, "Steps and the shared clock".
 """
 import math
@@ -39,8 +42,10 @@ class StepClock:
         return self.step_time(k) + self.latency
 
     def fusion_deadline(self, k):
-        """Last time a step-``k`` fusion message is fused: :math:`t_{k+1} - \\text{late margin}`."""
-        return self.step_time(k + 1) - self.late_margin
+        """Last time a step-``k`` fusion message is fused:
+        :math:`t_{k+1} + \\text{latency} - \\text{late margin}`, i.e. until the robot processes
+        step :math:`k+1` (default margin 0)."""
+        return self.process_time(k + 1) - self.late_margin
 
     def due_step(self, now):
         """The latest step whose processing time has come at ``now``."""

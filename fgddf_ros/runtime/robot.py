@@ -8,7 +8,7 @@ tests and replay drive it with plain objects and explicit times.
 
 A robot processes step ``k`` at ``t_k + latency``: it predicts, adds the measurements
 stamped in ``(t_{k-1}, t_k]``, publishes its fusion messages for step ``k`` and fuses its
-neighbours' step-``k`` messages until ``t_{k+1} - late_margin``. No robot waits for
+neighbours' step-``k`` messages until it processes step ``k + 1`` (less ``late_margin``). No robot waits for
 another: there is no barrier. Step ``k``'s :class:`~.records.EstimateRecord` is finished
 when step ``k + 1`` starts (or at shutdown, :meth:`RobotRuntime.flush`).
 """

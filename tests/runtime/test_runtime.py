@@ -97,12 +97,13 @@ def test_early_late_stale_and_duplicate_messages(pair):
     # the same message again is a duplicate: not fused twice, no second ack
     assert a.on_fusion_message(mb2[0], a.step_time(2) + a.latency) is None
     assert a.links["robot2"]["duplicate"] == 1 and a.links["robot2"]["fused"] == 2
-    # step 3: b's message arrives after t_4 - late_margin, before a processes step 4 -> late, not fused
+    # step 3: b's message arrives after the deadline t_4 + latency - late_margin while a has not
+    # yet processed step 4 -> late, not fused
     feed(a, sc, rec, "robot1", 3)
     feed(b, sc, rec, "robot2", 3)
     a.tick(a.step_time(3) + a.latency)
     mb3, _ = b.tick(b.step_time(3) + b.latency)
-    ack = a.on_fusion_message(mb3[0], a.step_time(4) - a.late_margin + 0.5 * a.latency)
+    ack = a.on_fusion_message(mb3[0], a.step_time(4) + a.latency - a.late_margin + 1e-3)
     assert not ack.fused and ack.reason == "late" and a.links["robot2"]["late"] == 1
     # ... and a message for a step a already left is stale
     a.tick(a.step_time(4) + a.latency)

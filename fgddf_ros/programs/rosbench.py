@@ -1,0 +1,158 @@
+"""``make bench`` part ``ros``: a chain of N robots over a real ROS master, on one machine.
+
+The scenario is :func:`chain_scenario` (the hardware models of ``config/hardware_4r7t.yaml``
+on a chain of N robots: a private target per robot, a target shared by each link, a bias per
+robot). :func:`fgddf_ros.programs.experiment.run` launches the motion-capture simulator and
+every robot's two nodes, the recorder records the estimates, settings, acks and diagnostics,
+and the figures are taken from the bag and from ``/proc``:
+
+* late steps: steps a robot processed without a fusion phase (it caught up after running
+  late) and neighbours' messages not fused because they came ``late`` or ``stale``, each over
+  the steps of the run;
+* CPU per fusion node: user + system time over the run's wall time (``/proc/PID/stat``);
+* fusion latency p50/p99/max: :func:`fgddf_ros.analysis.latency.fusion_latencies`.
+"""
+import os
+import time
+
+import numpy as np
+import yaml
+
+from ..analysis.bagio import read_bag
+from ..analysis.latency import fusion_latencies, latency_summary
+from ..analysis.report import text_table
+
+
+def chain_scenario(n, steps=600):
+    """The raw scenario dict of ``n`` robots on a chain (targets ``T1..T(2n-1)``, biases ``S1..Sn``)."""
+    variables, robots, bodies = {}, {}, {}
+    for t in range(1, 2 * n):
+        variables["T%d" % t] = {"kind": "target", "dynamics": "target_ncv", "prior": {"mean": 0.0, "cov": 100.0}}
+        bodies["T%d" % t] = "target%d" % t
+    noise = ([1.0, 10.0], [3.0, 3.0], [10.0, 1.0], [2.0, 2.0])
+    for i in range(1, n + 1):
+        variables["S%d" % i] = {"kind": "bias", "dynamics": "bias", "prior": {"mean": [5.0, 5.0], "cov": 10.0},
+                                "truth": [3.0 + 0.5 * (i % 4), 4.0 - 0.25 * (i % 3)]}
+        own = ["T%d" % (2 * i - 2)] if i > 1 else []
+        own += ["T%d" % (2 * i - 1)] + (["T%d" % (2 * i)] if i < n else [])
+        R = noise[(i - 1) % len(noise)]
+        robots["robot%d" % i] = {
+            "variables": own + ["S%d" % i], "vicon_body": "jackal%d" % i,
+            "sensors": [{"type": "biased_position", "target": t, "bias": "S%d" % i, "R": R} for t in own]
+            + [{"type": "bias", "bias": "S%d" % i, "R": R}]}
+    return {
+        "scenario": {"name": "hardware_chain%d" % n, "dt": 0.1, "steps": steps,
+                     "description": "%d robots on a chain, hardware models (make bench ros)" % n},
+        "models": {"target_ncv": {"type": "constant_velocity", "Q": 0.08}, "bias": {"type": "static", "dim": 2}},
+        "variables": variables, "robots": robots,
+        "network": {"links": [["robot%d" % i, "robot%d" % (i + 1)] for i in range(1, n)], "success_prob": 1.0},
+        "fusion": {"rule": "hs_cf", "conservative": "conditional", "ci_criterion": "logdet"},
+        "filter": {"max_iterations": 1, "tolerance": 0.001},
+        "truth": {"targets": {"motion": "straight_then_turn", "speed": 0.5, "straight_time": 4.0, "turn_time": 0.5,
+                              "turn_angle_mean_deg": 90.0, "turn_angle_std_deg": 25.0, "area": 10.0}},
+        "vicon": {"topic_prefix": "/vrpn_client_node", "frame_id": "world", "bodies": bodies},
+    }
+
+
+def _cpu_seconds(pid):
+    with open("/proc/%d/stat" % pid) as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / float(os.sysconf("SC_CLK_TCK"))
+
+
+def _fusion_pids(out):
+    """PIDs of the fusion nodes whose ROS log is under ``out`` (this experiment's processes)."""
+    pids = {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            with open("/proc/%s/cmdline" % d, "rb") as f:
+                cmd = f.read().split(b"\0")
+        except OSError:
+            continue
+        text = [c.decode(errors="replace") for c in cmd]
+        if any(c.endswith("fusion_node") for c in text) and any(out in c for c in text):
+            ns = [c.split(":=", 1)[1] for c in text if c.startswith("__ns:=")]
+            pids[int(d)] = ns[0].strip("/") if ns else d
+    return pids
+
+
+class CpuSampler:
+    """``on_tick`` hook of :func:`~fgddf_ros.programs.experiment.run`: CPU time of every fusion node
+    between the first tick after the start time and the last before the end."""
+
+    def __init__(self):
+        self.first, self.last, self.t_first, self.t_last = {}, {}, None, None
+
+    def __call__(self, out, start, end):
+        now = time.time()
+        if now < start + 2.0 or now > end - 1.0:   # steady state only
+            return
+        sample = {}
+        for pid, robot in _fusion_pids(out).items():
+            try:
+                sample[robot] = _cpu_seconds(pid)
+            except OSError:
+                pass
+        if self.t_first is None:
+            self.first, self.t_first = sample, now
+        self.last, self.t_last = sample, now
+
+    def percent(self):
+        if self.t_first is None or self.t_last <= self.t_first:
+            return {}
+        wall = self.t_last - self.t_first
+        return {r: 100.0 * (self.last[r] - self.first[r]) / wall for r in self.last if r in self.first}
+
+
+def ros_chain_bench(n, duration, out):
+    """Run the chain; returns the figures (dict) and prints a table."""
+    from . import experiment
+    os.makedirs(out, exist_ok=True)
+    raw = chain_scenario(n, steps=int(duration * 10) + 50)
+    config = os.path.join(out, "hardware_chain%d.yaml" % n)
+    with open(config, "w") as f:
+        f.write("# generated by fgddf_ros.programs.rosbench.chain_scenario(%d)\n" % n)
+        yaml.safe_dump(raw, f, sort_keys=False)
+    robots = list(raw["robots"])
+    topics = ["/%s/%s" % (r, t) for r in robots for t in ("estimate", "settings")]
+    for a, b in raw["network"]["links"]:
+        topics += ["/%s/fusion/ack_to_%s" % (a, b), "/%s/fusion/ack_to_%s" % (b, a)]
+    topics.append("/diagnostics")
+    cpu = CpuSampler()
+    bag = experiment.run(config, out, duration=duration, topics=topics, on_tick=cpu)
+    data = read_bag(bag)
+    dt = raw["scenario"]["dt"]
+    steps = {r: sorted({e.step for e in data.estimates.get(r, [])}) for r in robots}
+    total = sum(len(s) for s in steps.values())
+    skipped = sum(int(d.get("steps_without_fusion", 0)) for d in data.diagnostics.values())
+    catchups = sum(int(d.get("catchups", 0)) for d in data.diagnostics.values())
+    not_fused = {}
+    msgs = 0
+    for acks in data.acks.values():
+        msgs += len(acks)
+        for a in acks:
+            if not a.fused:
+                not_fused[a.reason] = not_fused.get(a.reason, 0) + 1
+    lat = latency_summary(fusion_latencies(data, dt))["all"]
+    pct = cpu.percent()
+    res = {"robots": n, "duration_s": duration, "robot_steps": total, "steps_without_fusion": skipped,
+           "catchups": catchups, "late_step_percent": 100.0 * skipped / max(1, total),
+           "messages_acked": msgs, "not_fused": not_fused,
+           "late_message_percent": 100.0 * (not_fused.get("late", 0) + not_fused.get("stale", 0)) / max(1, msgs),
+           "latency_ms": {k: (v * 1e3 if k != "n" and v is not None else v) for k, v in lat.items()},
+           "cpu_percent_per_fusion_node": pct,
+           "cpu_percent_median": float(np.median(list(pct.values()))) if pct else None}
+    print("\n== ROS chain: %d robots, 10 Hz, %.0f s, one machine (%d cores)" % (n, duration, os.cpu_count()))
+    rows = [["robot steps recorded", total], ["steps without a fusion phase (late)", "%d (%.3f %%)" % (
+        skipped, res["late_step_percent"])], ["catch-ups", catchups],
+        ["messages not fused: late + stale", "%d of %d (%.3f %%)" % (
+            not_fused.get("late", 0) + not_fused.get("stale", 0), msgs, res["late_message_percent"])],
+        ["fusion latency p50 / p99 / max [ms]", "%.1f / %.1f / %.1f" % (
+            res["latency_ms"]["p50"] or 0, res["latency_ms"]["p99"] or 0, res["latency_ms"]["max"] or 0)],
+        ["CPU per fusion node, median (min-max) [%]", "%.1f (%.1f-%.1f)" % (
+            res["cpu_percent_median"] or 0, min(pct.values() or [0]), max(pct.values() or [0]))]]
+    print(text_table(["figure", "value"], rows))
+    print("(goal: late steps <= 0.1 %%; bag %s)" % bag)
+    return res
