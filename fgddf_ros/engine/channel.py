@@ -127,7 +127,7 @@ def common_information(mine, header, me, peer, my_incarnation, peer_incarnation,
     prior, prior              the common prior                           always
     cf, cf                    :math:`m^i + m^j - c`                      :math:`i` or :math:`j`
     ci, ci                    :math:`\\mathrm{CI}(m^i, m^j)` (fixed order) :math:`i` or :math:`j`
-    none at i, cf at j        :math:`m^i`                                :math:`i`
+    none at i, cf at j        :math:`m^i`                                static links only
     cf at i, none at j        :math:`m^j`                                :math:`j`
     anything else             unknown                                    -
     ========================  =========================================  ====================
@@ -150,7 +150,11 @@ def common_information(mine, header, me, peer, my_incarnation, peer_incarnation,
         z, L, _ = combine(lo, hi)
         return (z, L), None
     if a == NOT_FUSED and b == FUSED_CF and mine.own is not None:
-        return (mine.own, None) if (static or mine.clean) else (None, "both_fused_elsewhere")
+        # exact for the common marginal, not for this end's joint: the peer's message carries
+        # f(m^i + x) - f(m^i) on top of m^i (f: the information-form prediction, concave), an
+        # interaction under prediction that this end's conditional information (more than m^i:
+        # its local states) over-counts by f(C+y) + f(C+x) - f(C) >= f(C+x+y); exact if static
+        return (mine.own, None) if static else (None, "not_exchanged")
     if a == FUSED_CF and b == NOT_FUSED:
         return (mine.peer, None) if (static or header.prev_clean) else (None, "both_fused_elsewhere")
     if a in (FUSED_CF, FUSED_CI) and b in (FUSED_CF, FUSED_CI):

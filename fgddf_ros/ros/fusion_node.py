@@ -182,7 +182,10 @@ class FusionNode:
             if now >= t:
                 return now
             # sim time may run faster than the wall: poll it at 100 Hz; wall time: sleep the rest
+            w0 = time.monotonic()
             self.stop.wait(min(t - now, 0.1) if wall else 0.01)
+            if time.monotonic() - w0 > 0.5:   # a chunk of at most 0.1 s took this long: stopped, swapped
+                self.overslept = True
         return self.now()
 
     def clock_name(self):
@@ -429,9 +432,11 @@ class FusionNode:
                              "%.1f s; stopping" % (self.robot, self.clock_name(), now, gap, self.rt.agent.step,
                                                    self.max_catchup))
                 break
+            # stalled: a wait chunk (<= 0.1 s) or the previous step's processing took over 0.5 s of wall
+            # time; a long wait before the start time or for the next diagnostics is not a stall
             wall = time.monotonic()
-            stalled = wall - self.loop_wall > 0.5   # the loop never waits that long (see _wait_until)
-            self.loop_wall = wall
+            stalled = self.overslept or wall - self.loop_wall > 0.5
+            self.overslept = False
             if stalled or due > self.rt.agent.step + 1:   # catching up: take the queued inputs first
                 self.catchups += 1
                 self._drain()
@@ -448,7 +453,9 @@ class FusionNode:
             if now >= next_diag:
                 self.publish_diagnostics()
                 next_diag = now + self.diag_period
+            self.loop_wall = time.monotonic()
             self._wait_until(min(self.rt.next_tick(), next_diag))
+            self.loop_wall = time.monotonic()
         self.shutdown()
 
     def shutdown(self):

@@ -48,8 +48,12 @@ def test_common_part_table(rng):
     best = ws[np.argmin([-np.linalg.slogdet(x * mi[1] + (1 - x) * mj[1])[1] for x in ws])]
     assert abs(w - best) < 1e-3
     np.testing.assert_allclose(got[1], w * mi[1] + (1 - w) * mj[1])
-    # one way: the sender's marginal, if the sender was clean
-    got, _ = _resolve(LinkStep(4, NOT_FUSED, mi, None, 0, None, clean=True), Header(FUSED_CF, False, 2, 1))
+    # one way, at the end that did not fuse: exact for static links only (the peer's message
+    # holds f(m_i + x) - f(m_i), which this end's joint over-counts under prediction)
+    assert _resolve(LinkStep(4, NOT_FUSED, mi, None, 0, None, clean=True), Header(FUSED_CF, False, 2, 1)) == \
+        (None, "not_exchanged")
+    got, _ = _resolve(LinkStep(4, NOT_FUSED, mi, None, 0, None, clean=True), Header(FUSED_CF, False, 2, 1),
+                      static=True)
     assert got is mi
     assert _resolve(LinkStep(4, NOT_FUSED, mi, None, 0, None, clean=False), Header(FUSED_CF, True, 2, 1))[0] is None
     got, _ = _resolve(LinkStep(4, FUSED_CF, mi, mj, 2, c, clean=False), Header(NOT_FUSED, True, 2, 0))

@@ -127,7 +127,7 @@ def test_both_ends_use_the_same_common_part_under_drops_and_no_acks():
             np.testing.assert_allclose(la.channel_used[1], lb.channel_used[1], rtol=1e-12, atol=1e-12)
             np.testing.assert_allclose(la.channel_used[0], lb.channel_used[0], rtol=1e-12, atol=1e-9)
     d = a.diagnostics()["links"]["robot2"]
-    assert both_cf > 5 and d["fused_cf"] > 5 and d["fused_ci"] > 5
+    assert both_cf > 1 and d["fused_cf"] > 1 and d["fused_ci"] > 5
     assert d["fallback"]["not_exchanged"] > 0 and d["delivered"] == 0
 
 
