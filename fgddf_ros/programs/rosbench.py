@@ -73,8 +73,12 @@ def _fusion_pids(out):
             continue
         text = [c.decode(errors="replace") for c in cmd]
         if any(c.endswith("fusion_node") for c in text) and any(out in c for c in text):
-            ns = [c.split(":=", 1)[1] for c in text if c.startswith("__ns:=")]
-            pids[int(d)] = ns[0].strip("/") if ns else d
+            try:   # roslaunch passes the node's namespace in its environment
+                with open("/proc/%s/environ" % d, "rb") as f:
+                    env = dict(kv.split(b"=", 1) for kv in f.read().split(b"\0") if b"=" in kv)
+            except OSError:
+                continue
+            pids[int(d)] = env.get(b"ROS_NAMESPACE", d.encode()).decode().strip("/")
     return pids
 
 

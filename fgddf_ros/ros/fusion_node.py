@@ -113,6 +113,7 @@ class FusionNode:
         self.last_intake = time.monotonic()
         self.newest_intake = None   # stamp of the newest measurement received (any status)
         self.catchups = 0           # times the loop caught up several steps (stall, late start)
+        self.overslept = False      # a wait chunk took far longer than asked (stopped, swapped out)
         self.clock_offset = params.number("clock_offset", 0.0, -10.0, 10.0)
         if start and not rospy.get_rostime().to_sec() > 0:
             now = start   # sim time before /clock, start time set: nothing waits (topics come up first)

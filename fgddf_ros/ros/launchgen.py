@@ -9,6 +9,8 @@ mapping and written into the file.
 """
 import xml.etree.ElementTree as ET
 
+from ..engine import Kind
+
 #: the arguments of the generated file (name, default, doc); those without a default are required
 ARGS = (
     ("rule", "hs_cf", "hs_cf | hs_ci | naive | isolated"),
@@ -42,7 +44,8 @@ def record_topics(sc):
         out += ["/%s/%s" % (r, t) for t in ("measurements", "estimate", "settings")]
         for nb in sc.neighbours(r):
             out += ["/%s/fusion/to_%s" % (r, nb), "/%s/fusion/ack_to_%s" % (r, nb)]
-    bodies = list(sc.vicon.bodies.values()) + [rb.vicon_body for rb in sc.robots.values() if rb.vicon_body]
+    bodies = [sc.vicon.bodies[v] for v in sc.global_variables if v.kind is Kind.TARGET and v in sc.vicon.bodies]
+    bodies += [rb.vicon_body for rb in sc.robots.values() if rb.vicon_body]
     out += ["%s/%s/pose" % (prefix, b) for b in bodies]
     return out + ["/diagnostics"]
 
