@@ -35,6 +35,8 @@
     <arg name="start_time" value="$(arg start_time)"/> <arg name="output" value="$(arg output)"/>
     <arg name="team_key_file" value="$(arg team_key_file)"/> <arg name="check_publisher" value="$(arg check_publisher)"/>
   </include>
+  <!-- a pattern: the recorder finds the topics when it next polls the master (each second), so give
+       the nodes a few seconds before start_time; `fgddf experiment` names every topic instead -->
   <node if="$(arg record)" pkg="rosbag" type="record" name="record" output="$(arg output)"
         args="--lz4 -O $(arg bag) -e '/vrpn_client_node/.*|/robot[0-9]+/.*|/diagnostics'"/>
 </launch>

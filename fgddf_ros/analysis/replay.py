@@ -148,6 +148,10 @@ def reconstruct(bag, sc, robot, check=None):
                     delivered = acks[nb].get((k, m.seq), False)
                 agent.confirm(m, delivered)
             for sender, seq in rec.fused:
+                if seq not in incoming[sender]:
+                    raise BagError("%s: step %d fused %s's message seq %d, which the bag does not hold (the "
+                                   "recorder connected to /%s/fusion/to_%s after it was sent?)"
+                                   % (robot, k, sender, seq, sender, robot))
                 agent.receive(incoming[sender][seq])
         order = [agent.scope.by_name(n) for n in rec.variables]
         idx = agent.scope.indices(order)

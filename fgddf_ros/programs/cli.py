@@ -353,6 +353,8 @@ def build_parser():
     ls.add_argument("--steps", type=int, default=None, help="steps per run (default: the scenario's)")
     ls.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
     ls.add_argument("--out", default="losssweep", help="output directory (default ./losssweep)")
+    ls.add_argument("--conservative", default=None, choices=["none", "uniform", "conditional"],
+                    help="conservative filtering (default: the scenario's)")
     ls.set_defaults(func=cmd_losssweep)
     x = sub.add_parser("experiment", help="run a scenario's whole team over ROS, then evaluate the bag")
     experiment.add_arguments(x)
@@ -363,11 +365,11 @@ def build_parser():
 
 
 def _ls_worker(args):
-    config, seed, rules, probs, acks, steps = args
+    config, seed, rules, probs, acks, steps, conservative = args
     sc = _WORKER.get(config)
     if sc is None:
         sc = _WORKER[config] = load_scenario(config)
-    return sweep_run(sc, seed, rules, probs, acks, steps=steps)
+    return sweep_run(sc, seed, rules, probs, acks, steps=steps, conservative=conservative)
 
 
 def cmd_losssweep(a):
@@ -383,7 +385,8 @@ def cmd_losssweep(a):
     steps = a.steps or sc.steps
     jobs = a.jobs or os.cpu_count() or 1
     os.makedirs(a.out, exist_ok=True)
-    tasks = [(os.path.abspath(a.config), seed, rules, probs, acks, steps) for seed in range(a.seed, a.seed + a.runs)]
+    tasks = [(os.path.abspath(a.config), seed, rules, probs, acks, steps, a.conservative)
+             for seed in range(a.seed, a.seed + a.runs)]
     if jobs == 1:
         runs = [_ls_worker(t) for t in progress(tasks, len(tasks), "runs")]
     else:
@@ -391,6 +394,7 @@ def cmd_losssweep(a):
             runs = list(progress(pool.imap(_ls_worker, tasks), len(tasks), "runs"))
     summary = summarize(runs)
     doc = {"scenario": sc.name, "config": os.path.basename(a.config), "runs": a.runs, "first_seed": a.seed,
+           "conservative": a.conservative or sc.conservative,
            "steps": steps, "results": [{"rule": k[0], "success_prob": k[1], "ack_loss": k[2], "robots": v}
                                        for k, v in summary.items()]}
     with open(os.path.join(a.out, "losssweep.json"), "w") as f:
@@ -407,8 +411,8 @@ def cmd_losssweep(a):
                      fmt(max(r["rmse_all_to_isolated"] for r in rs), "%.3f"),
                      fmt(max(r["nees_per_dim"] for r in rs), "%.2f"),
                      "%d / %d" % (sum(r["fused_cf"] for r in rs), sum(r["fused_ci"] for r in rs))])
-    title = "%s: %d runs x %d steps (seeds %d-%d); worst robot per row" % (sc.name, a.runs, steps, a.seed,
-                                                                             a.seed + a.runs - 1)
+    title = "%s: %d runs x %d steps (seeds %d-%d), conservative '%s'; worst robot per row" % (
+        sc.name, a.runs, steps, a.seed, a.seed + a.runs - 1, a.conservative or sc.conservative)
     with open(os.path.join(a.out, "table.md"), "w") as f:
         f.write("# %s\n\n%s\n" % (title, markdown_table(header, rows)))
     print(title)

@@ -23,8 +23,10 @@ def _worst(res, robot, cen, gidx):
     return max(worst_direction(covs[k], ccov[k][np.ix_(gidx, gidx)]) for k in range(len(covs)))
 
 
-def sweep_run(sc, seed, rules, probs, ack_losses, steps=None):
-    """One seeded run of every (rule, p, ack loss); returns ``{(rule, p, ack): {robot: figures}}``."""
+def sweep_run(sc, seed, rules, probs, ack_losses, steps=None, conservative=None):
+    """One seeded run of every (rule, p, ack loss); returns ``{(rule, p, ack): {robot: figures}}``.
+
+    ``conservative``: the conservative-filtering scheme (default: the scenario's)."""
     rec = simulate(sc, seed, steps=steps)
     cen = run_centralized(sc, rec)
     gscope = cen.scopes[CENTRAL]
@@ -38,7 +40,8 @@ def sweep_run(sc, seed, rules, probs, ack_losses, steps=None):
     for rule in rules:
         for p in probs:
             for ack in ack_losses:
-                res = run_team(sc, rec, rule=rule, success_prob=p, seed=seed, ack_loss=ack)
+                res = run_team(sc, rec, rule=rule, success_prob=p, seed=seed, ack_loss=ack,
+                               conservative=conservative)
                 err = error_series(sc, rec, res, robot_vars)
                 figs = {}
                 for r in sc.robots:

@@ -16,6 +16,7 @@ from fgddf_ros.analysis.bagio import read_bag
 from fgddf_ros.analysis.evaluate import scenario_of
 from fgddf_ros.analysis.replay import REPLAY_RTOL, ReplayCheck, reconstruct
 from fgddf_ros.scenario.loader import load_scenario
+from fgddf_ros.programs.experiment import default_warmup
 
 from conftest import CONFIG, ROOT, require_ros, wait_until
 
@@ -33,7 +34,8 @@ def start_time_in(seconds, dt=0.1):
 def run_experiment(env, d, name, duration=5.0, **args):
     """Run launch/experiment.launch for ``duration`` s of steps; returns the bag path."""
     bag = os.path.join(d, name + ".bag")
-    start = start_time_in(3.0)
+    # every node up, and the pattern recorder subscribed (it polls the master each second), before step 0
+    start = start_time_in(default_warmup(2))
     a = {"config": HW, "start_time": "%.3f" % start, "duration": duration, "bag": bag}
     a.update(args)
     launch = processes.roslaunch(os.path.join(LAUNCH, "experiment.launch"), a, env, os.path.join(d, name + ".log"))
