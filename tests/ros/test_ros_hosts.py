@@ -24,7 +24,6 @@ import os
 import sys
 import time
 
-import numpy as np
 import pytest
 
 from conftest import CONFIG, ROOT, require_ros, wait_until
