@@ -16,6 +16,9 @@ ROS_DEBS=(ros-core-dev python3-rospy python3-roslaunch python3-rosbag catkin pyt
           ros-std-msgs ros-geometry-msgs ros-visualization-msgs ros-diagnostic-msgs
           python3-std-msgs python3-geometry-msgs python3-visualization-msgs
           python3-diagnostic-msgs python3-genpy python3-genmsg rosbash)
+# Optional, for the multi-host test (network namespaces with packet loss; it skips without them):
+# installed when this runs as root or with sudo, otherwise only named.
+TEST_DEBS=(nftables iproute2)
 # On a Jackal (ROS Noetic from packages.ros.org) these ROS packages provide the same:
 NOETIC_PKGS=(ros_comm rospy roslaunch rosbag rostest message_generation message_runtime
              std_msgs geometry_msgs visualization_msgs diagnostic_msgs)
@@ -41,6 +44,19 @@ if [ ${#missing[@]} -gt 0 ]; then
   fi
   "${SUDO[@]}" env DEBIAN_FRONTEND=noninteractive apt-get update -q
   "${SUDO[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi
+
+optional=()
+for p in "${TEST_DEBS[@]}"; do installed "$p" || optional+=("$p"); done
+if [ ${#optional[@]} -gt 0 ]; then
+  if [ "$(id -u)" -eq 0 ]; then SUDO=(); elif command -v sudo >/dev/null; then SUDO=(sudo); else SUDO=(none); fi
+  if [ "${SUDO[*]}" = none ]; then
+    say "not installing ${optional[*]} (not root): the multi-host test will skip"
+  else   # a failure here only skips that test
+    say "installing optional packages: ${optional[*]}"
+    "${SUDO[@]}" env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends "${optional[@]}" \
+      || say "could not install ${optional[*]}: the multi-host test will skip"
+  fi
 fi
 
 if [ ! -x .venv/bin/python ]; then
