@@ -98,6 +98,10 @@ class Testbed:
         _run(["ip", "netns", "exec", ns, "nft", "add", "rule", "inet", "fgloss", "out", "meta", "l4proto", "tcp",
               "numgen", "random", "mod", "100", "<", str(int(percent)), "counter", "drop"])
 
+    def clear(self, host):
+        """Remove the loss rule of ``host`` (if any)."""
+        _run(["ip", "netns", "exec", self.ns(host), "nft", "delete", "table", "inet", "fgloss"], check=False)
+
     def dropped(self, host):
         """Packets the loss rule of ``host`` dropped so far (0 without one)."""
         p = _run(["ip", "netns", "exec", self.ns(host), "nft", "list", "chain", "inet", "fgloss", "out"], check=False)
