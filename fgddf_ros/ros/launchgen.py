@@ -101,9 +101,20 @@ def experiment_launch(sc, config_path, clock_offsets=None, topics=None):
     topics = record_topics(sc) if topics is None else list(topics)
     ET.SubElement(root, "node", {"if": "$(arg record)", "pkg": "rosbag", "type": "record", "name": "record",
                                  "output": "$(arg output)", "args": "--lz4 -O $(arg bag) " + " ".join(topics)})
-    if hasattr(ET, "indent"):   # Python >= 3.9; on 3.8 the file is valid on one line
-        ET.indent(root)
+    _indent(root)
     return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _indent(elem, level=0):
+    """Two-space indentation in place (``ET.indent`` is Python >= 3.9; the Jackal has 3.8)."""
+    pad = "\n" + "  " * level
+    if len(elem):
+        elem.text = pad + "  "
+        for child in elem:
+            _indent(child, level + 1)
+        child.tail = pad
+    if level and not (elem.tail or "").strip():
+        elem.tail = pad   # the parent resets its last child's tail to its own level
 
 
 def write_experiment_launch(sc, config_path, path, clock_offsets=None, topics=None):

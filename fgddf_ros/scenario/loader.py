@@ -147,6 +147,8 @@ class Scenario:
             raise ScenarioError("robots", "unknown robot %r (known: %s)" % (robot, ", ".join(self.robots)))
         r = self.robots[robot]
         rule = rule or self.rule
+        if rule != self.rule:   # a rule given at run time (command line, node parameter) is checked too
+            check_topology(self.robots, self.links, rule)
         opts = {"criterion": ci_criterion or self.ci_criterion} if rule == "hs_ci" else {}
         return Agent(robot, self.prior(r.variables), {v: self.specs[v].dynamics for v in r.variables},
                      self.neighbours(robot), rule=rule, conservative=conservative or self.conservative,

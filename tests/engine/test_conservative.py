@@ -66,9 +66,9 @@ def test_conditional_inflation_keeps_the_shared_marginal_and_is_conservative(rng
         assert 0.0 < float(lam) <= 1.0
 
 
-def _information_gaps(rule, conservative, steps=60, p=1.0):
+def _information_gaps(rule, conservative, steps=60, p=1.0, config=None):
     """Max generalized eigenvalue of (agent information, centralized marginal information) per step."""
-    sc = load_scenario(HW)
+    sc = load_scenario(config or HW)
     rec = simulate(sc, 0, steps=steps)
     cen = run_centralized(sc, rec)
     team = run_team(sc, rec, rule=rule, conservative=conservative, success_prob=p, seed=3)
@@ -129,6 +129,15 @@ def test_both_ends_use_the_same_common_part_under_drops_and_no_acks():
     d = a.diagnostics()["links"]["robot2"]
     assert both_cf > 1 and d["fused_cf"] > 1 and d["fused_ci"] > 5
     assert d["fallback"]["not_exchanged"] > 0 and d["delivered"] == 0
+
+
+@pytest.mark.parametrize("p", [1.0, 0.5])
+def test_hs_ci_on_a_ring_is_never_more_confident_than_centralized(p):
+    """A cycle (config/hardware_4r8t_ring.yaml): what goes round the ring comes back, and CI of the
+    common targets stays within the centralized filter (the 20-run sweep: 1.000000 for p >= 0.3;
+    1.035 at p = 0.05, the open defect of docs/conservative.md)."""
+    ring = os.path.join(os.path.dirname(HW), "hardware_4r8t_ring.yaml")
+    assert _information_gaps("hs_ci", "conditional", steps=80, p=p, config=ring).max() <= 1.0 + 1e-9
 
 
 @pytest.mark.parametrize("p", [0.1, 0.5])

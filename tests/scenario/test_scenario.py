@@ -86,6 +86,20 @@ def test_channel_filter_on_a_graph_with_a_loop():
     assert not load_scenario(raw).is_tree()
 
 
+def test_the_ring_scenario_loads_with_hs_ci_and_refuses_hs_cf_naming_the_cycle():
+    path = os.path.join(CONFIG, "hardware_4r8t_ring.yaml")
+    sc = load_scenario(path)
+    assert sc.rule == "hs_ci" and not sc.is_tree()
+    raw = copy.deepcopy(sc.raw)
+    raw["fusion"]["rule"] = "hs_cf"
+    expect(raw, "network.links", ["hs_cf", "tree", "loop", "robot1", "robot2", "robot3", "robot4"])
+    # a rule given at run time (fgddf montecarlo --rules, a node's ~rule) is refused the same way
+    with pytest.raises(ScenarioError) as e:
+        sc.make_agent("robot1", rule="hs_cf")
+    assert "loop" in str(e.value) and "robot4" in str(e.value)
+    assert sc.make_agent("robot1", rule="isolated").rule.name == "isolated"
+
+
 def test_unknown_key_is_a_typo_error(raw):
     raw["network"]["sucess_prob"] = 0.5
     expect(raw, "network.sucess_prob", ["unknown key", "success_prob"])

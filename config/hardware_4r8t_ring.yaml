@@ -1,0 +1,124 @@
+# fgddf_ros scenario: four Jackals on a ring, eight targets, Vicon motion capture.
+# The hardware models of config/hardware_4r7t.yaml on a graph with a cycle: robot1 - robot2 -
+# robot3 - robot4 - robot1, one shared target per link (T2, T4, T6, T8), a private target and a
+# constant measurement bias per robot. Information that goes round the ring comes back to where
+# it started, so only covariance-intersection rules are conservative here (hs_ci).
+# Units: metres, seconds, metres per second. Covariances accept a number (times I),
+# a list (the diagonal) or a full matrix; each is checked symmetric positive definite.
+
+scenario:
+  name: hardware_4r8t_ring   # free text, used in reports
+  description: 4 robots on a ring, 8 nearly-constant-velocity targets, a bias per robot, one shared target per link
+  dt: 0.1                    # filter period [s]; the ROS nodes run on this period of ROS time
+  steps: 200                 # run length [steps] for simulation and Monte Carlo (default 200)
+
+# Named dynamics models, referenced by the variables below.
+models:
+  target_ncv:
+    type: constant_velocity  # t = [x, xdot, y, ydot], F = [[1,dt,0,0],[0,1,0,0],[0,0,1,dt],[0,0,0,1]]
+    Q: 0.08                  # full additive process noise per step (0.08 I4, reference code)
+  bias:
+    type: static             # constant, no process noise, no time index
+    dim: 2
+
+# Variables: targets T1..T8 (2-D nearly constant velocity), biases S1..S4 (one per robot,
+# with the true value used to synthesize data). T2, T4, T6, T8 are shared by one link each.
+variables:
+  T1: {kind: target, dynamics: target_ncv, prior: {mean: 0.0, cov: 100.0}}
+  T2: {kind: target, dynamics: target_ncv, prior: {mean: 0.0, cov: 100.0}}
+  T3: {kind: target, dynamics: target_ncv, prior: {mean: 0.0, cov: 100.0}}
+  T4: {kind: target, dynamics: target_ncv, prior: {mean: 0.0, cov: 100.0}}
+  T5: {kind: target, dynamics: target_ncv, prior: {mean: 0.0, cov: 100.0}}
+  T6: {kind: target, dynamics: target_ncv, prior: {mean: 0.0, cov: 100.0}}
+  T7: {kind: target, dynamics: target_ncv, prior: {mean: 0.0, cov: 100.0}}
+  T8: {kind: target, dynamics: target_ncv, prior: {mean: 0.0, cov: 100.0}}
+  S1: {kind: bias, dynamics: bias, prior: {mean: [5.0, 5.0], cov: 10.0}, truth: [3.0, 4.0]}
+  S2: {kind: bias, dynamics: bias, prior: {mean: [5.0, 5.0], cov: 10.0}, truth: [6.5, 3.0]}
+  S3: {kind: bias, dynamics: bias, prior: {mean: [5.0, 5.0], cov: 10.0}, truth: [4.0, 6.0]}
+  S4: {kind: bias, dynamics: bias, prior: {mean: [5.0, 5.0], cov: 10.0}, truth: [5.5, 5.0]}
+
+# Robots: each sees a private target and the two targets it shares with its neighbours,
+# through its own bias (the noise levels of hardware_4r7t).
+robots:
+  robot1:
+    variables: [T8, T1, T2, S1]
+    vicon_body: jackal1
+    sensors:
+      - {type: biased_position, target: T8, bias: S1, R: [1.0, 10.0]}
+      - {type: biased_position, target: T1, bias: S1, R: [1.0, 10.0]}
+      - {type: biased_position, target: T2, bias: S1, R: [1.0, 10.0]}
+      - {type: bias, bias: S1, R: [1.0, 10.0]}
+  robot2:
+    variables: [T2, T3, T4, S2]
+    vicon_body: jackal2
+    sensors:
+      - {type: biased_position, target: T2, bias: S2, R: [3.0, 3.0]}
+      - {type: biased_position, target: T3, bias: S2, R: [3.0, 3.0]}
+      - {type: biased_position, target: T4, bias: S2, R: [3.0, 3.0]}
+      - {type: bias, bias: S2, R: [3.0, 3.0]}
+  robot3:
+    variables: [T4, T5, T6, S3]
+    vicon_body: jackal3
+    sensors:
+      - {type: biased_position, target: T4, bias: S3, R: [10.0, 1.0]}
+      - {type: biased_position, target: T5, bias: S3, R: [10.0, 1.0]}
+      - {type: biased_position, target: T6, bias: S3, R: [10.0, 1.0]}
+      - {type: bias, bias: S3, R: [10.0, 1.0]}
+  robot4:
+    variables: [T6, T7, T8, S4]
+    vicon_body: jackal4
+    sensors:
+      - {type: biased_position, target: T6, bias: S4, R: [2.0, 2.0]}
+      - {type: biased_position, target: T7, bias: S4, R: [2.0, 2.0]}
+      - {type: biased_position, target: T8, bias: S4, R: [2.0, 2.0]}
+      - {type: bias, bias: S4, R: [2.0, 2.0]}
+
+# Communication graph: a ring robot1 - robot2 - robot3 - robot4 - robot1 (a cycle). hs_cf needs a
+# tree and is refused here (the error names the loop); the CI-type rule hs_ci works on any graph.
+network:
+  links: [[robot1, robot2], [robot2, robot3], [robot3, robot4], [robot4, robot1]]
+  success_prob: 1.0
+
+# Fusion: hs_ci (covariance intersection of the common targets; conservative whatever the
+# correlation the cycle brings back); conservative filtering conditional (default) | uniform |
+# none; ci_criterion logdet (default) | trace.
+fusion:
+  rule: hs_ci
+  conservative: conditional
+  ci_criterion: logdet
+
+# Measurement update: the scenario is linear, so one linearization is exact.
+filter:
+  max_iterations: 1
+  tolerance: 0.001
+
+# Truth simulation (Monte Carlo, demo, motion-capture simulator).
+truth:
+  targets:
+    motion: straight_then_turn   # drive straight, then turn right; repeat
+    speed: 0.5                   # [m/s]
+    straight_time: 4.0           # [s] straight segment
+    turn_time: 0.5               # [s] right turn
+    turn_angle_mean_deg: 90.0    # mean turn angle [deg]; wheel slip makes it random
+    turn_angle_std_deg: 25.0     # [deg]
+    area: 10.0                   # initial positions uniform in [-area/2, area/2]^2 [m]
+
+# Motion capture (vrpn_client_ros topics /vrpn_client_node/<body>/pose).
+vicon:
+  topic_prefix: /vrpn_client_node
+  frame_id: world
+  bodies: {T1: target1, T2: target2, T3: target3, T4: target4, T5: target5, T6: target6, T7: target7, T8: target8}
+
+# What a robot accepts from the network (all optional; these are the defaults). A violation is
+# a counted rejection with its reason in /diagnostics, never a state change (docs/ros.md).
+integrity:
+  information_max: 1.0e+12   # largest |zeta_i|, |Lambda_ij| of a fusion message
+  mean_max: 1.0e+5           # largest |mean| after fusing a message [m]
+  r_min: 1.0e-10            # eigenvalue range of a measurement's R [m^2]
+  r_max: 1.0e+10
+  value_max: 1.0e+5          # largest |z| of a measurement or a motion-capture position [m]
+  future_steps: 5           # fusion messages at most this many steps ahead are buffered
+  stamp_future: 1.0         # measurements and poses stamped further ahead of the clock are rejected [s]
+  max_pending: 10000        # measurements queued at most
+  consistency: 0.999999     # track-to-track chi-square gate of fusion messages (0: off)
+  nis: 0.999999             # NIS gate of each measurement in the fusion node (0: off)
