@@ -163,3 +163,42 @@ def test_uniform_deflation_deflates_the_predicted_common_part_by_the_same_lambda
     z, L = link.predict_common((z0, L0))
     np.testing.assert_allclose(L, a.lam * ref.Lambda, rtol=1e-12)
     np.testing.assert_allclose(z, a.lam * ref.zeta, rtol=1e-12, atol=1e-12)
+
+
+def _thinned(sc, seed, steps, q):
+    """A recording whose sensors each miss a measurement with probability ``q`` (seeded per robot
+    and step): irregular measurement sets, as a lossy network makes them late over ROS."""
+    rec = simulate(sc, seed, steps=steps)
+    for i, r in enumerate(sorted(rec.measurements)):
+        rec.measurements[r] = [[m for m, u in zip(ms, np.random.default_rng([100 + seed, i, k]).random(len(ms)))
+                                if u >= q] for k, ms in enumerate(rec.measurements[r])]
+    return rec
+
+
+def _worst_on(sc, rec, rule, p, seed):
+    cen = run_centralized(sc, rec)
+    team = run_team(sc, rec, rule=rule, success_prob=p, seed=seed)
+    gv = sc.make_centralized().scope
+    worst = 0.0
+    for r in sc.robots:
+        idx = gv.indices(team.scopes[r])
+        for k in range(rec.steps):
+            S_c = cen.joint_cov["centralized"][k][np.ix_(idx, idx)]
+            worst = max(worst, scipy.linalg.eigh(np.linalg.inv(team.joint_cov[r][k]), np.linalg.inv(S_c),
+                                                 eigvals_only=True).max())
+    return worst
+
+
+def test_hs_ci_with_irregular_measurements_and_loss_stays_within_centralized():
+    sc = load_scenario(HW)
+    assert _worst_on(sc, _thinned(sc, 8, 5, 0.3), "hs_ci", 0.9, 8) <= 1.0 + 1e-9
+
+
+@pytest.mark.xfail(strict=True, reason="open defect (docs/conservative.md, 'What is left'): after a one-sided "
+                   "exchange the end that missed the message keeps a conditional predicted from its stale common "
+                   "information; with irregular measurement sets no fusion of its common block is then bounded")
+def test_hs_cf_with_irregular_measurements_and_loss_stays_within_centralized():
+    """The smallest case a helper found: seed 8, 5 steps, 30 % of measurements missing, p = 0.9; HS-CF
+    reaches 1.0092 at robot2 in step 4 (strict xfail: when this passes, the defect is fixed)."""
+    sc = load_scenario(HW)
+    assert _worst_on(sc, _thinned(sc, 8, 5, 0.3), "hs_cf", 0.9, 8) <= 1.0 + 1e-9
