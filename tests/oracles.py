@@ -1,4 +1,6 @@
 """Independent oracles shared by several test modules (never the code under test)."""
+import math
+
 import numpy as np
 
 
@@ -106,7 +108,8 @@ def team_worst_directions(bag, raw, dt):
     for r in robots:
         t0 = bag.settings[r]["start_time"]
         for m in bag.measurements.get(r, []):
-            by_stamp.setdefault((r, int(round((m.stamp - t0) / dt))), []).append(m)
+            # step k holds the stamps in (t_{k-1}, t_k] (the intake's rule)
+            by_stamp.setdefault((r, int(math.ceil((m.stamp - t0) / dt - 1e-6))), []).append(m)
     cen = OracleKF(raw, list(raw["variables"]))
     first = min(min(v) for v in starts.values())
     last = max(last_seen.values())

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Re-record the committed bags of bags/ with the project's own experiment launch
+# Re-record the committed bags of bags/ with `make demo` (fgddf experiment: the scenario's generated launch)
 # (make build first). Each run: hardware scenario, 20 s (200 steps), seed 1.
 set -eo pipefail
 cd "$(dirname "$0")/.."

@@ -20,7 +20,11 @@ from .metrics import worst_direction
 from ..runtime.robot import RobotRuntime
 
 
-class NoCommonStart(ValueError):
+class NoCentralizedReference(ValueError):
+    """The bag does not allow the centralized reference (the message says why)."""
+
+
+class NoCommonStart(NoCentralizedReference):
     """The robots of a bag did not start at the same step (the message lists them)."""
 
 
@@ -49,7 +53,13 @@ def centralized_on_bag(bag, sc):
     out = {}
     for k in range(first + 1, last + 1):
         c.predict()
-        ms = [meas[r][key] for r in robots if k in recs[r] for key in recs[r][k].measurements]
+        ms = []
+        for r in robots:
+            for key in (recs[r][k].measurements if k in recs[r] else []):
+                if key not in meas[r]:
+                    raise NoCentralizedReference("%s used measurement %s #%d at step %d, which the bag does not "
+                                                 "hold (the recorder connected late?)" % (r, key[0], key[1], k))
+                ms.append(meas[r][key])
         if ms:
             c.update(ms)
         if all(k in recs[r] for r in robots):

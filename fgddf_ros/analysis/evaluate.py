@@ -13,7 +13,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from .bagio import BagError, read_bag
-from .centralized import NoCommonStart, compare_to_centralized
+from .centralized import NoCentralizedReference, compare_to_centralized
 from .latency import fusion_latencies, latency_summary
 from ..engine import message_floats
 from .metrics import nees, nees_bounds
@@ -46,7 +46,7 @@ def evaluate_bag(path, alpha=0.05, truth=None):
     summary["diagnostics"] = bag.diagnostics
     try:
         summary["centralized"] = compare_to_centralized(bag, sc, from_bag_data(bag) if truth is None else truth)
-    except NoCommonStart as e:
+    except NoCentralizedReference as e:
         summary["centralized"] = {"unavailable": str(e)}
     return summary, series, sc
 

@@ -3,8 +3,8 @@
 Default (ROS): :mod:`fgddf_ros.programs.experiment` (``fgddf experiment``) on the default
 scenario: starts its own roscore on a free loopback port, launches the motion-capture
 simulator and every robot of the scenario (``--config``; a launch file written per scenario,
-the same structure as ``launch/experiment.launch``) for about 20 s with HS-CF, records every
-topic to a bag, stops every process it started, evaluates the bag (RMSE and NEES per robot and
+the same structure as ``launch/experiment.launch``) for about 20 s with the scenario's rule,
+records what evaluation and replay need to a bag, stops every process it started, evaluates the bag (RMSE and NEES per robot and
 target against the simulated truth, the centralized filter on the recorded measurements,
 message and drop counts), prints tables and writes plots.
 
@@ -25,19 +25,20 @@ from ..scenario.loader import load_scenario
 
 def offline(args):
     sc = load_scenario(args.config)
-    rules = ["centralized", "isolated", "hs_cf", "hs_ci"]
-    runs = [run_once(sc, seed, rules, success_prob=args.success_prob, conservative=args.conservative)
+    rules = ["centralized", "isolated", "hs_ci"] + (["hs_cf"] if sc.is_tree() else [])
+    success_prob = sc.network.success_prob if args.success_prob is None else args.success_prob
+    runs = [run_once(sc, seed, rules, success_prob=success_prob, conservative=args.conservative)
             for seed in progress(range(args.seed, args.seed + args.runs), args.runs, "runs")]
     summary = aggregate(sc, runs)
     print("fgddf_ros demo (offline engine run): scenario %s, %d runs x %d steps, success_prob %.2f, "
-          "conservative filtering '%s'" % (sc.name, args.runs, sc.steps, args.success_prob,
+          "conservative filtering '%s'" % (sc.name, args.runs, sc.steps, success_prob,
                                            args.conservative or sc.conservative))
     print("position RMSE [m] per robot and state (targets: x, y; biases: b_x, b_y); NEES mean/dimension\n")
     header, rows = per_state_rows(sc, summary, [RunKey(r) for r in rules])
     print(text_table(header, rows))
     print()
     rows = []
-    for rule in ("hs_cf", "hs_ci"):
+    for rule in (r for r in ("hs_cf", "hs_ci") if r in rules):
         for robot in sc.robots:
             r = summary[RunKey(rule)]["robots"][robot]
             rows.append([rule, robot, fmt(r["lambda_mean"]), fmt(r["omega_mean"]),
@@ -54,7 +55,7 @@ def main(argv=None):
     p.add_argument("--runs", type=int, default=20, help="offline: Monte Carlo runs (default: %(default)s)")
     p.add_argument("--conservative", default=None, help="none | uniform | conditional (default: the scenario's)")
     args = p.parse_args(argv)
-    if not 0.0 <= args.success_prob <= 1.0:
+    if args.success_prob is not None and not 0.0 <= args.success_prob <= 1.0:
         p.error("--success-prob must be in [0, 1]")
     try:
         return offline(args) if args.offline else experiment.run_and_evaluate(args)

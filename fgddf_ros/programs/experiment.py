@@ -54,9 +54,11 @@ def write_launch(sc, config, out, clock_offsets=None, topics=None):
                                    clock_offsets, topics)
 
 
-def run(config, out, rule="hs_cf", success_prob=1.0, duration=20.0, warmup=None, seed=0, bag=None,
+def run(config, out, rule=None, success_prob=None, duration=20.0, warmup=None, seed=0, bag=None,
         clock_offsets=None, conservative=None, topics=None, on_tick=None):
     """Run the experiment of ``config`` over ROS; returns the bag path (see the module docstring).
+
+    ``rule``, ``success_prob``, ``conservative``: None for the scenario's own.
 
     ``topics``: what to record (default: :func:`~fgddf_ros.ros.launchgen.record_topics`);
     ``on_tick(out, start, end)``: called about once a second while the launch runs (the bench reads
@@ -67,6 +69,8 @@ def run(config, out, rule="hs_cf", success_prob=1.0, duration=20.0, warmup=None,
     os.makedirs(out, exist_ok=True)
     launch_file = write_launch(sc, config, out, clock_offsets, topics)
     warmup = default_warmup(len(sc.robots)) if warmup is None else warmup
+    rule = rule or sc.rule
+    success_prob = sc.network.success_prob if success_prob is None else success_prob
     port = processes.free_port()
     env = processes.ros_env(port, os.path.join(out, "ros_home"))
     bag = os.path.abspath(bag) if bag else os.path.join(out, "%s_%s_p%g.bag" % (sc.name, rule, success_prob))
@@ -105,7 +109,7 @@ def run(config, out, rule="hs_cf", success_prob=1.0, duration=20.0, warmup=None,
 def run_and_evaluate(a):
     """The ``fgddf experiment`` / ``make demo`` command on parsed arguments."""
     from ..analysis.evaluate import evaluate
-    if not 0.0 <= a.success_prob <= 1.0:
+    if a.success_prob is not None and not 0.0 <= a.success_prob <= 1.0:
         raise ExperimentArgumentError("--success-prob: %r is outside [0, 1]" % a.success_prob)
     sc = load_scenario(a.config)
     offsets = parse_offsets(getattr(a, "clock_offsets", None), sc)
@@ -129,8 +133,9 @@ def add_arguments(p, default_config=None):
         p.add_argument("config", help="scenario YAML")
     else:
         p.add_argument("--config", default=default_config, help="scenario YAML (default: %(default)s)")
-    p.add_argument("--rule", default="hs_cf", help="fusion rule (default %(default)s)")
-    p.add_argument("--success-prob", type=float, default=1.0, help="message success probability (default 1)")
+    p.add_argument("--rule", default=None, help="fusion rule (default: the scenario's fusion.rule)")
+    p.add_argument("--success-prob", type=float, default=None,
+                   help="message success probability (default: the scenario's network.success_prob)")
     p.add_argument("--duration", type=float, default=20.0, help="experiment length [s] (default %(default)s)")
     p.add_argument("--warmup", type=float, default=None,
                    help="seconds before step 0 (default %g + %g per robot)" % (WARMUP_BASE, WARMUP_PER_ROBOT))

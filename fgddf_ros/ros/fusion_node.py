@@ -416,7 +416,6 @@ class FusionNode:
         if not self._running():
             return self.shutdown()
         self.check_start(now)
-        self.loop_wall = time.monotonic()
         last = now
         next_diag = now + self.diag_period
         while self._running():
@@ -433,16 +432,16 @@ class FusionNode:
                              "%.1f s; stopping" % (self.robot, self.clock_name(), now, gap, self.rt.agent.step,
                                                    self.max_catchup))
                 break
-            # stalled: a wait chunk (<= 0.1 s) or the previous step's processing took over 0.5 s of wall
-            # time; a long wait before the start time or for the next diagnostics is not a stall
-            wall = time.monotonic()
-            stalled = self.overslept or wall - self.loop_wall > 0.5
+            # stalled: a wait chunk (<= 0.1 s) or the previous iteration's processing took over 0.5 s
+            # of wall time; a long wait before the start time or for the next diagnostics is not a stall
+            t_top = time.monotonic()
+            stalled = self.overslept
             self.overslept = False
             if stalled or due > self.rt.agent.step + 1:   # catching up: take the queued inputs first
                 self.catchups += 1
                 self._drain()
-                self.loop_wall = time.monotonic()
                 now = max(now, self.now())
+                t_top = time.monotonic()   # the drain's own wait is not a stall
             with self.lock:
                 outgoing, acks = self.rt.tick(now)
                 records = self.rt.take_finished()
@@ -454,9 +453,9 @@ class FusionNode:
             if now >= next_diag:
                 self.publish_diagnostics()
                 next_diag = now + self.diag_period
-            self.loop_wall = time.monotonic()
+            if time.monotonic() - t_top > 0.5:   # this iteration's processing itself stalled
+                self.overslept = True
             self._wait_until(min(self.rt.next_tick(), next_diag))
-            self.loop_wall = time.monotonic()
         self.shutdown()
 
     def shutdown(self):

@@ -13,14 +13,14 @@ from ..engine import Kind
 
 #: the arguments of the generated file (name, default, doc); those without a default are required
 ARGS = (
-    ("rule", "hs_cf", "hs_cf | hs_ci | naive | isolated"),
-    ("conservative", "conditional", "conditional | uniform | none"),
-    ("success_prob", "1.0", "probability a received fusion message is kept"),
+    ("rule", "", "hs_cf | hs_ci | naive | isolated (empty: the scenario's fusion.rule)"),
+    ("conservative", "", "conditional | uniform | none (empty: the scenario's)"),
+    ("success_prob", "-1", "probability a received fusion message is kept (-1: the scenario's)"),
     ("seed", "0", "seeds message drops and synthetic measurement noise"),
     ("start_time", None, "ROS time [s] of step 0 for every node"),
     ("duration", "20.0", "simulated motion-capture duration [s]"),
     ("bag", "$(find fgddf_ros)/bags/experiment.bag", "output bag"),
-    ("record", "true", "record every input, output and inter-robot topic"),
+    ("record", "true", "record what evaluation and replay need (record_topics)"),
     ("output", "log", "node output: log | screen"),
     ("team_key_file", "", "team key file (HMAC of fusion messages and acks); empty: none"),
     ("check_publisher", "true", "accept robot R's messages only from node /R/fusion"),

@@ -63,6 +63,11 @@ class Managed:
 
     def stop(self, timeout=20.0):
         """SIGINT the process group, wait, then escalate; returns the exit code."""
+        if self.proc.poll() is not None and self._group_alive():
+            try:   # the leader is gone but its children are not: they still get their SIGINT
+                os.killpg(self.proc.pid, signal.SIGINT)
+            except (ProcessLookupError, PermissionError):
+                pass
         for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
             if self.proc.poll() is not None:
                 break

@@ -15,8 +15,9 @@ connection between robots crosses the bridge. Three runs of 20 s on one test bed
   measured with this loss, reproduced offline by ``rerun`` of that bag with drops; see
   docs/conservative.md, "What is left".)
 
-Measured and checked: fusion latency p50/p99 (scheduled send to fusion, true time), the fused
-ratio, the late counts, and the worst direction of every robot against a centralized oracle on
+Measured and checked: every robot node registered at its namespace's address; fusion latency
+p50/p99 (scheduled send to fusion, true time); the fused ratio; the not-fused counts by reason
+(every not-fused message has one); and the worst direction of every robot against a centralized oracle on
 the recorded measurements: <= 1 + 1e-6 for HS-CF without loss and for HS-CI with loss. HS-CF
 with loss is measured and reported, not asserted: it is not conservative there (the open defect
 of docs/conservative.md, "What is left"). The figures go to
@@ -74,6 +75,17 @@ def _env(base, ip, master_ip, home):
     return env
 
 
+def _node_uris(tb, env, nodes):
+    """``{node: XML-RPC URI}`` as the master (asked from inside its namespace) knows them."""
+    import subprocess
+    code = ("import json, sys, xmlrpc.client; m = xmlrpc.client.ServerProxy(sys.argv[1]); "
+            "print(json.dumps({n: m.lookupNode('/t', n)[2] for n in sys.argv[2:]}))")
+    p = subprocess.run(tb.command("master", ["/usr/bin/python3", "-c", code, env["ROS_MASTER_URI"]] + list(nodes)),
+                       capture_output=True, text=True, timeout=10)
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout)
+
+
 def _master_up(tb, env):
     """The master answers from inside its namespace (the test process is outside every one)."""
     import subprocess
@@ -128,7 +140,10 @@ def run_team(tb, sc, d, base, name, loss_percent, config=HW4, rule="hs_cf"):
                 tb.drop(r, loss_percent)
         before = {r: tb.dropped(r) for r in sc.robots}
         end = start + DURATION + 1.5
+        uris = None
         while time.time() < end:
+            if uris is None and time.time() > start + 1.0:
+                uris = _node_uris(tb, menv, ["/%s/%s" % (r, n) for r in sc.robots for n in ("fusion", "vicon")])
             for p in procs[:1] + procs[2:]:   # the motion-capture simulator ends after DURATION
                 assert p.alive(), (p.cmd, p.output()[-2000:])
             time.sleep(0.5)
@@ -137,7 +152,7 @@ def run_team(tb, sc, d, base, name, loss_percent, config=HW4, rule="hs_cf"):
         for p in reversed(procs):
             p.stop()
     assert os.path.exists(bag), "no bag: see %s" % d
-    return read_bag(bag), dropped
+    return read_bag(bag), dropped, uris
 
 
 def figures(bag, sc, dropped):
@@ -173,25 +188,22 @@ def runs(testbed):
     for name, loss, config, rule in (("offsets", 0, HW4, "hs_cf"), ("offsets_loss10", 10, HW4, "hs_cf"),
                                      ("two_robots_loss10_hs_ci", 10, HW2, "hs_ci")):
         sc = load_scenario(config)
-        bag, dropped = run_team(tb, sc, d, base, name, loss, config, rule)
+        bag, dropped, uris = run_team(tb, sc, d, base, name, loss, config, rule)
         out[name] = f = figures(bag, sc, dropped)
+        f["node_uris"], f["host_ips"] = uris, {r: tb.ip[r] for r in sc.robots}
         with open(os.path.join(d, "hosts_%s.json" % name), "w") as fh:
             json.dump(f, fh, indent=1, sort_keys=True)
         print("\n[hosts] %s: %s" % (name, json.dumps(f, sort_keys=True)))
     return out
 
 
-def test_every_connection_crosses_the_bridge(testbed):
-    """The robots' nodes are registered with the addresses of their own namespaces."""
-    import subprocess
-    tb, sc, d, base = testbed
-    env = _env(base, tb.ip["master"], tb.ip["master"], os.path.join(d, "master"))
-    code = ("import sys, xmlrpc.client; m = xmlrpc.client.ServerProxy(sys.argv[1]); "
-            "print(m.lookupNode('/t', '/mocap_sim')[2] if m.lookupNode('/t', '/mocap_sim')[0] == 1 else '')")
-    p = subprocess.run(tb.command("master", ["/usr/bin/python3", "-c", code, env["ROS_MASTER_URI"]]),
-                       capture_output=True, text=True, timeout=10)
-    assert p.returncode == 0, p.stderr
-    assert tb.ip["master"] not in ("127.0.0.1",) and tb.net.startswith("10.")
+def test_every_robot_node_is_on_its_own_host(runs):
+    """The master lists each robot's nodes at the address of that robot's namespace (so every
+    connection between robots crosses the bridge), never at loopback."""
+    for name, f in runs.items():
+        for node, uri in f["node_uris"].items():
+            robot = node.strip("/").split("/")[0]
+            assert "//%s:" % f["host_ips"][robot] in uri, (name, node, uri)
 
 
 def test_a_team_on_separate_hosts_is_conservative_with_clock_offsets_and_loss(runs):

@@ -79,8 +79,8 @@ def test_four_robots_fuse_every_link_and_stay_within_the_centralized_filter(team
     for r in sc.robots:
         assert len({e.step for e in bag.estimates[r]}) >= 195, (r, len(bag.estimates[r]))
     # every directed link fuses (almost) every step (measured: all 215 of 215 on each link)
-    for (s, r), acks in bag.acks.items():
-        assert sum(a.fused for a in acks) >= 0.98 * len({e.step for e in bag.estimates[s]}), (s, r)
+    for (acker, sender), acks in bag.acks.items():
+        assert sum(a.fused for a in acks) >= 0.98 * len({e.step for e in bag.estimates[sender]}), (sender, acker)
     # conservative against the centralized oracle at every step of every robot
     wd = team_worst_directions(bag, raw, sc.dt)
     for r, series in wd.items():
@@ -144,11 +144,12 @@ def _pid(env, node):
 
 
 def _exists(pid):
+    """The process runs (a zombie or a reaped pid does not)."""
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
+        with open("/proc/%d/stat" % pid) as f:
+            return f.read().rsplit(")", 1)[-1].split()[0] != "Z"
+    except FileNotFoundError:
         return False
-    return not open("/proc/%d/stat" % pid).read().split(")")[-1].split()[0] == "Z"
 
 
 def _fusion_up(master, robot):
