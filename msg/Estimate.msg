@@ -1,5 +1,7 @@
 # A robot's full estimate after one filter step (fgddf_ros): mean and covariance of all
-# its variables, so bags decode without guessing. Published on /<robot>/estimate.
+# its variables, so bags decode without guessing. Published twice per step: phase "local" on
+# /<robot>/estimate_local as soon as the step's measurements are in (prediction + measurements, no
+# fusion yet), phase "fused" on /<robot>/estimate when the step's fusion window closes.
 std_msgs/Header header          # stamp = time of validity of the estimate (the step's time)
 string robot
 uint64 step                     # step on the team grid (valid at ~start_time + step dt)
@@ -19,3 +21,4 @@ uint32[] confirmed_seqs         # ... their seq numbers
 bool[] confirmed_delivered      # ... and whether the ack said fused (counters; no filter depends on acks)
 string[] sent_recipients        # own fusion messages sent in this step (none in a caught-up step): recipients ...
 uint32[] sent_seqs              # ... and their seq numbers
+string phase                    # "local": prediction and the step's measurements, before any fusion; "fused": after the fusion window (empty in older bags: fused)

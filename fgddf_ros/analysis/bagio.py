@@ -29,7 +29,9 @@ class BagData:
     Attributes
     ----------
     path : str
-    estimates : dict robot -> list of EstimateRecord (sorted by step)
+    estimates : dict robot -> list of EstimateRecord (sorted by step): the fused estimates
+    local_estimates : dict robot -> list of EstimateRecord (sorted by step): the estimates of phase
+        "local" (before fusion, ``/<robot>/estimate_local``), with the recorder's ``received`` time
     fusion : dict (sender, recipient) -> list of FusionMessage (variables as names)
     acks : dict (sender, recipient) -> list of Ack
     measurements : dict robot -> list of MeasurementRecord
@@ -48,6 +50,7 @@ class BagData:
     def __init__(self, path):
         self.path = path
         self.estimates, self.fusion, self.acks, self.measurements = {}, {}, {}, {}
+        self.local_estimates = {}
         self.mocap, self.settings, self.diagnostics = {}, {}, {}
         self.diagnostic_levels = {}
         self.settings_history = {}
@@ -104,9 +107,9 @@ def read_bag(path, require_estimates=True, require_fgddf=True):
                 raise BagError("bag %s holds no fgddf_ros topics (topics: %s)"
                                % (path, ", ".join(sorted(out.topics)) or "none"))
             publishers = []   # (record, caller id of its connection) of fusion messages and acks
-            for conn, _, raw in r.messages(connections=conns):
+            for conn, t_ns, raw in r.messages(connections=conns):
                 msg = ts.deserialize_ros1(raw, conn.msgtype)
-                rec = _collect(out, conn.topic, conn.msgtype, msg)
+                rec = _collect(out, conn.topic, conn.msgtype, msg, t_ns * 1e-9)
                 if rec is not None:
                     publishers.append((rec, getattr(getattr(conn, "ext", None), "callerid", None)))
             _drop_foreign(out, publishers)
@@ -120,8 +123,9 @@ def read_bag(path, require_estimates=True, require_fgddf=True):
     for body, rows in list(out.mocap.items()):
         rows.sort()
         out.mocap[body] = (np.array([r[0] for r in rows]), np.array([r[1:] for r in rows]))
-    for r in out.estimates.values():
-        r.sort(key=lambda e: e.step)
+    for d in (out.estimates, out.local_estimates):
+        for r in d.values():
+            r.sort(key=lambda e: e.step)
     return out
 
 
@@ -147,11 +151,12 @@ def _drop_foreign(out, publishers):
                 d[k] = [x for x in d[k] if id(x) not in bad]
 
 
-def _collect(out, topic, msgtype, m):
+def _collect(out, topic, msgtype, m, received=None):
     """Decode one message into ``out``; returns the fusion message or ack record, else None."""
     if msgtype == "fgddf_ros/msg/Estimate":
         rec = wire.decode_estimate(m)
-        out.estimates.setdefault(rec.robot, []).append(rec)
+        rec.received = received
+        (out.local_estimates if rec.phase == "local" else out.estimates).setdefault(rec.robot, []).append(rec)
     elif msgtype == "fgddf_ros/msg/FusionMessage":
         f = wire.decode_fusion(m)          # variables stay names: resolved against a scope by replay
         out.fusion.setdefault((f.sender, f.recipient), []).append(f)

@@ -44,6 +44,9 @@ def evaluate_bag(path, alpha=0.05, truth=None):
     summary["links"] = link_counts(bag)
     summary["latency"] = latency_summary(fusion_latencies(bag, sc.dt))
     summary["diagnostics"] = bag.diagnostics
+    if bag.local_estimates:   # phase "local": published before fusion; errors and publish delay
+        local, _ = evaluate_estimates(bag, sc, bag.local_estimates, bag.settings, alpha, truth)
+        summary["local"] = {"robots": local["robots"], "publish_delay": publish_delays(bag)}
     try:
         summary["centralized"] = compare_to_centralized(bag, sc, from_bag_data(bag) if truth is None else truth)
     except NoCentralizedReference as e:
@@ -109,6 +112,21 @@ def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05, truth=None):
     return summary, series
 
 
+def publish_delays(bag):
+    """Per robot: p50/p95/max [s] from a step's time to the recorder's receipt of its first
+    published estimate (phase ``local``), and the same for the fused one (``/<robot>/estimate``)."""
+    out = {}
+    for robot, recs in bag.local_estimates.items():
+        row = {}
+        for phase, rs in (("local", recs), ("fused", bag.estimates.get(robot, []))):
+            d = np.array([e.received - e.stamp for e in rs if e.received is not None])
+            if d.size:
+                row[phase] = {"p50": float(np.percentile(d, 50)), "p95": float(np.percentile(d, 95)),
+                              "max": float(d.max()), "n": int(d.size)}
+        out[robot] = row
+    return out
+
+
 def link_counts(bag):
     """Messages, floats, bytes, fused and not-fused counts (with reasons) per directed link."""
     links = {}
@@ -148,6 +166,20 @@ def print_summary(summary):
     if summary.get("truth_out_of_time"):
         print("truth for %s has no sample within 1 ms of any estimate stamp (%s): check that truth and "
               "bag use the same clock" % (", ".join(summary["truth_out_of_time"]), summary.get("truth")))
+    loc = summary.get("local")
+    if loc:
+        print("\nbefore fusion (phase local, /<robot>/estimate_local) vs fused (/<robot>/estimate): position RMSE [m] "
+              "and the delay from a step's time to the estimate's receipt by the recorder")
+        rows = []
+        for robot, rr in loc["robots"].items():
+            fused = summary["robots"].get(robot, {}).get("variables", {})
+            pd = loc["publish_delay"].get(robot, {})
+            delay = " / ".join("%s p95 %.0f ms" % (ph, 1e3 * pd[ph]["p95"]) for ph in ("local", "fused") if ph in pd)
+            for name, d in rr["variables"].items():
+                if d.get("evaluated_steps"):
+                    rows.append([robot, name, fmt(d["rmse"]), fmt(fused.get(name, {}).get("rmse")), delay])
+                    delay = ""
+        print(text_table(["robot", "state", "RMSE local", "RMSE fused", "publish delay"], rows))
     cen = summary.get("centralized", {})
     if "unavailable" in cen:
         print("\nno centralized reference: %s" % cen["unavailable"])

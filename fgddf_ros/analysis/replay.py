@@ -59,8 +59,8 @@ class ReplayCheck:
     Attributes
     ----------
     robot : str
-    steps, messages : int
-        Estimates and outgoing fusion messages compared.
+    steps, messages, steps_local : int
+        Estimates, outgoing fusion messages and estimates of phase ``local`` (before fusion) compared.
     estimate_abs, message_abs : float
         Largest absolute difference (mean and covariance; information vector and matrix).
     scaled : float
@@ -72,7 +72,7 @@ class ReplayCheck:
 
     def __init__(self, robot):
         self.robot = robot
-        self.steps = self.messages = 0
+        self.steps = self.messages = self.steps_local = 0
         self.estimate_abs = self.message_abs = self.scaled = 0.0
         self.worst = ""
 
@@ -91,9 +91,10 @@ class ReplayCheck:
         return self.scaled <= REPLAY_RTOL
 
     def line(self):
-        return ("%s: %d estimates, %d messages; largest difference: estimates %.3g, messages %.3g "
-                "(scaled %.3g%s; tolerance %.0e): %s"
-                % (self.robot, self.steps, self.messages, self.estimate_abs, self.message_abs, self.scaled,
+        return ("%s: %d estimates (+ %d before fusion), %d messages; largest difference: estimates %.3g, "
+                "messages %.3g (scaled %.3g%s; tolerance %.0e): %s"
+                % (self.robot, self.steps, self.steps_local, self.messages, self.estimate_abs, self.message_abs,
+                   self.scaled,
                    ", at " + self.worst if self.worst else "", REPLAY_RTOL, "equal" if self.ok else "DIFFERENT"))
 
 
@@ -115,6 +116,7 @@ def reconstruct(bag, sc, robot, check=None):
     incoming = {nb: _fusion_index(bag, agent.scope, nb, robot) for nb in agent.links}
     mine = {nb: {m.step: m for m in bag.fusion.get((robot, nb), [])} for nb in agent.links}
     acks = {nb: {(a.step, a.seq): a.fused for a in bag.acks.get((nb, robot), [])} for nb in agent.links}
+    local = {e.step: e for e in bag.local_estimates.get(robot, [])}   # phase "local": before fusion
     out = []
     for rec in bag.estimates[robot]:
         k = rec.step
@@ -126,6 +128,12 @@ def reconstruct(bag, sc, robot, check=None):
             ms = [meas[key] for key in rec.measurements]
             if ms:
                 agent.update(ms)
+            if check is not None and k in local:   # the estimate the node published before fusing
+                lidx = agent.scope.indices([agent.scope.by_name(n) for n in local[k].variables])
+                mu, cov = agent.moments()
+                check.steps_local += 1
+                check.compare("estimate", k, "local mean", mu[lidx], local[k].mean)
+                check.compare("estimate", k, "local covariance", cov[np.ix_(lidx, lidx)], local[k].cov)
             if rec.sent is not None:   # the node recorded what it sent: replay exactly that
                 plan = [(nb, seq, mine[nb].get(k)) for nb, seq in rec.sent]
             else:                      # older bags: the messages the bag holds

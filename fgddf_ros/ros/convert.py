@@ -99,6 +99,7 @@ def estimate_to_msg(rec, frame_id="world"):
     out.confirmed_delivered = [bool(d) for _, _, d in conf]
     out.sent_recipients = [r for r, _ in rec.sent or []]
     out.sent_seqs = [q for _, q in rec.sent or []]
+    out.phase = rec.phase
     return out
 
 

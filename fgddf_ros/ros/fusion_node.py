@@ -45,7 +45,9 @@ the first ``/clock`` message before it looks at the time, so robots may be start
 
 Topics (relative to the robot namespace ``/<robot>``): subscribes ``measurements``
 (fgddf_ros/Measurement), ``/<peer>/fusion/to_<robot>`` and ``/<peer>/fusion/ack_to_<robot>``;
-publishes ``fusion/to_<peer>``, ``fusion/ack_to_<peer>``, ``estimate`` (fgddf_ros/Estimate),
+publishes ``fusion/to_<peer>``, ``fusion/ack_to_<peer>``, ``estimate_local`` (fgddf_ros/Estimate of
+phase ``local``: the step's prediction and measurements, at ``t_k + latency``, before any fusion),
+``estimate`` (fgddf_ros/Estimate of phase ``fused``, when the step's fusion window has closed),
 ``settings`` (std_msgs/String, latched YAML: the effective settings and the scenario),
 ``targets/<variable>`` (geometry_msgs/PoseWithCovarianceStamped), ``ellipses``
 (visualization_msgs/MarkerArray, 2-sigma) and ``/diagnostics``.
@@ -130,6 +132,7 @@ class FusionNode:
         self.pub_est = rospy.Publisher("estimate", EstimateMsg, queue_size=20)
         self.pub_ell = rospy.Publisher("ellipses", MarkerArray, queue_size=5)
         self.pub_diag = rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=5)
+        self.pub_local = rospy.Publisher("estimate_local", EstimateMsg, queue_size=50)
         self.pub_targets = {v: rospy.Publisher("targets/%s" % v.name, PoseWithCovarianceStamped, queue_size=5)
                             for v in self.rt.agent.scope if v.kind.value == "target"}
         self.pub_fusion, self.pub_ack = {}, {}
@@ -445,8 +448,11 @@ class FusionNode:
             with self.lock:
                 outgoing, acks = self.rt.tick(now)
                 records = self.rt.take_finished()
+                local = self.rt.take_local()
             for msg in outgoing:
                 self.pub_fusion[msg.recipient].publish(convert.fusion_to_msg(msg, self.frame, self.key))
+            for rec in local:   # the step's estimate before fusion: nobody waits for the window
+                self.pub_local.publish(convert.estimate_to_msg(rec, self.frame))
             for a in acks:
                 self._answer(a)
             self.publish_records(records)

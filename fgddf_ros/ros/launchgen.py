@@ -41,7 +41,7 @@ def record_topics(sc):
     prefix = sc.vicon.topic_prefix.rstrip("/")
     out = []
     for r in sc.robots:
-        out += ["/%s/%s" % (r, t) for t in ("measurements", "estimate", "settings")]
+        out += ["/%s/%s" % (r, t) for t in ("measurements", "estimate", "estimate_local", "settings")]
         for nb in sc.neighbours(r):
             out += ["/%s/fusion/to_%s" % (r, nb), "/%s/fusion/ack_to_%s" % (r, nb)]
     bodies = [sc.vicon.bodies[v] for v in sc.global_variables if v.kind is Kind.TARGET and v in sc.vicon.bodies]

@@ -36,6 +36,12 @@ class EstimateRecord:
     sent : list of (recipient, seq) or None
         The robot's own fusion messages of this step (empty for a step caught up without a
         fusion phase); None when unknown (older bags).
+    phase : str
+        ``"fused"`` (after the step's fusion window; ``/<robot>/estimate``) or ``"local"``
+        (prediction and the step's measurements, published as soon as they are in, before any
+        fusion; ``/<robot>/estimate_local``).
+    received : float or None
+        When a recorder received it (bag time), if known.
     confirmed : list of (recipient, seq, delivered) or None
         The robot's own messages of this step whose ack it applied (in time), and what the
         ack said; None when unknown (bags recorded before this field existed).
@@ -55,6 +61,8 @@ class EstimateRecord:
     measurements: List[Tuple[str, int]] = field(default_factory=list)
     confirmed: Optional[List[Tuple[str, int, bool]]] = field(default_factory=list)
     sent: Optional[List[Tuple[str, int]]] = field(default_factory=list)
+    phase: str = "fused"
+    received: Optional[float] = None
 
     def block(self, name):
         """The slice of variable ``name`` in :attr:`mean` (exact name)."""

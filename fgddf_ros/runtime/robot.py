@@ -10,7 +10,9 @@ A robot processes step ``k`` at ``t_k + latency``: it predicts, adds the measure
 stamped in ``(t_{k-1}, t_k]``, publishes its fusion messages for step ``k`` and fuses its
 neighbours' step-``k`` messages until it processes step ``k + 1`` (less ``late_margin``). No robot waits for
 another: there is no barrier. Step ``k``'s :class:`~.records.EstimateRecord` is finished
-when step ``k + 1`` starts (or at shutdown, :meth:`RobotRuntime.flush`).
+when step ``k + 1`` starts (or at shutdown, :meth:`RobotRuntime.flush`); a record of phase
+``local`` (prediction and the step's measurements, before any fusion) is ready at once
+(:meth:`RobotRuntime.take_local`), so a consumer need not wait for the fusion window.
 """
 from ..engine.errors import FgddfError, InputError
 from .clock import StepClock
@@ -68,6 +70,7 @@ class RobotRuntime:
         self.record = self._new_record(self.agent.step)
         self._fill_record()
         self.finished = []                     # EstimateRecords waiting to be published
+        self.local = []                        # records of phase local, not yet taken
 
     # -- clock (delegated) ------------------------------------------------------------------
     @property
@@ -177,6 +180,10 @@ class RobotRuntime:
             if k < due:                  # a skipped step: no fusion phase
                 self.counters.steps_without_fusion += 1
                 self._finish(rec)
+        loc = self._new_record(due)   # the due step before any fusion: published at once
+        loc.mean, loc.cov = self.agent.moments()
+        loc.deflation, loc.measurements, loc.phase = self.agent.lam, list(self.record.measurements), "local"
+        self.local.append(loc)
         outgoing = []
         if self.agent.rule.communicates:
             for nb in self.agent.links:
@@ -185,6 +192,11 @@ class RobotRuntime:
                 self.record.sent.append((nb, msg.seq))
                 self.counters.link(nb, "sent")
         return outgoing, self.protocol.buffered_due(due, now)
+
+    def take_local(self):
+        """The records of phase ``local`` made since the last call (oldest first); clears the list."""
+        out, self.local = self.local, []
+        return out
 
     def take_finished(self):
         """The finished step records to publish (oldest first); clears the list."""

@@ -82,7 +82,8 @@ def decode_estimate(msg):
                             [bool(x) for x in msg.confirmed_delivered]))
                    if hasattr(msg, "confirmed_seqs") else None),
         sent=(list(zip(msg.sent_recipients, [int(x) for x in msg.sent_seqs]))
-              if hasattr(msg, "sent_seqs") else None))
+              if hasattr(msg, "sent_seqs") else None),
+        phase=getattr(msg, "phase", "") or "fused")
 
 
 def decode_measurement(msg, robot):

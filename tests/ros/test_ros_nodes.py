@@ -130,6 +130,13 @@ def test_replay_equivalence_hs_cf(hs_cf_bag):
         res = reconstruct(bag, sc, robot, check)
         assert len(res) >= 40
         assert check.scaled <= REPLAY_RTOL, check.line()   # tolerance: tests/analysis/test_bags.py
+        # every step was published twice: before fusion (estimate_local, replayed above too) and fused,
+        # the first before the second
+        assert check.steps_local >= 40, check.line()
+        local = {e.step: e for e in bag.local_estimates[robot]}
+        both = [e for e in bag.estimates[robot] if e.step in local]
+        assert len(both) >= 40 and all(local[e.step].received <= e.received for e in both)
+        assert all(local[e.step].phase == "local" and e.phase == "fused" for e in both)
         fused += sum(len(rec.fused) for rec, _, _ in res)
         assert sum(1 for rec, _, _ in res if rec.measurements) >= 30
     assert fused >= 60

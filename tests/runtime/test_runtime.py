@@ -82,6 +82,35 @@ def test_exchange_confirms_and_both_ends_use_the_same_channel_filter(pair):
     assert a.agent.links["robot2"].fused_cf == 4 and a.agent.links["robot2"].fused_ci == 1
 
 
+def test_the_estimate_before_fusion_is_ready_when_the_step_is_processed(pair):
+    """Phase ``local``: the step's prediction and measurements, taken at the tick, before any fusion
+    message of the step arrives; the step's fused record differs from it by the neighbour's
+    information and is finished only when the next step starts."""
+    sc, a, b = pair
+    rec = simulate(sc, 4, steps=4)
+    exchange(sc, a, b, rec, 1)
+    a.take_local()
+    feed(a, sc, rec, "robot1", 2)
+    feed(b, sc, rec, "robot2", 2)
+    now = a.step_time(2) + a.latency
+    ma, _ = a.tick(now)
+    mb, _ = b.tick(now)
+    mu_before, cov_before = a.agent.moments()      # nothing of step 2 fused yet
+    (loc,) = a.take_local()
+    assert loc.phase == "local" and loc.step == 2 and loc.stamp == a.step_time(2) and loc.fused == []
+    assert loc.measurements == a.record.measurements and len(loc.measurements) == len(rec.measurements["robot1"][1])
+    np.testing.assert_array_equal(loc.mean, mu_before)
+    np.testing.assert_array_equal(loc.cov, cov_before)
+    assert a.take_local() == []                   # taken once
+    a.on_fusion_message(mb[0], now)
+    a.tick(a.step_time(3) + a.latency)
+    fused = [r for r in a.take_finished() if r.step == 2][0]
+    assert fused.phase == "fused" and fused.fused
+    # fusing added information: the fused covariance is below the local one (Loewner order)
+    assert np.linalg.eigvalsh(loc.cov - fused.cov).min() > -1e-12
+    assert np.linalg.eigvalsh(loc.cov - fused.cov).max() > 1e-6
+
+
 def test_early_late_stale_and_duplicate_messages(pair):
     sc, a, b = pair
     rec = simulate(sc, 3, steps=6)
