@@ -20,6 +20,7 @@ catkin_install_python(PROGRAMS
   nodes/fusion_node
   nodes/mocap_sim_node
   nodes/vicon_measurement_node
+  nodes/team_view_node
   DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION}
 )
 

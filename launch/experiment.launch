@@ -14,6 +14,10 @@
   <arg name="output" default="log"/>
   <arg name="team_key_file" default="" doc="team key file (HMAC of fusion messages and acks); empty: none"/>
   <arg name="check_publisher" default="true"/>
+  <arg name="rviz" default="false" doc="true: the team view in rviz (team_view.launch)"/>
+  <include if="$(arg rviz)" file="$(find fgddf_ros)/launch/team_view.launch">
+    <arg name="config" value="$(arg config)"/> <arg name="output" value="$(arg output)"/>
+  </include>
 
   <node pkg="fgddf_ros" type="mocap_sim_node" name="mocap_sim" output="$(arg output)">
     <param name="scenario" value="$(arg config)"/>

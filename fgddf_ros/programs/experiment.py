@@ -48,14 +48,17 @@ def parse_offsets(text, sc):
 
 
 def write_launch(sc, config, out, clock_offsets=None, topics=None):
-    """The scenario's launch file in ``out``; returns its path."""
+    """The scenario's launch file in ``out`` (and its rviz configuration ``team_<scenario>.rviz``,
+    passed as ``rviz_config`` when the launch runs with ``rviz:=true``); returns its path."""
     from ..ros.launchgen import write_experiment_launch
+    from ..ros.rvizgen import write_team_rviz
+    write_team_rviz(sc, os.path.join(out, "team_%s.rviz" % sc.name))
     return write_experiment_launch(sc, os.path.abspath(config), os.path.join(out, "experiment_%s.launch" % sc.name),
                                    clock_offsets, topics)
 
 
 def run(config, out, rule=None, success_prob=None, duration=20.0, warmup=None, seed=0, bag=None,
-        clock_offsets=None, conservative=None, topics=None, on_tick=None):
+        clock_offsets=None, conservative=None, topics=None, on_tick=None, rviz=False):
     """Run the experiment of ``config`` over ROS; returns the bag path (see the module docstring).
 
     ``rule``, ``success_prob``, ``conservative``: None for the scenario's own.
@@ -87,6 +90,8 @@ def run(config, out, rule=None, success_prob=None, duration=20.0, warmup=None, s
                 "duration": duration, "bag": bag}
         if conservative:
             args["conservative"] = conservative
+        if rviz:   # the operator's view (needs a display)
+            args.update(rviz="true", rviz_config=os.path.join(out, "team_%s.rviz" % sc.name))
         launch = processes.roslaunch(launch_file, args, env, os.path.join(out, "roslaunch.log"))
         end = start + duration + 1.5
         total = int(math.ceil(end - time.time())) + 1
@@ -121,7 +126,8 @@ def run_and_evaluate(a):
               "seconds ahead; see docs/ros.md)" % (path, path, sc.dt))
         return 0
     bag = run(a.config, a.out, rule=a.rule, success_prob=a.success_prob, duration=a.duration, warmup=a.warmup,
-              seed=a.seed, bag=a.bag, clock_offsets=offsets, conservative=getattr(a, "conservative", None))
+              seed=a.seed, bag=a.bag, clock_offsets=offsets, conservative=getattr(a, "conservative", None),
+              rviz=getattr(a, "rviz", False))
     evaluate([bag], a.out)
     print("\nwrote %s/summary.json and %s/errors.png" % (a.out, a.out))
     return 0
@@ -143,6 +149,7 @@ def add_arguments(p, default_config=None):
     p.add_argument("--bag", default=None, help="bag path (default OUT/SCENARIO_RULE_pP.bag)")
     p.add_argument("--clock-offsets", default=None, metavar="R=S,...",
                    help="per-robot clock offsets [s], e.g. robot1=0.05,robot2=-0.05 (default none)")
+    p.add_argument("--rviz", action="store_true", help="also show the team in rviz (needs a display)")
     p.add_argument("--launch-only", action="store_true",
                    help="write the launch file into OUT and print the roslaunch line; run nothing")
     return p

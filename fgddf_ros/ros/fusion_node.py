@@ -75,6 +75,7 @@ from ..runtime.clock import StepClock
 from ..runtime.robot import RobotRuntime
 from ..runtime import auth
 from . import convert, params
+from .team_view import robot_color
 from .throttle import ReasonThrottle
 
 NODE = "fgddf_fusion"
@@ -314,7 +315,8 @@ class FusionNode:
         m.action = Marker.ADD
         m.pose.orientation.w = 1.0
         m.scale.x = 0.03
-        m.color.r, m.color.g, m.color.b, m.color.a = 0.1, 0.4, 0.9, 0.9
+        m.color.r, m.color.g, m.color.b = robot_color(self.sc, self.robot)   # the team view's colours
+        m.color.a = 0.9
         w, V = np.linalg.eigh(P)
         A = V * (2.0 * np.sqrt(np.maximum(w, 0.0)))   # only for drawing: 2-sigma semi-axes
         for a in np.linspace(0.0, 2 * np.pi, 33):

@@ -24,6 +24,8 @@ ARGS = (
     ("output", "log", "node output: log | screen"),
     ("team_key_file", "", "team key file (HMAC of fusion messages and acks); empty: none"),
     ("check_publisher", "true", "accept robot R's messages only from node /R/fusion"),
+    ("rviz", "false", "true: the team view in rviz (team_view.launch)"),
+    ("rviz_config", "$(find fgddf_ros)/config/team.rviz", "rviz configuration (fgddf experiment writes one per scenario)"),
 )
 #: what robot.launch gets from the experiment's arguments
 ROBOT_ARGS = ("rule", "conservative", "success_prob", "seed", "start_time", "output", "team_key_file",
@@ -98,6 +100,9 @@ def experiment_launch(sc, config_path, clock_offsets=None, topics=None):
             ET.SubElement(inc, "arg", name=name, value="$(arg %s)" % name)
         if robot in offsets:
             ET.SubElement(inc, "arg", name="clock_offset", value=repr(float(offsets[robot])))
+    view = ET.SubElement(root, "include", {"if": "$(arg rviz)", "file": "$(find fgddf_ros)/launch/team_view.launch"})
+    for name, value in (("config", "$(arg config)"), ("rviz_config", "$(arg rviz_config)"), ("output", "$(arg output)")):
+        ET.SubElement(view, "arg", name=name, value=value)
     topics = record_topics(sc) if topics is None else list(topics)
     ET.SubElement(root, "node", {"if": "$(arg record)", "pkg": "rosbag", "type": "record", "name": "record",
                                  "output": "$(arg output)", "args": "--lz4 -O $(arg bag) " + " ".join(topics)})

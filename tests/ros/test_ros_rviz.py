@@ -1,0 +1,131 @@
+"""The live view: rviz with ``config/team.rviz`` under Xvfb, on a played bag.
+
+``replay.launch bag:=bags/hardware_hs_cf_p1.0.bag rviz:=true`` starts the team-view node and
+rviz; the test checks that rviz loads the configuration and keeps running without an error in
+its log, that the team view publishes what the configuration shows (the motion capture and the
+robots, the link coloured by its last outcome - fused, green - and both robots' 2-sigma
+ellipses, one colour per robot), and that the screen is not blank (a screenshot by ``xwd``).
+``config/team.rviz`` is also checked to be the generator's output for its scenario.
+Where rviz or Xvfb is not installed the module is skipped with one line saying which.
+"""
+import os
+import shutil
+import struct
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+from fgddf_ros.ros import processes
+from fgddf_ros.ros.rvizgen import team_rviz
+from fgddf_ros.ros.team_view import OUTCOME_COLORS, robot_color
+from fgddf_ros.scenario.loader import load_scenario
+
+from conftest import CONFIG, ROOT, require_ros, wait_until
+
+require_ros()
+
+MISSING = [t for t in ("rviz", "Xvfb", "xwd") if shutil.which(t) is None]
+if MISSING:
+    pytest.skip("live view: %s not installed (Debian: rviz, xvfb, x11-apps)" % ", ".join(MISSING),
+                allow_module_level=True)
+
+HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
+BAG = os.path.join(ROOT, "bags", "hardware_hs_cf_p1.0.bag")
+
+
+def test_the_shipped_rviz_config_is_the_generated_one():
+    with open(os.path.join(CONFIG, "team.rviz")) as f:
+        assert yaml.safe_load(f) == team_rviz(load_scenario(HW))
+
+
+def _free_display():
+    for n in range(90, 200):
+        if not os.path.exists("/tmp/.X11-unix/X%d" % n) and not os.path.exists("/tmp/.X%d-lock" % n):
+            return n
+    raise AssertionError("no free X display number")
+
+
+def xwd_to_rgb(data):
+    """An ``xwd`` (X Window Dump, 24/32-bit TrueColor, LSB first) screenshot as an (h, w, 3) array."""
+    h = struct.unpack(">25I", data[:100])
+    header, width, height, bpl, byte_order, ncolors = h[0], h[4], h[5], h[12], h[7], h[19]
+    off = header + 12 * ncolors
+    px = np.frombuffer(data[off:off + bpl * height], dtype=np.uint8).reshape(height, bpl)[:, :4 * width]
+    px = px.reshape(height, width, 4)
+    return px[:, :, [2, 1, 0]] if byte_order == 0 else px[:, :, [1, 2, 3]]
+
+
+@pytest.fixture(scope="module")
+def view(ros_master, rospy_node, tmp_path_factory):
+    from visualization_msgs.msg import MarkerArray
+    env, d = ros_master
+    out = str(tmp_path_factory.mktemp("rviz"))
+    n = _free_display()
+    xvfb = processes.Managed(["Xvfb", ":%d" % n, "-screen", "0", "1280x800x24", "-nolisten", "tcp"], env,
+                             os.path.join(out, "xvfb.log"))
+    got = {"truth": [], "links": [], "estimates": []}
+    subs = [rospy_node.Subscriber("/team/%s" % k, MarkerArray, got[k].append, queue_size=50) for k in got]
+    launch = None
+    try:
+        wait_until(lambda: os.path.exists("/tmp/.X11-unix/X%d" % n), 20, "Xvfb")
+        venv = dict(env, DISPLAY=":%d" % n)
+        launch = processes.roslaunch(os.path.join(ROOT, "launch", "replay.launch"),
+                                     {"bag": BAG, "rviz": "true", "config": HW, "delay": 4}, venv,
+                                     os.path.join(out, "replay.log"))
+        wait_until(lambda: all(any(m.markers for m in v) for v in got.values()), 60, "the team view's markers")
+        time.sleep(3.0)      # rviz draws a few frames of them
+        assert launch.alive(), launch.output()[-3000:]
+        shot = subprocess.run(["xwd", "-root", "-silent", "-display", ":%d" % n], capture_output=True,
+                              timeout=20).stdout
+        rviz_alive = "rviz" in subprocess.run(["rosnode", "list"], env=venv, capture_output=True, text=True,
+                                              timeout=20).stdout
+    finally:
+        for s in subs:
+            s.unregister()
+        if launch is not None:
+            launch.stop()
+        xvfb.stop()
+        import rosgraph
+        rosgraph.Master("/fgddf_tests").setParam("/use_sim_time", False)
+    logs = []
+    for root, _, files in os.walk(env["ROS_LOG_DIR"]):
+        logs += [os.path.join(root, f) for f in files if f.startswith("rviz") and f.endswith(".log")]
+    return got, shot, rviz_alive, logs, out
+
+
+def test_rviz_loads_the_team_view_and_runs_without_errors(view):
+    got, shot, rviz_alive, logs, out = view
+    assert rviz_alive
+    assert logs, "no rviz log"
+    text = "".join(open(p, errors="replace").read() for p in logs)
+    # Debian's rviz prints "[rospack] Error: no such package media_export" (a packaging quirk, not ROS's
+    # logger); rviz's own errors are ROS log lines "[ERROR]" / "[FATAL]"
+    assert "[ERROR]" not in text and "[FATAL]" not in text, text[-2000:]
+    assert "rviz version" in text
+    img = xwd_to_rgb(shot)
+    assert img.shape[0] >= 700 and img.shape[1] >= 1000
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 50        # a rendered scene, not a blank screen
+    from matplotlib import pyplot as plt
+    plt.imsave(os.path.join(out, "team_view.png"), img[:720, :1000])
+
+
+def test_the_team_view_shows_truth_robots_links_and_each_robots_ellipses(view):
+    got, _, _, _, _ = view
+    sc = load_scenario(HW)
+    last = {k: next(m for m in reversed(v) if m.markers) for k, v in got.items()}
+    ns = [m.ns for m in last["truth"].markers]
+    assert ns.count("targets") == 5 and ns.count("robots") == 2
+    link = last["links"].markers[0]
+    assert len(link.points) == 2
+    assert (link.color.r, link.color.g, link.color.b) == pytest.approx(OUTCOME_COLORS["fused"])   # p = 1 bag
+    by_robot = {}
+    for m in last["estimates"].markers:
+        by_robot.setdefault(m.ns.split("/")[0], []).append(m)
+    assert sorted(by_robot) == ["robot1", "robot2"]
+    for r, ms in by_robot.items():
+        assert len(ms) == len([v for v in sc.robots[r].variables if v.kind.value == "target"])
+        assert all((m.color.r, m.color.g, m.color.b) == pytest.approx(robot_color(sc, r)) for m in ms)
+        assert all(len(m.points) == 33 for m in ms)
