@@ -18,14 +18,14 @@ import numpy as np
 import pytest
 import yaml
 
-from fgddf_ros.ros import processes
-from fgddf_ros.ros.rvizgen import team_rviz
-from fgddf_ros.ros.team_view import OUTCOME_COLORS, robot_color
-from fgddf_ros.scenario.loader import load_scenario
-
 from conftest import CONFIG, ROOT, require_ros, wait_until
 
 require_ros()
+
+from fgddf_ros.ros import processes  # noqa: E402
+from fgddf_ros.ros.rvizgen import team_rviz  # noqa: E402
+from fgddf_ros.ros.team_view import OUTCOME_COLORS, robot_color  # noqa: E402  (imports rospy)
+from fgddf_ros.scenario.loader import load_scenario  # noqa: E402
 
 MISSING = [t for t in ("rviz", "Xvfb", "xwd") if shutil.which(t) is None]
 if MISSING:
