@@ -166,7 +166,9 @@ def figures(bag, sc, dropped):
         for a in acks:
             if not a.fused and a.step in both:
                 reasons[a.reason] = reasons.get(a.reason, 0) + 1
-        sent = sum(1 for m in bag.fusion.get((sender, acker), []) if m.step in both)
+        # what the sender's node says it sent (its Estimate's sent list): the recorder itself may miss
+        # messages under loss (a publisher's queue overflows for a slow subscriber)
+        sent = sum(1 for e in bag.estimates[sender] if e.step in both and any(r == acker for r, _ in e.sent or []))
         links["%s->%s" % (sender, acker)] = {"sent": sent, "fused": sum(a.fused for a in acks if a.step in both),
                                              "not_fused": reasons}
     wd = team_worst_directions(bag, sc.raw, sc.dt)
