@@ -168,7 +168,8 @@ def figures(bag, sc, dropped):
                 reasons[a.reason] = reasons.get(a.reason, 0) + 1
         # what the sender's node says it sent (its Estimate's sent list): the recorder itself may miss
         # messages under loss (a publisher's queue overflows for a slow subscriber)
-        sent = sum(1 for e in bag.estimates[sender] if e.step in both and any(r == acker for r, _ in e.sent or []))
+        recs = {e.step: e for e in bag.estimates[sender]}   # the shutdown flush repeats a step
+        sent = sum(1 for k, e in recs.items() if k in both and any(r == acker for r, _ in e.sent or []))
         links["%s->%s" % (sender, acker)] = {"sent": sent, "fused": sum(a.fused for a in acks if a.step in both),
                                              "not_fused": reasons}
     wd = team_worst_directions(bag, sc.raw, sc.dt)
