@@ -17,8 +17,6 @@ from geometry_msgs.msg import PoseStamped
 
 from ..engine import Kind
 from ..engine.errors import FgddfError
-from ..scenario.yaml_nodes import ScenarioError
-from ..scenario.loader import load_scenario
 from ..sim.recording import simulate
 from . import convert, params
 
@@ -28,11 +26,7 @@ NODE = "fgddf_mocap_sim"
 def main():
     rospy.init_node(NODE)
     try:
-        path = params.get("scenario", required=True)
-        try:
-            sc = load_scenario(path)
-        except ScenarioError as e:
-            raise params.ParamError("parameter %s: %s" % (rospy.resolve_name("~scenario"), e))
+        sc = params.scenario()
         seed = int(params.number("seed", 0))
         start = params.number("start_time", 0.0, low=0.0)
         duration = params.number("duration", sc.steps * sc.dt, 0.0)

@@ -34,13 +34,18 @@ def number(name, default=None, low=None, high=None, required=False):
     return float(v)
 
 
-def common():
-    """``(scenario, robot)`` from ``~scenario`` and ``~robot`` (both required, validated)."""
+def scenario():
+    """The scenario of ``~scenario`` (required), loaded and validated."""
     path = get("scenario", required=True)
     try:
-        sc = load_scenario(path)
+        return load_scenario(path)
     except ScenarioError as e:
         raise ParamError("parameter %s: %s" % (rospy.resolve_name("~scenario"), e))
+
+
+def common():
+    """``(scenario, robot)`` from ``~scenario`` and ``~robot`` (both required, validated)."""
+    sc = scenario()
     robot = get("robot", required=True)
     if robot not in sc.robots:
         raise ParamError("parameter %s = %r is not a robot of %s (robots: %s)"

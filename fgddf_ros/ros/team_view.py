@@ -24,8 +24,6 @@ from ..engine import Kind
 from ..engine.errors import FgddfError
 from ..msg import Estimate, FusionAck
 from ..runtime import wire
-from ..scenario.yaml_nodes import ScenarioError
-from ..scenario.loader import load_scenario
 from . import params
 
 NODE = "fgddf_team_view"
@@ -170,11 +168,7 @@ class TeamView:
 def main():
     rospy.init_node(NODE)
     try:
-        path = params.get("scenario", required=True)
-        try:
-            sc = load_scenario(path)
-        except ScenarioError as e:
-            raise params.ParamError("parameter %s: %s" % (rospy.resolve_name("~scenario"), e))
+        sc = params.scenario()
         rate = params.number("rate", 5.0, 0.1, 100.0)
         prefix = params.get("topic_prefix", sc.vicon.topic_prefix)
     except (params.ParamError, FgddfError) as e:
