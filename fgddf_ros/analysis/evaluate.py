@@ -39,6 +39,7 @@ def evaluate_bag(path, alpha=0.05, truth=None):
     """
     bag = read_bag(path)
     sc = scenario_of(bag)
+    truth = from_bag_data(bag) if truth is None else truth   # built once for all three uses below
     summary, series = evaluate_estimates(bag, sc, bag.estimates, bag.settings, alpha, truth)
     summary["bag"] = os.path.basename(path)
     summary["links"] = link_counts(bag)
@@ -48,7 +49,7 @@ def evaluate_bag(path, alpha=0.05, truth=None):
         local, _ = evaluate_estimates(bag, sc, bag.local_estimates, bag.settings, alpha, truth)
         summary["local"] = {"robots": local["robots"], "publish_delay": publish_delays(bag)}
     try:
-        summary["centralized"] = compare_to_centralized(bag, sc, from_bag_data(bag) if truth is None else truth)
+        summary["centralized"] = compare_to_centralized(bag, sc, truth)
     except NoCentralizedReference as e:
         summary["centralized"] = {"unavailable": str(e)}
     return summary, series, sc
