@@ -63,9 +63,9 @@ network:
   links: [[robot1, robot2]]
   success_prob: 1.0
 
-# Fusion: rule hs_cf | hs_ci | naive | isolated (default hs_cf); conservative
+# Fusion: rule hs_cf | hs_ci | hs_ici | naive | isolated (default hs_cf); conservative
 # filtering conditional (default) | uniform (the paper's deflation) | none;
-# ci_criterion logdet (default) | trace for hs_ci's omega.
+# ci_criterion logdet (default) | trace for the omega of hs_ci and hs_ici.
 fusion:
   rule: hs_cf
   conservative: conditional

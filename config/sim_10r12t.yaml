@@ -118,7 +118,7 @@ network:
   links: [[robot1, robot2], [robot2, robot3], [robot3, robot4], [robot4, robot5], [robot5, robot6], [robot6, robot7], [robot7, robot8], [robot8, robot9], [robot9, robot10]]
   success_prob: 1.0
 
-# rule hs_cf | hs_ci | naive | isolated; conservative conditional | uniform | none.
+# rule hs_cf | hs_ci | hs_ici | naive | isolated; conservative conditional | uniform | none.
 fusion:
   rule: hs_cf
   conservative: conditional

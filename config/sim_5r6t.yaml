@@ -75,7 +75,7 @@ network:
   links: [[robot1, robot2], [robot2, robot3], [robot3, robot4], [robot4, robot5]]
   success_prob: 1.0
 
-# rule hs_cf | hs_ci | naive | isolated; conservative conditional | uniform | none.
+# rule hs_cf | hs_ci | hs_ici | naive | isolated; conservative conditional | uniform | none.
 fusion:
   rule: hs_cf
   conservative: conditional

@@ -3,7 +3,7 @@
        roslaunch fgddf_ros robot.launch robot:=robot1 config:=... rule:=hs_cf success_prob:=1.0 start_time:=T -->
   <arg name="robot" doc="robot name in the scenario; the nodes run in namespace /ROBOT"/>
   <arg name="config" default="$(find fgddf_ros)/config/hardware_2r5t.yaml" doc="scenario YAML"/>
-  <arg name="rule" default="" doc="hs_cf | hs_ci | naive | isolated (empty: the scenario's fusion.rule)"/>
+  <arg name="rule" default="" doc="hs_cf | hs_ci | hs_ici | naive | isolated (empty: the scenario's fusion.rule)"/>
   <arg name="conservative" default="" doc="conditional | uniform | none (empty: the scenario's)"/>
   <arg name="success_prob" default="-1" doc="probability a received fusion message is kept (-1: the scenario's)"/>
   <arg name="seed" default="0" doc="seeds message drops and synthetic measurement noise"/>

@@ -6,7 +6,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 COLORS = {"centralized": "k", "isolated": "0.55", "hs_cf": "tab:blue", "hs_ci": "tab:red",
-          "naive": "tab:orange"}
+          "naive": "tab:orange", "hs_ici": "tab:green"}
 
 
 def _label(key):

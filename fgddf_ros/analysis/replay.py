@@ -21,6 +21,11 @@ def _settings(bag, robot):
     return st
 
 
+def _fallback(settings):
+    """HS-CF's recorded fallback; bags recorded before the setting existed used CI."""
+    return settings.get("cf_fallback", "ci")
+
+
 def _measurement_index(bag, rt, robot):
     """Engine measurements of ``robot`` by ``(source, seq)``, built by the runtime's intake."""
     return {m.key: rt.measurement(m.sensor, m.variables, m.landmark, m.value, m.cov)
@@ -109,7 +114,7 @@ def reconstruct(bag, sc, robot, check=None):
     one into it (nothing is asserted here: see :func:`check_replay`).
     """
     st = _settings(bag, robot)
-    rt = RobotRuntime(sc, robot, rule=st["rule"], conservative=st["conservative"],
+    rt = RobotRuntime(sc, robot, rule=st["rule"], conservative=st["conservative"], cf_fallback=_fallback(st),
                       start_step=st.get("start_step", 0), incarnation=st.get("incarnation", 0))
     agent = rt.agent
     meas = _measurement_index(bag, rt, robot)
@@ -204,7 +209,8 @@ def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
         rts[r] = RobotRuntime(sc, r, rule=st["rule"], conservative=st["conservative"],
                               success_prob=st["success_prob"], seed=st["seed"], start_time=st["start_time"],
                               latency=st.get("latency"), late_margin=st.get("late_margin"),
-                              start_step=st.get("start_step", 0), incarnation=st.get("incarnation", 0))
+                              start_step=st.get("start_step", 0), incarnation=st.get("incarnation", 0),
+                              cf_fallback=_fallback(st))
         idx = _measurement_index(bag, rts[r], r)
         meas[r] = {rec.step: [(key, idx[key]) for key in rec.measurements] for rec in bag.estimates[r]}
     last = min(bag.estimates[r][-1].step for r in robots)

@@ -10,7 +10,7 @@ class RunKey:
     Attributes
     ----------
     rule : str
-        ``centralized``, ``isolated``, ``hs_cf``, ``hs_ci`` or ``naive``.
+        ``centralized``, ``isolated``, ``hs_cf``, ``hs_ci``, ``hs_ici`` or ``naive``.
     success_prob : float or None
         The message success probability, when the study sweeps it (None for rules that
         exchange nothing, and for a study at one probability).

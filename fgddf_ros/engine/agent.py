@@ -27,7 +27,7 @@ from scipy.stats import chi2
 from .conservative import ConservativeLayout, make_scheme
 from .errors import InputError, MessageError, PhaseError, UnknownVariableError
 from .channel import FALLBACK_REASONS, FUSED_CF, FUSED_CI, NOT_FUSED, PRIOR, Header, LinkStep
-from .fusion import FusionMessage, ci_combine, ci_factor, ci_weight, make_rule
+from .fusion import FusionMessage, make_rule
 from .gaussian import schur_marginal, trailing_marginal
 from .information_filter import InformationFilter
 from .errors import NotPositiveDefiniteError
@@ -148,21 +148,21 @@ class Link:
             return self.deflation * f.zeta, self.deflation * f.Lambda
         return f.zeta, f.Lambda
 
-    def intersect(self, marg_z, marg_L, z_in, L_in):
-        """Covariance-intersection factor ``(dz, dL, omega)`` of a received marginal.
+    def intersect(self, marg_z, marg_L, z_in, L_in, method):
+        """Factor ``(dz, dL, omega)`` of a received marginal by an :class:`.fusion.Intersection`.
 
         Before anything else was fused in the step (:attr:`pristine`) both ends combine the two
-        sent marginals in the same order (:func:`.fusion.ci_combine`), so both hold the same
-        result; later in the step the robot's current marginal is intersected with the message.
+        sent marginals in the same order (``method.combine``), so both hold the same result;
+        later in the step the robot's current marginal is intersected with the message.
         """
         if self.pristine:
             own, other = (marg_z, marg_L), (z_in, L_in)
-            z, L, w = ci_combine(own, other) if self.owner < self.neighbour else ci_combine(other, own)
+            combine = method.combine
+            z, L, w = combine(own, other) if self.owner < self.neighbour else combine(other, own)
             if self.owner > self.neighbour:
                 w = 1.0 - w
             return z - marg_z, L - marg_L, w
-        w = ci_weight(marg_L, L_in)
-        return ci_factor(marg_z, marg_L, z_in, L_in, w) + (w,)
+        return method.factor(marg_z, marg_L, z_in, L_in)
 
     def snapshot(self):
         """Counters as a plain dict."""
@@ -187,14 +187,14 @@ class Agent:
     neighbours : mapping str -> iterable of Variable
         For each neighbour, the common variables :math:`\\chi_C^{ij}` (a subset of the scope).
     rule : str or FusionRule
-        ``hs_cf`` (default), ``hs_ci``, ``naive`` or ``isolated``.
+        ``hs_cf`` (default), ``hs_ci``, ``hs_ici``, ``naive`` or ``isolated``.
     conservative : str or ConservativeScheme
         ``conditional`` (default), ``uniform`` (the paper's deflation) or ``none``.
     holders : mapping Variable -> collection of str, optional
         For each variable, the names of all robots that estimate it (from the
         scenario). Default: this robot and the neighbours sharing it.
     rule_options : dict, optional
-        Keyword options of the rule (``{"criterion": "trace"}`` for ``hs_ci``).
+        Keyword options of the rule (``{"criterion": "trace"}`` for ``hs_ci`` and ``hs_ici``).
     filter_options : dict, optional
         Options of the :class:`~.graph.InformationFilter` (``max_iterations``, ``tolerance``).
     gates : MessageGates, optional

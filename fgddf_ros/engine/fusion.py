@@ -11,11 +11,14 @@ block replaces the common marginal by the fused one and keeps the conditional
 ``hs_cf``  channel filter per link (Grime & Durrant-Whyte 1994; paper eq. 3):
            fused :math:`\\bar\\Lambda_f = \\bar\\Lambda^i_C + \\bar\\Lambda^j_C - \\Lambda_c^{ij}`
            when both ends know the common part :math:`\\Lambda_c^{ij}` exactly, else
-           covariance intersection on that link (:mod:`.channel`: the message carries the
+           inverse covariance intersection (or CI) on that link (:mod:`.channel`: the message carries the
            sender's marginal and its account of the previous step; no acknowledgement needed).
 ``hs_ci``  covariance intersection on the common states only (paper eqs. 4-5):
            :math:`\\bar\\Lambda_f = \\omega\\bar\\Lambda^i_C + (1-\\omega)\\bar\\Lambda^j_C`, with
            :math:`\\omega\\in[0,1]` minimizing log det or trace of the fused covariance.
+``hs_ici`` inverse covariance intersection on the common states (Noack et al. 2017):
+           :math:`\\bar\\Lambda_f = \\bar\\Lambda^i_C + \\bar\\Lambda^j_C - (\\omega\\bar\\Lambda_C^{j\\,-1} + (1-\\omega)\\bar\\Lambda_C^{i\\,-1})^{-1}`,
+           never less informative than CI with the same weight (docs/tighter_ci.md).
 ``naive``  adds the peer's marginal without removing common information (a
            counter-example: it double counts).
 ``isolated`` no fusion.
@@ -164,17 +167,27 @@ def ci_weight(La, Lb, criterion="logdet", tol=CI_WEIGHT_TOL):
                 h += 2.0 * t * ai * d
             return g, h
 
-    if derivs(0.0)[0] <= 0.0:      # J non-decreasing at 0: the minimum is at omega = 0
-        return 0.0
-    if derivs(1.0)[0] >= 0.0:      # J non-increasing at 1: the minimum is at omega = 1
-        return 1.0
     # start from the "improved fast CI" weight in eigenvalue form:
     # (det(La + Lb) - det Lb + det La) / (2 det(La + Lb))
     p1 = pm = 1.0
     for ai in a:
         p1 *= 2.0 + ai
         pm *= 1.0 + ai
-    lo, hi, x = 0.0, 1.0, (p1 - 1.0 + pm) / (2.0 * p1)
+    return _minimize_convex(derivs, (p1 - 1.0 + pm) / (2.0 * p1), tol)
+
+
+def _minimize_convex(derivs, x, tol):
+    """Minimizer on [0, 1] of a convex :math:`J` given ``derivs(x) = (-J'(x), J''(x))``.
+
+    An endpoint when :math:`J'` does not change sign on [0, 1]; else Newton's method on
+    :math:`J'=0` from ``x``, safeguarded by bisection, stopped when a step or the bracket is
+    below ``tol`` (:func:`ci_weight` discusses the precision).
+    """
+    if derivs(0.0)[0] <= 0.0:      # J non-decreasing at 0: the minimum is at omega = 0
+        return 0.0
+    if derivs(1.0)[0] >= 0.0:      # J non-increasing at 1: the minimum is at omega = 1
+        return 1.0
+    lo, hi = 0.0, 1.0
     if not 0.0 < x < 1.0:
         x = 0.5
     for _ in range(200):           # Newton converges in ~5 steps; bisection alone needs < 60
@@ -208,8 +221,127 @@ def ci_combine(first, second):
 
 def ci_factor(marg_z, marg_L, z_in, L_in, w):
     """The fusion factor of covariance intersection with weight ``w`` on the own marginal:
-    fused minus own, :math:`(1-\omega)\,(\zeta_{in}-\zeta, \Lambda_{in}-\Lambda)`."""
+    fused minus own, :math:`(1-\\omega)\\,(\\zeta_{in}-\\zeta, \\Lambda_{in}-\\Lambda)`."""
     return (1.0 - w) * (z_in - marg_z), (1.0 - w) * (L_in - marg_L)
+
+
+def ici_weight(La, Lb, criterion="logdet", tol=CI_WEIGHT_TOL):
+    """The inverse covariance intersection (ICI) weight and the pencil it was solved in.
+
+    ICI (Noack, Sijs, Reinhardt & Hanebeck, Automatica 2017) removes from the sum of the two
+    informations a bound on the common information they may share,
+
+    .. math:: \\Lambda_f(\\omega) = \\Lambda_a + \\Lambda_b - \\Gamma(\\omega),\\qquad
+              \\Gamma(\\omega) = \\big(\\omega\\Lambda_b^{-1} + (1-\\omega)\\Lambda_a^{-1}\\big)^{-1}
+
+    (:math:`\\omega` is the weight of the own estimate ``a``, as in :func:`ci_weight`:
+    :math:`\\omega = 1` keeps ``a``, :math:`\\omega = 0` takes ``b``). Every common information
+    :math:`\\Gamma_0 \\preceq \\Lambda_a, \\Lambda_b` satisfies
+    :math:`\\Gamma_0 \\preceq \\Gamma(\\omega)` for all :math:`\\omega`, by the operator convexity of
+    the inverse. In the generalized eigenbasis of :math:`\\Lambda_a z_i = \\mu_i\\Lambda_b z_i`,
+    :math:`Z^T\\Lambda_b Z = I`, all three matrices are diagonal: with :math:`a_i = \\mu_i - 1`,
+
+    .. math:: Z^T\\Lambda_f Z = \\mathrm{diag}\\,f_i(\\omega),\\qquad
+              f_i(\\omega) = 1 + \\mu_i - \\frac{\\mu_i}{1+\\omega a_i}
+
+    :math:`f_i` is concave in :math:`\\omega`, so :math:`-\\sum_i\\log f_i` (log det of the fused
+    covariance) and :math:`\\sum_i\\|z_i\\|^2/f_i` (its trace) are convex and the weight is
+    solved exactly as in :func:`ci_weight`, with
+
+    .. math:: f_i' = \\frac{\\mu_i a_i}{(1+\\omega a_i)^2},\\qquad
+              f_i'' = -\\frac{2\\mu_i a_i^2}{(1+\\omega a_i)^3}
+
+    Returns
+    -------
+    omega : float
+    mu : ndarray (n,)
+        Generalized eigenvalues :math:`\\mu_i`.
+    Z : ndarray (n, n)
+        Eigenvectors, :math:`Z^T\\Lambda_b Z = I`.
+    """
+    if criterion not in ("logdet", "trace"):
+        raise InputError("unknown ICI criterion %r (known: logdet, trace)" % (criterion,))
+    mu, Z, info = generalized_eigh(La, Lb, vectors=True)
+    if info != 0:
+        raise NotPositiveDefiniteError("ICI: information of the received estimate")
+    terms = [(m, m - 1.0) for m in mu.tolist()]
+    q = (Z * Z).sum(axis=0).tolist() if criterion == "trace" else None
+
+    def derivs(x):
+        g = h = 0.0
+        for i, (m, a) in enumerate(terms):
+            c = 1.0 / (1.0 + x * a)
+            f = 1.0 + m - m * c
+            d1 = m * a * c * c            # f'
+            d2 = -2.0 * d1 * a * c        # f''
+            if q is None:                 # J = -sum log f
+                g += d1 / f
+                h += (d1 * d1 - f * d2) / (f * f)
+            else:                         # J = sum q / f
+                g += q[i] * d1 / (f * f)
+                h += q[i] * (2.0 * d1 * d1 / f - d2) / (f * f)
+        return g, h
+
+    return _minimize_convex(derivs, 0.5, tol), mu, Z
+
+
+def ici_factor(marg_z, marg_L, z_in, L_in, w, mu, Z):
+    """The fusion factor of ICI with weight ``w`` on the own marginal: fused minus own.
+
+    .. math:: \\delta\\Lambda = \\Lambda_b - \\Gamma,\\qquad
+              \\delta\\zeta = \\zeta_b - \\Gamma\\big(\\omega\\hat x_b + (1-\\omega)\\hat x_a\\big)
+
+    The common estimate has information :math:`\\Gamma` and mean the same weighted mean of
+    the two (Noack et al. 2017, eq. for the gains :math:`K, L`); in the eigenbasis of
+    :func:`ici_weight`, with :math:`Z^{-T} = \\Lambda_b Z` and :math:`c_i = 1+\\omega a_i`,
+
+    .. math:: \\Gamma = \\Lambda_b Z\\,\\mathrm{diag}(\\mu_i/c_i)\\,Z^T\\Lambda_b,\\qquad
+              \\Gamma\\hat x_c = \\Lambda_b Z\\big(\\mathrm{diag}(\\omega\\mu_i/c_i)Z^T\\zeta_b
+              + \\mathrm{diag}((1-\\omega)/c_i)Z^T\\zeta_a\\big)
+    """
+    c = 1.0 / (1.0 + w * (mu - 1.0))
+    W = L_in @ Z                                  # Z^-T
+    Gamma = (W * (mu * c)) @ W.T
+    gz = W @ (w * mu * c * (Z.T @ z_in) + (1.0 - w) * c * (Z.T @ marg_z))
+    return z_in - gz, L_in - 0.5 * (Gamma + Gamma.T)
+
+
+def ici_combine(first, second):
+    """Inverse covariance intersection of two marginals in a fixed order (both ends get the same bits).
+
+    .. math:: \\Lambda_f = \\Lambda_1 + \\Lambda_2 - \\big(\\omega\\Lambda_2^{-1}+(1-\\omega)\\Lambda_1^{-1}\\big)^{-1}
+
+    with :math:`\\omega` of :func:`ici_weight` (log det); ``first`` is the marginal of the robot
+    whose name sorts first.
+    """
+    w, mu, Z = ici_weight(first[1], second[1])
+    dz, dL = ici_factor(first[0], first[1], second[0], second[1], w, mu, Z)
+    return first[0] + dz, first[1] + dL, w
+
+
+class Intersection:
+    """A fusion that needs no knowledge of the correlation: CI or ICI, by name.
+
+    ``combine(first, second) -> (zeta, Lambda, omega)`` fuses two marginals in a fixed order;
+    ``factor(own_z, own_L, z_in, L_in) -> (dz, dL, omega)`` is the fusion factor on the own one.
+    """
+
+    def __init__(self, name, combine, factor):
+        self.name, self.combine, self.factor = name, combine, factor
+
+
+def _ci_own(marg_z, marg_L, z_in, L_in):
+    w = ci_weight(marg_L, L_in)
+    return ci_factor(marg_z, marg_L, z_in, L_in, w) + (w,)
+
+
+def _ici_own(marg_z, marg_L, z_in, L_in):
+    w, mu, Z = ici_weight(marg_L, L_in)
+    return ici_factor(marg_z, marg_L, z_in, L_in, w, mu, Z) + (w,)
+
+
+#: the intersections HS-CF may fall back to when the common part of a link is unknown
+INTERSECTIONS = {"ci": Intersection("ci", ci_combine, _ci_own), "ici": Intersection("ici", ici_combine, _ici_own)}
 
 
 def ci_objective(La, Lb, w, criterion="logdet"):
@@ -253,14 +385,26 @@ class HsCf(FusionRule):
 
     The message is the sender's common marginal; the receiver subtracts the common part
     that :func:`.channel.common_information` finds from both ends' accounts of the previous
-    step, and fuses by covariance intersection when that part is unknown (docs/conservative.md,
-    "HS-CF under loss"). ``info`` of :meth:`fuse` holds ``mode`` (``cf`` or ``ci``), ``omega`` for
-    ``ci`` and the fallback ``reason``.
+    step, and fuses by an intersection that needs no knowledge of the correlation when that part
+    is unknown (docs/conservative.md, "HS-CF under loss"). ``info`` of :meth:`fuse` holds ``mode``
+    (``cf``, or ``ci`` for the intersection), ``omega`` for ``ci`` and the fallback ``reason``.
+
+    Parameters
+    ----------
+    fallback : {"ici", "ci"}
+        The intersection (:data:`INTERSECTIONS`): inverse covariance intersection (default; tighter
+        and, in the loss sweeps, never less conservative, docs/tighter_ci.md) or covariance
+        intersection (the paper's).
     """
 
     name = "hs_cf"
     uses_channel_filter = True
     needs_own_marginal = True
+
+    def __init__(self, fallback="ici"):
+        if fallback not in INTERSECTIONS:
+            raise InputError("hs_cf: unknown fallback %r (known: %s)" % (fallback, ", ".join(sorted(INTERSECTIONS))))
+        self.fallback = INTERSECTIONS[fallback]
 
     def outgoing(self, link, marg_z, marg_L):
         return marg_z, marg_L
@@ -268,12 +412,12 @@ class HsCf(FusionRule):
     def fuse(self, link, marg_z, marg_L, z_in, L_in, msg=None):
         header = msg.header if msg is not None and msg.header is not None else Header()
         common, reason = common_information(link.previous, header, link.owner, link.neighbour,
-                                            link.incarnation, header.incarnation, link.prior, ci_combine,
-                                            link.static)
+                                            link.incarnation, header.incarnation, link.prior,
+                                            self.fallback.combine, link.static)
         if common is not None:
             cz, cL = link.predict_common(common)
             return z_in - cz, L_in - cL, {"mode": "cf", "channel": (cz, cL)}
-        dz, dL, w = link.intersect(marg_z, marg_L, z_in, L_in)
+        dz, dL, w = link.intersect(marg_z, marg_L, z_in, L_in, self.fallback)
         return dz, dL, {"mode": "ci", "omega": w, "reason": reason}
 
 
@@ -302,6 +446,27 @@ class HsCi(FusionRule):
         return ci_factor(marg_z, marg_L, z_in, L_in, w) + ({"omega": w},)
 
 
+class HsIci(HsCi):
+    """Heterogeneous-state inverse covariance intersection (HS-ICI) on the common states.
+
+    The common marginals are fused by :func:`ici_weight` / :func:`ici_factor`: the sum of both
+    informations less the largest common information they can share, instead of CI's convex
+    combination. It is never less informative than CI with the same weight
+    (docs/tighter_ci.md), and needs no channel filter, so it also runs on cycles and under loss.
+
+    Parameters
+    ----------
+    criterion : {"logdet", "trace"}
+        What :math:`\\omega` minimizes (default log det).
+    """
+
+    name = "hs_ici"
+
+    def fuse(self, link, marg_z, marg_L, z_in, L_in, msg=None):
+        w, mu, Z = ici_weight(marg_L, L_in, self.criterion)
+        return ici_factor(marg_z, marg_L, z_in, L_in, w, mu, Z) + ({"omega": w},)
+
+
 class Naive(FusionRule):
     """Adds the peer's marginal, ignoring common information (double counts)."""
 
@@ -327,11 +492,11 @@ class Isolated(FusionRule):
         raise InputError("the isolated rule fuses nothing")
 
 
-RULES = {r.name: r for r in (HsCf, HsCi, Naive, Isolated)}
+RULES = {r.name: r for r in (HsCf, HsCi, HsIci, Naive, Isolated)}
 
 
 def make_rule(name, **options):
-    """The fusion rule called ``name`` (``hs_cf``, ``hs_ci``, ``naive``, ``isolated``)."""
+    """The fusion rule called ``name`` (``hs_cf``, ``hs_ci``, ``hs_ici``, ``naive``, ``isolated``)."""
     if isinstance(name, FusionRule):
         return name
     try:

@@ -307,7 +307,7 @@ def build_parser():
     m.add_argument("config", help="scenario YAML")
     m.add_argument("--runs", type=int, default=50, help="number of runs (default %(default)s)")
     m.add_argument("--rules", default="centralized,hs_cf,hs_ci",
-                   help="comma-separated: centralized, hs_cf, hs_ci, naive, isolated (default %(default)s)")
+                   help="comma-separated: centralized, hs_cf, hs_ci, hs_ici, naive, isolated (default %(default)s)")
     m.add_argument("--success-prob", default="1.0",
                    help="message success probability, or a comma-separated list (e.g. 1.0,0.5)")
     m.add_argument("--seed", type=int, default=0, help="seed of the first run; run i uses seed+i")
@@ -400,8 +400,8 @@ def cmd_losssweep(a):
     with open(os.path.join(a.out, "losssweep.json"), "w") as f:
         json.dump(doc, f, indent=1, sort_keys=True)
     header = ["rule", "p", "acks lost", "worst direction (max)", "median", "shared RMSE / cen",
-              "shared RMSE / iso", "all RMSE / iso (worst)", "NEES/dim", "fused cf / ci"]
-    rows = []
+              "shared RMSE / iso", "all RMSE / iso (worst)", "states worse than iso", "NEES/dim", "fused cf / ci"]
+    rows, state_rows = [], []
     for (rule, p, ack), robots in summary.items():
         rs = robots.values()
         rows.append([rule, "%g" % p, "%.0f %%" % (100 * ack), "%.6f" % max(r["worst_direction_max"] for r in rs),
@@ -409,12 +409,22 @@ def cmd_losssweep(a):
                      fmt(max(r.get("rmse_shared_to_centralized", float("nan")) for r in rs), "%.3f"),
                      fmt(max(r.get("rmse_shared_to_isolated", float("nan")) for r in rs), "%.3f"),
                      fmt(max(r["rmse_all_to_isolated"] for r in rs), "%.3f"),
+                     "%d / %d" % (sum(v["to_isolated"] > 1.0 for r in rs for v in r["variables"].values()),
+                                  sum(len(r["variables"]) for r in rs)),
                      fmt(max(r["nees_per_dim"] for r in rs), "%.2f"),
                      "%d / %d" % (sum(r["fused_cf"] for r in rs), sum(r["fused_ci"] for r in rs))])
+        for robot, r in robots.items():
+            for name, v in r["variables"].items():
+                state_rows.append([rule, "%g" % p, "%.0f %%" % (100 * ack), robot, name, "%.3f" % v["rmse"],
+                                   "%.3f" % v["to_centralized"], "%.3f" % v["to_isolated"],
+                                   "%.3f" % v["centralized_to_isolated"]])
     title = "%s: %d runs x %d steps (seeds %d-%d), conservative '%s'; worst robot per row" % (
         sc.name, a.runs, steps, a.seed, a.seed + a.runs - 1, a.conservative or sc.conservative)
+    state_header = ["rule", "p", "acks lost", "robot", "variable", "RMSE [m]", "/ centralized", "/ isolated",
+                    "centralized / isolated"]
     with open(os.path.join(a.out, "table.md"), "w") as f:
-        f.write("# %s\n\n%s\n" % (title, markdown_table(header, rows)))
+        f.write("# %s\n\n%s\n\n## Every state: position RMSE, run-pooled\n\n%s\n"
+                % (title, markdown_table(header, rows), markdown_table(state_header, state_rows)))
     print(title)
     print(text_table(header, rows))
     losssweep_figure(summary, rules, probs, acks, os.path.join(a.out, "losssweep.png"), title)

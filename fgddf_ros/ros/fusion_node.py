@@ -4,7 +4,7 @@ Private parameters (``~name``, type, default):
 
 * ``~scenario`` (str, required): scenario YAML path.
 * ``~robot`` (str, required): this robot's name in the scenario (also its namespace).
-* ``~rule`` (str, scenario's ``fusion.rule``): ``hs_cf``, ``hs_ci``, ``naive`` or ``isolated``.
+* ``~rule`` (str, scenario's ``fusion.rule``): ``hs_cf``, ``hs_ci``, ``hs_ici``, ``naive`` or ``isolated``.
 * ``~conservative`` (str, scenario's): ``conditional``, ``uniform`` or ``none``.
 * ``~success_prob`` (float in [0, 1], scenario's): probability a received fusion message is kept.
 * ``~seed`` (int, 0): seeds the drop draws.
@@ -151,6 +151,7 @@ class FusionNode:
             self.subs.append(rospy.Subscriber("/%s/fusion/ack_to_%s" % (nb, robot), AckMsg, self.on_ack,
                                               queue_size=100))
         self.settings = {"robot": robot, "scenario_name": sc.name, "rule": rule, "conservative": cons,
+                         "cf_fallback": sc.fusion.cf_fallback, "ci_criterion": sc.ci_criterion,
                          "success_prob": p, "seed": seed, "start_time": start, "dt": sc.dt,
                          "start_step": first, "incarnation": self.incarnation, "clock_offset": self.clock_offset,
                          "latency": latency, "late_margin": late, "neighbours": list(self.rt.agent.links),

@@ -13,7 +13,7 @@ from ..engine import Kind
 
 #: the arguments of the generated file (name, default, doc); those without a default are required
 ARGS = (
-    ("rule", "", "hs_cf | hs_ci | naive | isolated (empty: the scenario's fusion.rule)"),
+    ("rule", "", "hs_cf | hs_ci | hs_ici | naive | isolated (empty: the scenario's fusion.rule)"),
     ("conservative", "", "conditional | uniform | none (empty: the scenario's)"),
     ("success_prob", "-1", "probability a received fusion message is kept (-1: the scenario's)"),
     ("seed", "0", "seeds message drops and synthetic measurement noise"),

@@ -29,7 +29,7 @@ class EstimateRecord:
     deflation : float
         Conservative-filtering constant :math:`\\lambda` of the step (1 = none).
     fused : list of (sender, seq)
-        Fusion messages fused in this step, in order; ``fused_omegas`` hs_ci's weight of
+        Fusion messages fused in this step, in order; ``fused_omegas`` the CI-type rules' weight of
         each (NaN for other rules).
     measurements : list of (source, seq)
         Measurements used in this step, in update order.

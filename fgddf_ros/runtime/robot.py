@@ -49,10 +49,11 @@ class RobotRuntime:
     """
 
     def __init__(self, scenario, robot, rule=None, conservative=None, success_prob=None, seed=0,
-                 start_time=0.0, latency=None, late_margin=None, max_buffer=10, start_step=0, incarnation=0):
+                 start_time=0.0, latency=None, late_margin=None, max_buffer=10, start_step=0, incarnation=0,
+                 cf_fallback=None):
         self.sc = scenario
         self.robot = robot
-        self.agent = scenario.make_agent(robot, rule=rule, conservative=conservative,
+        self.agent = scenario.make_agent(robot, rule=rule, conservative=conservative, cf_fallback=cf_fallback,
                                          incarnation=incarnation, start_step=start_step)
         dt = scenario.dt
         self.clock = StepClock(start_time, dt, 0.3 * dt if latency is None else latency,

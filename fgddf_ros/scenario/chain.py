@@ -136,7 +136,7 @@ def write_yaml(d, path):
     L += ["", "# Chain links; hs_cf needs a tree. success_prob: probability one message is delivered.",
           "network:", "  links: %s" % _flow(d["network"]["links"]),
           "  success_prob: %s" % d["network"]["success_prob"],
-          "", "# rule hs_cf | hs_ci | naive | isolated; conservative conditional | uniform | none.",
+          "", "# rule hs_cf | hs_ci | hs_ici | naive | isolated; conservative conditional | uniform | none.",
           "fusion:", "  rule: %s" % d["fusion"]["rule"], "  conservative: %s" % d["fusion"]["conservative"],
           "  ci_criterion: %s" % d["fusion"]["ci_criterion"],
           "", "# Nonlinear measurement update: relinearize at the updated mean (iterated EKF) up to",

@@ -14,7 +14,7 @@ import yaml
 from ..engine import (Agent, Bicycle, InfoGaussian, Kind, LinearMeasurement, MessageGates, RangeBearing, Static,
                      Variable, centralized, constant_velocity, controlled_position, product_of)
 from ..engine.conservative import SCHEMES
-from ..engine.fusion import RULES
+from ..engine.fusion import INTERSECTIONS, RULES
 from .spec import (DYNAMICS_TYPES, SENSOR_TYPES, FilterSettings, FusionSettings, IntegritySettings,
                    MeasurementOutliers, NetworkSettings, RobotMotion, ScenarioHead, TargetMotion, TruthSettings, VariableSpec,
                    ViconSettings)
@@ -135,7 +135,7 @@ class Scenario:
         return product_of([InfoGaussian.from_moments([v], self.specs[v].prior_mean, self.specs[v].prior_cov)
                            for v in variables])
 
-    def make_agent(self, robot, rule=None, conservative=None, ci_criterion=None, consistency=True,
+    def make_agent(self, robot, rule=None, conservative=None, ci_criterion=None, cf_fallback=None, consistency=True,
                    incarnation=0, start_step=0):
         """The :class:`~fgddf_ros.engine.Agent` of ``robot`` with this scenario's settings.
 
@@ -149,7 +149,10 @@ class Scenario:
         rule = rule or self.rule
         if rule != self.rule:   # a rule given at run time (command line, node parameter) is checked too
             check_topology(self.robots, self.links, rule)
-        opts = {"criterion": ci_criterion or self.ci_criterion} if rule == "hs_ci" else {}
+        if rule in ("hs_ci", "hs_ici"):
+            opts = {"criterion": ci_criterion or self.ci_criterion}
+        else:
+            opts = {"fallback": cf_fallback or self.fusion.cf_fallback} if rule == "hs_cf" else {}
         return Agent(robot, self.prior(r.variables), {v: self.specs[v].dynamics for v in r.variables},
                      self.neighbours(robot), rule=rule, conservative=conservative or self.conservative,
                      holders=self.holders, rule_options=opts, filter_options=self.filter_options,
@@ -436,7 +439,8 @@ def _fusion(root):
     n, d = _optional(root, "fusion"), FusionSettings
     out = FusionSettings(rule=n.string("rule", default=d.rule, choices=RULES),
                          conservative=n.string("conservative", default=d.conservative, choices=SCHEMES),
-                         ci_criterion=n.string("ci_criterion", default=d.ci_criterion, choices=("logdet", "trace")))
+                         ci_criterion=n.string("ci_criterion", default=d.ci_criterion, choices=("logdet", "trace")),
+                         cf_fallback=n.string("cf_fallback", default=d.cf_fallback, choices=INTERSECTIONS))
     n.done()
     return out
 

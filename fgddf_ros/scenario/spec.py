@@ -94,11 +94,13 @@ class NetworkSettings:
 
 @dataclass(frozen=True)
 class FusionSettings:
-    """``fusion:``: rule, conservative-filtering scheme and HS-CI criterion."""
+    """``fusion:``: rule, conservative-filtering scheme, the CI-type rules' criterion and HS-CF's
+    fallback on a link whose common part is unknown (``ici`` or ``ci``)."""
 
     rule: str = "hs_cf"
     conservative: str = "conditional"
     ci_criterion: str = "logdet"
+    cf_fallback: str = "ici"
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,8 @@ per-link drop draws the ROS node uses (:func:`~fgddf_ros.sim.team.run_team`). Pe
   confident than the centralized filter somewhere);
 * the position RMSE of its shared variables and of all its variables, and their ratios to the
   centralized and isolated filters' RMSE on the same variables;
+* the position RMSE of each of its variables against the centralized and isolated filters (the
+  per-state evidence: does fusion make any state worse than not communicating?);
 * the average NEES of its whole state.
 """
 import numpy as np
@@ -57,6 +59,9 @@ def sweep_run(sc, seed, rules, probs, ack_losses, steps=None, conservative=None)
                         f["rmse_%s" % label] = float(np.sqrt(sq["rule"]))
                         f["rmse_%s_cen" % label] = float(np.sqrt(sq["cen"]))
                         f["rmse_%s_iso" % label] = float(np.sqrt(sq["iso"]))
+                    f["variables"] = {n: [float(np.mean(e[(r, n)]["sq_pos"]))
+                                          for e in (err, base["cen"], base["iso"])]
+                                      for n in (v.name for v in robot_vars[r])}
                     d = res.diagnostics[r]["links"]
                     f["fused_cf"] = sum(l["fused_cf"] for l in d.values())
                     f["fused_ci"] = sum(l["fused_ci"] for l in d.values())
@@ -67,7 +72,8 @@ def sweep_run(sc, seed, rules, probs, ack_losses, steps=None, conservative=None)
 
 def summarize(runs):
     """Per (rule, p, ack) and robot: max/median worst direction over runs, RMSE ratios of the
-    run-pooled RMSE (shared and all variables) to centralized and isolated, mean NEES per dim."""
+    run-pooled RMSE (shared and all variables, and each variable under ``variables``) to
+    centralized and isolated, mean NEES per dim."""
     summary = {}
     for key in runs[0]:
         robots = {}
@@ -86,6 +92,14 @@ def summarize(runs):
                 e["rmse_%s" % label] = pooled[""]
                 e["rmse_%s_to_centralized" % label] = pooled[""] / pooled["_cen"]
                 e["rmse_%s_to_isolated" % label] = pooled[""] / pooled["_iso"]
+            # per variable: run-pooled RMSE of the rule, and its ratios to centralized and isolated
+            e["variables"] = {}
+            for n in rows[0]["variables"]:
+                rule_sq, cen_sq, iso_sq = (float(np.mean([x["variables"][n][i] for x in rows])) for i in range(3))
+                e["variables"][n] = {"rmse": float(np.sqrt(rule_sq)),
+                                     "to_centralized": float(np.sqrt(rule_sq / cen_sq)),
+                                     "to_isolated": float(np.sqrt(rule_sq / iso_sq)),
+                                     "centralized_to_isolated": float(np.sqrt(cen_sq / iso_sq))}
             robots[r] = e
         summary[key] = robots
     return summary

@@ -84,7 +84,7 @@ def _information_gaps(rule, conservative, steps=60, p=1.0, config=None):
     return worst
 
 
-@pytest.mark.parametrize("rule", ["hs_cf", "hs_ci"])
+@pytest.mark.parametrize("rule", ["hs_cf", "hs_ci", "hs_ici"])
 def test_conditional_scheme_is_never_more_informative_than_centralized(rule):
     gaps = _information_gaps(rule, "conditional")
     assert gaps.max() <= 1.0 + 1e-9
@@ -131,13 +131,15 @@ def test_both_ends_use_the_same_common_part_under_drops_and_no_acks():
     assert d["fallback"]["not_exchanged"] > 0 and d["delivered"] == 0
 
 
-@pytest.mark.parametrize("p", [1.0, 0.5])
-def test_hs_ci_on_a_ring_is_never_more_confident_than_centralized(p):
-    """A cycle (config/hardware_4r8t_ring.yaml): what goes round the ring comes back, and CI of the
-    common targets stays within the centralized filter (the 20-run sweep: 1.000000 for p >= 0.3;
-    1.035 at p = 0.05, the open defect of docs/conservative.md)."""
+@pytest.mark.parametrize("rule,p", [("hs_ci", 1.0), ("hs_ci", 0.5), ("hs_ici", 1.0), ("hs_ici", 0.5),
+                                    ("hs_ici", 0.1)])
+def test_ci_type_rules_on_a_ring_are_never_more_confident_than_centralized(rule, p):
+    """A cycle (config/hardware_4r8t_ring.yaml): what goes round the ring comes back, and CI or ICI of
+    the common targets stays within the centralized filter (the 20-run sweep: hs_ci 1.000000 for
+    p >= 0.3 and 1.035 at p = 0.05, the open defect of docs/conservative.md; hs_ici 1.000000 at
+    every p)."""
     ring = os.path.join(os.path.dirname(HW), "hardware_4r8t_ring.yaml")
-    assert _information_gaps("hs_ci", "conditional", steps=80, p=p, config=ring).max() <= 1.0 + 1e-9
+    assert _information_gaps(rule, "conditional", steps=80, p=p, config=ring).max() <= 1.0 + 1e-9
 
 
 @pytest.mark.parametrize("p", [0.1, 0.5])
@@ -194,11 +196,44 @@ def test_hs_ci_with_irregular_measurements_and_loss_stays_within_centralized():
     assert _worst_on(sc, _thinned(sc, 8, 5, 0.3), "hs_ci", 0.9, 8) <= 1.0 + 1e-9
 
 
+def test_hs_ici_with_irregular_measurements_and_loss_stays_within_centralized():
+    """Seed 8, 30 steps, half the measurements missing, p = 0.9: HS-CI reaches 1.0025 here, HS-ICI
+    stays within the centralized filter."""
+    sc = load_scenario(HW)
+    rec = _thinned(sc, 8, 30, 0.5)
+    assert _worst_on(sc, rec, "hs_ici", 0.9, 8) <= 1.0 + 1e-9
+    assert _worst_on(sc, rec, "hs_ci", 0.9, 8) > 1.001    # the case is not trivially within
+
+
+def test_hs_cf_with_an_ici_fallback_stays_within_centralized_where_ci_did_not(tmp_path):
+    """Seed 8, 5 steps, 30 % of measurements missing, p = 0.9: with the CI fallback HS-CF reached
+    1.0092 at robot2 in step 4 (the case a helper found for docs/conservative.md); with the default
+    ICI fallback it stays within the centralized filter."""
+    sc = load_scenario(HW)
+    rec = _thinned(sc, 8, 5, 0.3)
+    assert sc.fusion.cf_fallback == "ici"
+    assert _worst_on(sc, rec, "hs_cf", 0.9, 8) <= 1.0 + 1e-9
+    cfg = tmp_path / "ci_fallback.yaml"
+    cfg.write_text(open(HW).read().replace("ci_criterion: logdet", "ci_criterion: logdet\n  cf_fallback: ci"))
+    sc_ci = load_scenario(str(cfg))
+    assert sc_ci.fusion.cf_fallback == "ci"
+    assert _worst_on(sc_ci, rec, "hs_cf", 0.9, 8) > 1.005
+
+
 @pytest.mark.xfail(strict=True, reason="open defect (docs/conservative.md, 'What is left'): after a one-sided "
                    "exchange the end that missed the message keeps a conditional predicted from its stale common "
                    "information; with irregular measurement sets no fusion of its common block is then bounded")
 def test_hs_cf_with_irregular_measurements_and_loss_stays_within_centralized():
-    """The smallest case a helper found: seed 8, 5 steps, 30 % of measurements missing, p = 0.9; HS-CF
-    reaches 1.0092 at robot2 in step 4 (strict xfail: when this passes, the defect is fixed)."""
+    """The worst case of a 160-case sweep (20 seeds x 30/50 % of measurements missing x p = 0.5-1;
+    docs/conservative.md): seed 13, 8 steps, half the measurements missing, p = 0.5; HS-CF reaches
+    1.0468 (strict xfail: when this passes, the defect is fixed)."""
     sc = load_scenario(HW)
-    assert _worst_on(sc, _thinned(sc, 8, 5, 0.3), "hs_cf", 0.9, 8) <= 1.0 + 1e-9
+    assert _worst_on(sc, _thinned(sc, 13, 8, 0.5), "hs_cf", 0.5, 13) <= 1.0 + 1e-9
+
+
+@pytest.mark.xfail(strict=True, reason="open defect (docs/conservative.md, 'What is left'): the conditional "
+                   "scheme's backward regression uses the robot's own marginal, not the team's")
+def test_hs_ici_with_irregular_measurements_and_loss_stays_within_centralized_everywhere():
+    """HS-ICI's worst case of the same sweep: seed 14, 10 steps, 30 % missing, p = 0.5: 1.0137."""
+    sc = load_scenario(HW)
+    assert _worst_on(sc, _thinned(sc, 14, 10, 0.3), "hs_ici", 0.5, 14) <= 1.0 + 1e-9
