@@ -355,6 +355,9 @@ def build_parser():
     ls.add_argument("--out", default="losssweep", help="output directory (default ./losssweep)")
     ls.add_argument("--conservative", default=None, choices=["none", "uniform", "conditional"],
                     help="conservative filtering (default: the scenario's)")
+    ls.add_argument("--missing", type=float, default=0.0, metavar="Q",
+                    help="probability that each measurement is missing (seeded; irregular measurement sets, "
+                         "as late measurements over a lossy network; default 0)")
     ls.set_defaults(func=cmd_losssweep)
     x = sub.add_parser("experiment", help="run a scenario's whole team over ROS, then evaluate the bag")
     experiment.add_arguments(x)
@@ -365,11 +368,11 @@ def build_parser():
 
 
 def _ls_worker(args):
-    config, seed, rules, probs, acks, steps, conservative = args
+    config, seed, rules, probs, acks, steps, conservative, missing = args
     sc = _WORKER.get(config)
     if sc is None:
         sc = _WORKER[config] = load_scenario(config)
-    return sweep_run(sc, seed, rules, probs, acks, steps=steps, conservative=conservative)
+    return sweep_run(sc, seed, rules, probs, acks, steps=steps, conservative=conservative, missing=missing)
 
 
 def cmd_losssweep(a):
@@ -385,7 +388,9 @@ def cmd_losssweep(a):
     steps = a.steps or sc.steps
     jobs = a.jobs or os.cpu_count() or 1
     os.makedirs(a.out, exist_ok=True)
-    tasks = [(os.path.abspath(a.config), seed, rules, probs, acks, steps, a.conservative)
+    if not 0.0 <= a.missing < 1.0:
+        raise UsageError("--missing: a probability in [0, 1), got %g" % a.missing)
+    tasks = [(os.path.abspath(a.config), seed, rules, probs, acks, steps, a.conservative, a.missing)
              for seed in range(a.seed, a.seed + a.runs)]
     if jobs == 1:
         runs = [_ls_worker(t) for t in progress(tasks, len(tasks), "runs")]
@@ -394,7 +399,7 @@ def cmd_losssweep(a):
             runs = list(progress(pool.imap(_ls_worker, tasks), len(tasks), "runs"))
     summary = summarize(runs)
     doc = {"scenario": sc.name, "config": os.path.basename(a.config), "runs": a.runs, "first_seed": a.seed,
-           "conservative": a.conservative or sc.conservative,
+           "conservative": a.conservative or sc.conservative, "missing": a.missing,
            "steps": steps, "results": [{"rule": k[0], "success_prob": k[1], "ack_loss": k[2], "robots": v}
                                        for k, v in summary.items()]}
     with open(os.path.join(a.out, "losssweep.json"), "w") as f:
@@ -418,8 +423,9 @@ def cmd_losssweep(a):
                 state_rows.append([rule, "%g" % p, "%.0f %%" % (100 * ack), robot, name, "%.3f" % v["rmse"],
                                    "%.3f" % v["to_centralized"], "%.3f" % v["to_isolated"],
                                    "%.3f" % v["centralized_to_isolated"]])
-    title = "%s: %d runs x %d steps (seeds %d-%d), conservative '%s'; worst robot per row" % (
-        sc.name, a.runs, steps, a.seed, a.seed + a.runs - 1, a.conservative or sc.conservative)
+    title = "%s: %d runs x %d steps (seeds %d-%d), conservative '%s'%s; worst robot per row" % (
+        sc.name, a.runs, steps, a.seed, a.seed + a.runs - 1, a.conservative or sc.conservative,
+        ", %g %% of measurements missing" % (100 * a.missing) if a.missing else "")
     state_header = ["rule", "p", "acks lost", "robot", "variable", "RMSE [m]", "/ centralized", "/ isolated",
                     "centralized / isolated"]
     with open(os.path.join(a.out, "table.md"), "w") as f:

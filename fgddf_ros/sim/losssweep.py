@@ -25,11 +25,13 @@ def _worst(res, robot, cen, gidx):
     return max(worst_direction(covs[k], ccov[k][np.ix_(gidx, gidx)]) for k in range(len(covs)))
 
 
-def sweep_run(sc, seed, rules, probs, ack_losses, steps=None, conservative=None):
+def sweep_run(sc, seed, rules, probs, ack_losses, steps=None, conservative=None, missing=0.0):
     """One seeded run of every (rule, p, ack loss); returns ``{(rule, p, ack): {robot: figures}}``.
 
-    ``conservative``: the conservative-filtering scheme (default: the scenario's)."""
-    rec = simulate(sc, seed, steps=steps)
+    ``conservative``: the conservative-filtering scheme (default: the scenario's); ``missing``: the
+    probability that each measurement is missing (:meth:`~.recording.Recording.with_missing`), for
+    every filter, centralized and isolated included."""
+    rec = simulate(sc, seed, steps=steps).with_missing(missing)
     cen = run_centralized(sc, rec)
     gscope = cen.scopes[CENTRAL]
     robot_vars = {r: list(rb.variables) for r, rb in sc.robots.items()}

@@ -13,7 +13,7 @@ from ..engine.errors import NotPositiveDefiniteError
 from ..engine.linalg import is_psd_spectrum
 
 #: stream indices spawned from a run's seed
-TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM, OUTLIER_STREAM = 0, 1, 2, 3
+TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM, OUTLIER_STREAM, MISSING_STREAM = 0, 1, 2, 3, 4
 
 
 def streams(seed):
@@ -50,6 +50,23 @@ class Recording:
     @property
     def steps(self):
         return len(self.controls)
+
+    def with_missing(self, q):
+        """The same run with each measurement missing with probability ``q`` (a new recording).
+
+        Irregular measurement sets, as a lossy network makes a robot's measurements late over ROS
+        (docs/conservative.md, "What is left"). Seeded from ``[seed, MISSING_STREAM]``: the same
+        run and ``q`` always miss the same measurements; ``q = 0`` returns this recording.
+        """
+        if not 0.0 <= q < 1.0:
+            raise ValueError("missing-measurement probability must be in [0, 1), got %r" % (q,))
+        if q == 0.0:
+            return self
+        rng = np.random.default_rng([int(self.seed), MISSING_STREAM])
+        kept = {}
+        for r in sorted(self.measurements):
+            kept[r] = [[m for m, u in zip(ms, rng.random(len(ms))) if u >= q] for ms in self.measurements[r]]
+        return Recording(self.scenario, self.seed, self.truth, self.controls, kept, self.outliers)
 
 
 def _straight_then_turn(sc, variables, rng, steps):

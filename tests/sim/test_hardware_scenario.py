@@ -58,7 +58,7 @@ def errors(sc, rec, name, series):
 @pytest.fixture(scope="module")
 def study():
     sc = load_scenario(HW)
-    data = {"central": {}, "isolated": {}, "hs_cf": {}, "hs_ci": {}}
+    data = {"central": {}, "isolated": {}, "hs_cf": {}, "hs_ci": {}, "hs_ici": {}, "hs_ici_trace": {}}
     for seed in range(RUNS):
         rec = simulate(sc, seed, steps=STEPS)
         oc, oi = oracle_runs(sc, rec)
@@ -68,7 +68,8 @@ def study():
             v = sc.variable(name)
             np.testing.assert_allclose(eng_c.means["centralized"][v][-1], oc[name][-1][0], atol=1e-7)
             np.testing.assert_allclose(eng_c.covs["centralized"][v][-1], oc[name][-1][1], atol=1e-7)
-        teams = {rule: run_team(sc, rec, rule=rule) for rule in ("hs_cf", "hs_ci")}
+        teams = {rule: run_team(sc, rec, rule=rule) for rule in ("hs_cf", "hs_ci", "hs_ici")}
+        teams["hs_ici_trace"] = run_team(sc, rec, rule="hs_ici", ci_criterion="trace")
         for r, robot in sc.robots.items():
             for v in robot.variables:
                 key = (r, v.name)
@@ -102,7 +103,7 @@ def test_hs_cf_shared_target_within_5_percent_of_centralized(study):
         assert st[("hs_cf", r, "T3")][0] < 0.9 * st[("isolated", r, "T3")][0]
 
 
-@pytest.mark.parametrize("rule", ["hs_cf", "hs_ci"])
+@pytest.mark.parametrize("rule", ["hs_cf", "hs_ci", "hs_ici"])
 def test_nees_never_overconfident(study, rule):
     sc, st = study
     for r, robot in sc.robots.items():
@@ -121,3 +122,19 @@ def test_hs_ci_shared_target_better_than_isolated(study):
     sc, st = study
     for r in sc.robots:
         assert st[("hs_ci", r, "T3")][0] < st[("isolated", r, "T3")][0]
+
+
+def test_hs_ici_shared_target_tighter_than_hs_ci_and_within_5_percent_of_centralized(study):
+    sc, st = study
+    for r in sc.robots:
+        assert st[("hs_ici", r, "T3")][0] < st[("hs_ci", r, "T3")][0], r
+        assert st[("hs_ici", r, "T3")][0] <= 1.05 * st[("central", r, "T3")][0], r
+
+
+def test_hs_ici_with_the_trace_criterion_no_state_worse_than_isolated(study):
+    """The issue's goal, met here by the trace criterion (log det leaves T4 and T5 0.1 % worse than
+    isolated in this study: docs/tighter_ci.md)."""
+    sc, st = study
+    for r, robot in sc.robots.items():
+        for v in robot.variables:
+            assert st[("hs_ici_trace", r, v.name)][0] <= st[("isolated", r, v.name)][0], (r, v.name)
