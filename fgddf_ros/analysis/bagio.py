@@ -11,6 +11,7 @@ import yaml
 
 from ..engine.errors import FgddfError
 from ..runtime import wire
+from ..scenario.spec import TRUTH_PREFIX
 
 FGDDF_TYPES = ("fgddf_ros/msg/Estimate", "fgddf_ros/msg/FusionMessage", "fgddf_ros/msg/FusionAck",
                "fgddf_ros/msg/Measurement")
@@ -35,7 +36,9 @@ class BagData:
     fusion : dict (sender, recipient) -> list of FusionMessage (variables as names)
     acks : dict (sender, recipient) -> list of Ack
     measurements : dict robot -> list of MeasurementRecord
-    mocap : dict body -> (stamps, xy) arrays
+    mocap : dict body -> (stamps, xy) arrays (the motion-capture topics ``<prefix>/<body>/pose``)
+    mocap_truth : dict body -> (stamps, xy) arrays: the simulator's clean truth
+        (``/mocap_truth/<body>/pose``, recorded when it injects marker confusions; else empty)
     settings : dict robot -> dict (the fusion node's latched settings; the last run's)
     settings_history : dict robot -> list of dict, one per run of the node (incarnation) in the
         order recorded: a robot that restarted has several (each with its ``start_step``)
@@ -52,6 +55,7 @@ class BagData:
         self.estimates, self.fusion, self.acks, self.measurements = {}, {}, {}, {}
         self.local_estimates = {}
         self.mocap, self.settings, self.diagnostics = {}, {}, {}
+        self.mocap_truth = {}
         self.diagnostic_levels = {}
         self.settings_history = {}
         self.foreign = {}   # (sender, recipient) -> fusion messages and acks from another publisher
@@ -120,9 +124,10 @@ def read_bag(path, require_estimates=True, require_fgddf=True):
                        % (path, type(e).__name__, e))
     if require_fgddf and require_estimates and not out.estimates:
         raise BagError("bag %s has fgddf_ros topics but no /<robot>/estimate messages" % path)
-    for body, rows in list(out.mocap.items()):
-        rows.sort()
-        out.mocap[body] = (np.array([r[0] for r in rows]), np.array([r[1:] for r in rows]))
+    for series in (out.mocap, out.mocap_truth):
+        for body, rows in list(series.items()):
+            rows.sort()
+            series[body] = (np.array([r[0] for r in rows]), np.array([r[1:] for r in rows]))
     for d in (out.estimates, out.local_estimates):
         for r in d.values():
             r.sort(key=lambda e: e.step)
@@ -171,7 +176,8 @@ def _collect(out, topic, msgtype, m, received=None):
     elif msgtype == "geometry_msgs/msg/PoseStamped":
         parts = topic.strip("/").split("/")
         if len(parts) >= 2 and parts[-1] == "pose":
-            out.mocap.setdefault(parts[-2], []).append((stamp(m.header), m.pose.position.x, m.pose.position.y))
+            series = out.mocap_truth if "/" + parts[0] == TRUTH_PREFIX else out.mocap
+            series.setdefault(parts[-2], []).append((stamp(m.header), m.pose.position.x, m.pose.position.y))
     elif msgtype == "std_msgs/msg/String" and topic.endswith("/settings"):
         robot = topic.strip("/").split("/")[0]
         st = out.settings[robot] = yaml.safe_load(m.data)

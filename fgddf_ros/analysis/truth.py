@@ -83,7 +83,10 @@ class Truth:
 
 
 def from_bag_data(bag):
-    """The motion-capture series recorded in a decoded bag (by body name)."""
+    """The truth series recorded in a decoded bag (by body name): the simulator's clean truth
+    (``/mocap_truth``) when it injected motion-capture outliers, else the motion capture."""
+    if bag.mocap_truth:
+        return Truth(bag.mocap_truth, "simulator truth (/mocap_truth) in %s" % os.path.basename(bag.path))
     return Truth(bag.mocap, "motion capture in %s" % os.path.basename(bag.path))
 
 

@@ -10,6 +10,7 @@ mapping and written into the file.
 import xml.etree.ElementTree as ET
 
 from ..engine import Kind
+from ..sim.mocap import TRUTH_PREFIX
 
 #: the arguments of the generated file (name, default, doc); those without a default are required
 ARGS = (
@@ -34,7 +35,8 @@ ROBOT_ARGS = ("rule", "conservative", "success_prob", "seed", "start_time", "out
 
 def record_topics(sc):
     """The topics an evaluation or replay needs, by name: every robot's measurements, estimate,
-    settings, fusion messages and acks, /diagnostics and the motion capture of every body.
+    settings, fusion messages and acks, /diagnostics and the motion capture of every body (and the
+    simulator's clean truth, ``/mocap_truth``, when it injects motion-capture outliers).
 
     ``rosbag record`` subscribes to named topics at once, before anyone publishes them, so a
     robot that starts after the recorder is recorded from its first message; with a pattern
@@ -49,6 +51,8 @@ def record_topics(sc):
     bodies = [sc.vicon.bodies[v] for v in sc.global_variables if v.kind is Kind.TARGET and v in sc.vicon.bodies]
     bodies += [rb.vicon_body for rb in sc.robots.values() if rb.vicon_body]
     out += ["%s/%s/pose" % (prefix, b) for b in bodies]
+    if sc.truth.mocap_outliers.radius > 0.0:   # the simulator's clean truth beside the confused poses
+        out += ["%s/%s/pose" % (TRUTH_PREFIX, b) for b in bodies]
     return out + ["/diagnostics"]
 
 

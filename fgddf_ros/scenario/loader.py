@@ -16,8 +16,8 @@ from ..engine import (Agent, Bicycle, InfoGaussian, Kind, LinearMeasurement, Mes
 from ..engine.conservative import SCHEMES
 from ..engine.fusion import INTERSECTIONS, RULES
 from .spec import (DYNAMICS_TYPES, SENSOR_TYPES, FilterSettings, FusionSettings, IntegritySettings,
-                   MeasurementOutliers, NetworkSettings, RobotMotion, ScenarioHead, TargetMotion, TruthSettings, VariableSpec,
-                   ViconSettings)
+                   MeasurementOutliers, MocapOutliers, NetworkSettings, RobotMotion, ScenarioHead, TargetMotion,
+                   TruthSettings, VariableSpec, ViconSettings)
 from .yaml_nodes import Node, ScenarioError, join, matrix, vector
 
 class Sensor:
@@ -482,8 +482,12 @@ def _truth(root):
         raise ScenarioError("truth.outliers.jump_max", "jump_max %g is below jump_min %g"
                             % (outliers.jump_max, outliers.jump_min))
     on.done()
+    mn, mo = _optional(node, "mocap_outliers"), MocapOutliers
+    mocap = MocapOutliers(radius=mn.number("radius", default=mo.radius, low=0.0),
+                          prob=mn.number("prob", default=mo.prob, low=0.0, high=1.0))
+    mn.done()
     node.done()
-    return TruthSettings(targets=targets, robots=robots, outliers=outliers)
+    return TruthSettings(targets=targets, robots=robots, outliers=outliers, mocap_outliers=mocap)
 
 
 def _vicon(root, specs):

@@ -159,6 +159,23 @@ class MeasurementOutliers:
     jump_max: float = 10.0
 
 
+#: topic prefix of the mocap simulator's clean truth, ``/mocap_truth/<body>/pose`` (published only
+#: while it injects :class:`MocapOutliers`; evaluation then prefers it to the motion-capture topics)
+TRUTH_PREFIX = "/mocap_truth"
+
+
+@dataclass(frozen=True)
+class MocapOutliers:
+    """``truth.mocap_outliers:``: the motion-capture simulator's marker confusions. While a
+    target is within ``radius`` [m] of a robot body, each of its published poses is, with
+    probability ``prob``, the robot's position instead (the system takes the robot's markers for
+    the target's, as in the paper's hardware runs). ``radius`` 0 (default) turns them off. The
+    simulator also publishes the clean truth (docs/ros.md, "Motion-capture outliers")."""
+
+    radius: float = 0.0
+    prob: float = 1.0
+
+
 @dataclass(frozen=True)
 class TruthSettings:
     """``truth:``: target and robot motion of simulated runs, and measurement outliers."""
@@ -166,6 +183,7 @@ class TruthSettings:
     targets: TargetMotion = field(default_factory=TargetMotion)
     robots: RobotMotion = field(default_factory=RobotMotion)
     outliers: MeasurementOutliers = field(default_factory=MeasurementOutliers)
+    mocap_outliers: MocapOutliers = field(default_factory=MocapOutliers)
 
 
 @dataclass(frozen=True)

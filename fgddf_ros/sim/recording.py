@@ -13,7 +13,7 @@ from ..engine.errors import NotPositiveDefiniteError
 from ..engine.linalg import is_psd_spectrum
 
 #: stream indices spawned from a run's seed
-TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM, OUTLIER_STREAM, MISSING_STREAM = 0, 1, 2, 3, 4
+TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM, OUTLIER_STREAM, MISSING_STREAM, MOCAP_OUTLIER_STREAM = range(6)
 
 
 def streams(seed):

@@ -62,11 +62,13 @@ def test_the_generated_launch_of_the_two_robot_scenario_has_the_nodes_of_experim
                                                                for n in ("fusion", "vicon")])
 
 
-@pytest.fixture(scope="module")
-def team4(tmp_path_factory):
-    out = str(tmp_path_factory.mktemp("team4"))
-    bag = experiment.run(HW4, out, rule="hs_cf", success_prob=1.0, duration=20.0, seed=2)
-    return read_bag(bag), bag
+@pytest.fixture(scope="module", params=["hs_cf", "hs_ici"])
+def team4(request, tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("team4_%s" % request.param))
+    bag = experiment.run(HW4, out, rule=request.param, success_prob=1.0, duration=20.0, seed=2)
+    data = read_bag(bag)
+    assert {st["rule"] for st in data.settings.values()} == {request.param}
+    return data, bag
 
 
 def test_four_robots_fuse_every_link_and_stay_within_the_centralized_filter(team4):

@@ -1,0 +1,75 @@
+"""The mocap simulator's marker confusions (``truth.mocap_outliers``), checked against distances
+computed here from the simulated truth and the robots' standing positions."""
+import os
+
+import numpy as np
+import pytest
+
+from fgddf_ros.scenario.loader import load_scenario
+from fgddf_ros.scenario.yaml_nodes import ScenarioError
+from fgddf_ros.sim.mocap import mocap_frames
+from fgddf_ros.sim.recording import simulate
+
+from conftest import CONFIG
+
+HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
+
+
+def _with_outliers(tmp_path, block):
+    text = open(HW).read()
+    assert "\ntruth:\n" in text
+    path = tmp_path / "outliers.yaml"
+    path.write_text(text.replace("\ntruth:\n", "\ntruth:\n  mocap_outliers: %s\n" % block))
+    return load_scenario(str(path))
+
+
+def test_without_outliers_the_published_poses_are_the_truth():
+    sc = load_scenario(HW)
+    fr = mocap_frames(sc, simulate(sc, 1, steps=300))
+    assert fr.outliers == 0
+    for b in fr.published:
+        np.testing.assert_array_equal(fr.published[b], fr.truth[b])
+
+
+def test_a_target_near_a_robot_is_published_at_the_robot(tmp_path):
+    sc = _with_outliers(tmp_path, "{radius: 1.5, prob: 1.0}")
+    rec = simulate(sc, 1, steps=600)
+    fr = mocap_frames(sc, rec)
+    robots = {"jackal1": (0.0, -3.0), "jackal2": (3.0, -3.0)}     # (3 i, -3), scenario order
+    assert {b: tuple(p) for b, p in fr.robots} == robots
+    confused = 0
+    for v in sc.global_variables:
+        if sc.raw["variables"][v.name]["kind"] != "target":
+            continue
+        b = sc.vicon.bodies[v]
+        for k in range(rec.steps + 1):
+            x, y = rec.truth[v][k][0], rec.truth[v][k][2]
+            d = {r: np.hypot(x - p[0], y - p[1]) for r, p in robots.items()}
+            near = min(d, key=d.get)
+            if d[near] <= 1.5:
+                confused += 1
+                assert fr.outlier[b][k] and tuple(fr.published[b][k]) == robots[near], (b, k)
+            else:
+                assert not fr.outlier[b][k] and tuple(fr.published[b][k]) == (x, y), (b, k)
+    assert confused > 5 and confused == fr.outliers     # targets do pass close to the robots
+
+
+def test_outlier_probability_thins_the_same_confusions(tmp_path):
+    every = mocap_frames(*_run(_with_outliers(tmp_path, "{radius: 1.5, prob: 1.0}")))
+    half = mocap_frames(*_run(_with_outliers(tmp_path, "{radius: 1.5, prob: 0.5}")))
+    again = mocap_frames(*_run(_with_outliers(tmp_path, "{radius: 1.5, prob: 0.5}")))
+    assert 0 < half.outliers < every.outliers
+    for b in every.outlier:
+        assert not (half.outlier[b] & ~every.outlier[b]).any()        # a subset
+        np.testing.assert_array_equal(half.outlier[b], again.outlier[b])   # seeded
+
+
+def _run(sc):
+    return sc, simulate(sc, 1, steps=600)
+
+
+@pytest.mark.parametrize("block,key", [("{radius: -1.0}", "radius"), ("{prob: 1.5}", "prob"),
+                                       ("{radius: 1.0, probability: 0.5}", "probability")])
+def test_bad_outlier_settings_name_the_key(tmp_path, block, key):
+    with pytest.raises(ScenarioError, match=key):
+        _with_outliers(tmp_path, block)
