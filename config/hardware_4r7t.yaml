@@ -79,6 +79,8 @@ network:
 # Fusion: rule hs_cf | hs_ci | hs_ici | naive | isolated (default hs_cf); conservative
 # filtering conditional (default) | uniform (the paper's deflation) | none;
 # ci_criterion logdet (default) | trace for the omega of hs_ci and hs_ici.
+# cf_fallback ici (default) | ci: how hs_cf fuses a link whose common part is unknown
+# (a lost message, a restart): inverse covariance intersection or covariance intersection.
 fusion:
   rule: hs_cf
   conservative: conditional
@@ -93,6 +95,8 @@ filter:
 
 # Truth simulation (Monte Carlo, demo, motion-capture simulator).
 truth:
+  # mocap_outliers: {radius: 1.5, prob: 1.0}  # mocap simulator: a target within radius [m] of a
+  #   robot is published at the robot (marker confusion); the clean truth goes to /mocap_truth
   targets:
     motion: straight_then_turn   # drive straight, then turn right; repeat
     speed: 0.5                   # [m/s]

@@ -82,6 +82,8 @@ network:
 # Fusion: hs_ci (covariance intersection of the common targets; conservative whatever the
 # correlation the cycle brings back); conservative filtering conditional (default) | uniform |
 # none; ci_criterion logdet (default) | trace.
+# cf_fallback ici (default) | ci: how hs_cf fuses a link whose common part is unknown
+# (a lost message, a restart): inverse covariance intersection or covariance intersection.
 fusion:
   rule: hs_ci
   conservative: conditional
@@ -94,6 +96,8 @@ filter:
 
 # Truth simulation (Monte Carlo, demo, motion-capture simulator).
 truth:
+  # mocap_outliers: {radius: 1.5, prob: 1.0}  # mocap simulator: a target within radius [m] of a
+  #   robot is published at the robot (marker confusion); the clean truth goes to /mocap_truth
   targets:
     motion: straight_then_turn   # drive straight, then turn right; repeat
     speed: 0.5                   # [m/s]
