@@ -2,7 +2,7 @@
 
 ``step`` (default): median and p95 wall time of one robot step of the hardware
 scenario - predict, conservative filtering, measurement update, outgoing message,
-delivery confirmation and fusion of the neighbour's message - for hs_cf and hs_ci,
+delivery confirmation and fusion of the neighbour's message - for hs_cf, hs_ci and hs_ici,
 next to the centralized filter's step. The public reference code took about 17 ms
 per robot step on this kind of machine; the goal is <= 0.17 ms.
 
@@ -36,7 +36,7 @@ def bench_step(config, seeds, steps, conservative=None):
     recs = [simulate(sc, s, steps=steps) for s in seeds]
     run_team(sc, recs[0], rule="hs_cf")              # warm-up (caches, imports)
     out = {}
-    for rule in ("hs_cf", "hs_ci"):
+    for rule in ("hs_cf", "hs_ci", "hs_ici"):
         t = np.concatenate([np.concatenate(list(run_team(sc, rec, rule=rule, conservative=conservative)
                                                  .step_time.values())) for rec in recs])
         out[rule] = t
