@@ -39,8 +39,12 @@
     <arg name="start_time" value="$(arg start_time)"/> <arg name="output" value="$(arg output)"/>
     <arg name="team_key_file" value="$(arg team_key_file)"/> <arg name="check_publisher" value="$(arg check_publisher)"/>
   </include>
-  <!-- a pattern: the recorder finds the topics when it next polls the master (each second), so give
-       the nodes a few seconds before start_time; `fgddf experiment` names every topic instead -->
+  <!-- topics by name (what `fgddf experiment` records for hardware_2r5t, ros/launchgen.record_topics):
+       the recorder subscribes at once, so whatever a node publishes once connected is in the bag even
+       when the nodes start slowly; a pattern (-e) is only matched when the recorder next polls the
+       master (each second), and lost the first steps on a slow machine -->
+  <arg name="record_topics" default="/robot1/measurements /robot1/estimate /robot1/estimate_local /robot1/settings /robot1/fusion/to_robot2 /robot1/fusion/ack_to_robot2 /robot2/measurements /robot2/estimate /robot2/estimate_local /robot2/settings /robot2/fusion/to_robot1 /robot2/fusion/ack_to_robot1 /vrpn_client_node/target1/pose /vrpn_client_node/target2/pose /vrpn_client_node/target3/pose /vrpn_client_node/target4/pose /vrpn_client_node/target5/pose /vrpn_client_node/jackal1/pose /vrpn_client_node/jackal2/pose /diagnostics"
+       doc="topics to record (default: the two-robot hardware scenario's)"/>
   <node if="$(arg record)" pkg="rosbag" type="record" name="record" output="$(arg output)"
-        args="--lz4 -O $(arg bag) -e '/vrpn_client_node/.*|/robot[0-9]+/.*|/diagnostics'"/>
+        args="--lz4 -O $(arg bag) $(arg record_topics)"/>
 </launch>

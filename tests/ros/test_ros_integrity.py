@@ -20,6 +20,7 @@ import pytest
 from fgddf_ros.analysis.bagio import read_bag
 from fgddf_ros.analysis.evaluate import scenario_of
 from fgddf_ros.analysis.replay import REPLAY_RTOL, ReplayCheck, reconstruct
+from fgddf_ros.programs.experiment import default_warmup
 from fgddf_ros.ros import processes
 
 from conftest import CONFIG, ROOT, require_ros, wait_until
@@ -48,7 +49,9 @@ def run_attacked(env, d, rospy, name, colliding_acks, **args):
     from fgddf_ros.msg import Estimate, FusionAck
     from fgddf_ros.msg import FusionMessage as FusionMsg
     bag = os.path.join(d, name + ".bag")
-    start = math.ceil((time.time() + 3.0) / 0.1) * 0.1
+    # every node up and connected before step 0, also on a slow machine (5 Python nodes import
+    # numpy/scipy/rospy at once: about 4.5 s on 2 cores)
+    start = math.ceil((time.time() + default_warmup(2)) / 0.1) * 0.1
     duration = 6.0
     a = {"config": HW, "start_time": "%.3f" % start, "duration": duration, "bag": bag, "rule": "hs_cf", "seed": 2,
          "output": "screen"}

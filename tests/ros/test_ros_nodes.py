@@ -9,6 +9,7 @@ import subprocess
 import time
 
 import numpy as np
+import yaml
 import pytest
 
 from fgddf_ros.ros import processes
@@ -210,10 +211,12 @@ def test_bad_fusion_messages_are_rejected_counted_and_change_nothing(ros_master,
                                  {"robot": "robot1", "config": HW, "start_time": "%.3f" % start, "vicon": "false",
                                   "success_prob": 1.0, "check_publisher": "false"},   # the test publishes as robot2
                                  env, os.path.join(d, "bad_msgs.log"))
-    acks, ests, diags = [], [], []
+    from std_msgs.msg import String
+    acks, ests, diags, settings = [], [], [], []
     subs = [rospy.Subscriber("/robot1/fusion/ack_to_robot2", FusionAck, acks.append),
             rospy.Subscriber("/robot1/estimate", Estimate, ests.append),
-            rospy.Subscriber("/diagnostics", DiagnosticArray, diags.append)]
+            rospy.Subscriber("/diagnostics", DiagnosticArray, diags.append),
+            rospy.Subscriber("/robot1/settings", String, settings.append)]   # latched
     pub = rospy.Publisher("/robot2/fusion/to_robot1", FusionMsg, queue_size=20)
     try:
         wait_until(lambda: pub.get_num_connections() > 0 and len(ests) >= 3, 30, "robot1 running")
@@ -242,7 +245,9 @@ def test_bad_fusion_messages_are_rejected_counted_and_change_nothing(ros_master,
         assert kv["robot2/fused"] == "0"
         assert kv["unknown_sender"] == "1"
         # the estimates equal the prior predicted forward: nothing was fused
-        a = sc.make_agent("robot1", conservative=None)
+        # from the step the node started at (a node up after start_time joins at a later step)
+        wait_until(lambda: settings, 10, "robot1's settings")
+        a = sc.make_agent("robot1", conservative=None, start_step=yaml.safe_load(settings[-1].data)["start_step"])
         last = ests[-1]
         a.predict(to_step=last.step)
         order = a.scope.indices([a.scope.by_name(n) for n in last.variables])

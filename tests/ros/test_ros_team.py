@@ -15,6 +15,7 @@ Every process is stopped (process groups); every wait is bounded in time.
 """
 import os
 import signal
+import xml.etree.ElementTree as ET
 import time
 
 import numpy as np
@@ -57,6 +58,11 @@ def test_the_generated_launch_of_the_two_robot_scenario_has_the_nodes_of_experim
 
     assert nodes(path) == nodes(os.path.join(LAUNCH, "experiment.launch")) == sorted(
         ["/mocap_sim", "/record"] + ["/%s/%s" % (r, n) for r in sc.robots for n in ("fusion", "vicon")])
+    # experiment.launch names the recorded topics (a pattern loses the first steps on a slow machine):
+    # the same list as the generated launch's
+    rec = [n for n in ET.parse(os.path.join(LAUNCH, "experiment.launch")).getroot().iter("arg")
+           if n.get("name") == "record_topics"]
+    assert rec and rec[0].get("default").split() == record_topics(sc)
     four = experiment.write_launch(experiment.load_scenario(HW4), HW4, str(tmp_path))
     assert nodes(four) == sorted(["/mocap_sim", "/record"] + ["/robot%d/%s" % (i, n) for i in range(1, 5)
                                                                for n in ("fusion", "vicon")])
@@ -198,7 +204,9 @@ def rejoin(ros_master):
         procs.append(_robot(env, d, "robot2", "restarted"))
         wait_until(lambda: _fusion_up(master, "robot2"), 40, "the restarted robot2")
         events["robot2_restarted"] = time.time()
-        time.sleep(6.0)
+        # its first estimate comes up to ~3.5 s after it registers on a slow machine (imports, the Vicon
+        # node's connect wait); then the no-warning test needs a few diagnostics periods
+        time.sleep(9.0)
         events["stopping"] = time.time()
     finally:
         for p in reversed(procs):      # the recorder last
