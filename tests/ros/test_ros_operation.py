@@ -422,6 +422,9 @@ def test_a_flood_of_garbage_is_counted_and_changes_nothing(two_runs, ros_master,
     t = {}
 
     def during(col):
+        # robot2's clock runs (its first estimate is out): before the first /clock a node has no time
+        # to hold a stamp against, so a far-future stamp cannot be told (docs/ros.md, "Integrity")
+        wait_until(lambda: col.est["robot2"], 20, "robot2's first estimate")
         t["start"] = time.time()
         sent.update(_flood(rospy_node, 2500))
         t["flood"] = time.time() - t["start"]
@@ -437,7 +440,8 @@ def test_a_flood_of_garbage_is_counted_and_changes_nothing(two_runs, ros_master,
         elif kind == "meas":
             extra = sum(1 for m in col.meas["robot2"] if m.source != "flood" and m.header.stamp.to_sec() <= T0 + 1e-4) \
                 if reason == "stale" else 0
-            assert int(c.get("measurements/%s" % reason, 0)) == n + extra, (reason, n, c.get("measurements/" + reason))
+            assert int(c.get("measurements/%s" % reason, 0)) == n + extra, \
+                (reason, n, {k: v for k, v in c.items() if k.startswith("measurements/")})
     assert int(c["robot1/late_ack"]) >= sent[("ack", "late_ack")]
     clean = two_runs[0]
     # the garbage poses made no measurement: robot2 accepted exactly the clean run's measurements
