@@ -28,6 +28,9 @@ Private parameters (``~name``, type, default):
   over WiFi: tens of ms) when all robots share one machine's clock.
 * ``~max_start_wait`` (float s, 600): a start time further in the future of the clock is an
   error (nearer ones are waited for, logged once).
+* ``~connect_wait`` (float s, 2.0): before its first step the node waits at most this long
+  (wall) until it is connected to every neighbour fusion topic's publisher that the master
+  lists, so that a robot joining a running team or restarting fuses from its first step.
 * ``~shutdown_grace`` (float s, 0.3): on SIGINT/SIGTERM the node finishes the current step,
   publishes its estimate and diagnostics and waits this long (wall) before leaving ROS, so
   that a recorder still running gets them.
@@ -118,6 +121,10 @@ class FusionNode:
         self.catchups = 0           # times the loop caught up several steps (stall, late start)
         self.overslept = False      # a wait chunk took far longer than asked (stopped, swapped out)
         self.clock_offset = params.number("clock_offset", 0.0, -10.0, 10.0)
+        # connected to the neighbours that already run before the first step, so that a robot that
+        # joins late or restarts fuses from its first step (rospy shares one connection per topic:
+        # the node's own subscribers below use the probes' connections)
+        probes = self._connect_neighbours(sc, robot, params.number("connect_wait", 2.0, 0.0))
         if start and not rospy.get_rostime().to_sec() > 0:
             now = start   # sim time before /clock, start time set: nothing waits (topics come up first)
         else:
@@ -158,12 +165,34 @@ class FusionNode:
                          "check_publisher": self.check_publisher, "publisher_pattern": self.publisher_pattern,
                          "team_key": self.key is not None,
                          "scenario_yaml": yaml.safe_dump(sc.raw, sort_keys=False)}
+        for sub in probes:
+            sub.unregister()
         self.pub_settings = rospy.Publisher("settings", String, queue_size=1, latch=True)
         self.pub_settings.publish(String(yaml.safe_dump(self.settings, sort_keys=False)))
         rospy.loginfo("%s: scenario %s, rule %s, conservative %s, success_prob %.2f, seed %d, start_time %.3f,"
                       " dt %.3f, latency %.3f, late_margin %.3f, neighbours [%s]"
                       % (robot, sc.name, rule, cons, p, seed, start, sc.dt, latency, late,
                          ", ".join(self.rt.agent.links)))
+
+    @staticmethod
+    def _connect_neighbours(sc, robot, timeout):
+        """Subscribe to the neighbours' fusion topics and wait (at most ``timeout`` s, wall) until
+        connected to every publisher of them that the master knows; returns the probe subscribers."""
+        import rosgraph   # a rospy dependency
+        topics = ["/%s/fusion/to_%s" % (nb, robot) for nb in sc.neighbours(robot)]
+        probes = [rospy.Subscriber(t, FusionMsg, lambda m: None, queue_size=1) for t in topics]
+        master = rosgraph.Master(rospy.get_name())
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end and not rospy.is_shutdown():
+            try:
+                pubs, _, _ = master.getSystemState()
+            except (OSError, rosgraph.MasterException):   # master unreachable: nothing to wait for
+                break
+            known = {t: len(nodes) for t, nodes in pubs}
+            if all(p.get_num_connections() >= known.get(t, 0) for t, p in zip(topics, probes)):
+                break
+            time.sleep(0.02)
+        return probes
 
     def now(self):
         """ROS time as this node sees it: the clock plus ``~clock_offset``."""
