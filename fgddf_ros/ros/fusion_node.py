@@ -28,9 +28,9 @@ Private parameters (``~name``, type, default):
   over WiFi: tens of ms) when all robots share one machine's clock.
 * ``~max_start_wait`` (float s, 600): a start time further in the future of the clock is an
   error (nearer ones are waited for, logged once).
-* ``~connect_wait`` (float s, 2.0): before its first step the node waits at most this long
-  (wall) until it is connected to every neighbour fusion topic's publisher that the master
-  lists, so that a robot joining a running team or restarting fuses from its first step.
+* ``~connect_wait`` (float s, 2.0): a node that starts after its start time (joining a running
+  team, or restarting) first waits at most this long (wall) until it is connected to every
+  neighbour fusion topic's publisher that the master lists, so that it fuses from its first step.
 * ``~shutdown_grace`` (float s, 0.3): on SIGINT/SIGTERM the node finishes the current step,
   publishes its estimate and diagnostics and waits this long (wall) before leaving ROS, so
   that a recorder still running gets them.
@@ -81,6 +81,9 @@ from . import convert, params
 from .team_view import robot_color
 from .throttle import ReasonThrottle
 
+#: queue of the neighbours' fusion topics (see the subscribers in FusionNode.__init__)
+FUSION_QUEUE = 100
+
 NODE = "fgddf_fusion"
 
 
@@ -121,14 +124,19 @@ class FusionNode:
         self.catchups = 0           # times the loop caught up several steps (stall, late start)
         self.overslept = False      # a wait chunk took far longer than asked (stopped, swapped out)
         self.clock_offset = params.number("clock_offset", 0.0, -10.0, 10.0)
-        # connected to the neighbours that already run before the first step, so that a robot that
-        # joins late or restarts fuses from its first step (rospy shares one connection per topic:
-        # the node's own subscribers below use the probes' connections)
-        probes = self._connect_neighbours(sc, robot, params.number("connect_wait", 2.0, 0.0))
+        connect_wait = params.number("connect_wait", 2.0, 0.0)
         if start and not rospy.get_rostime().to_sec() > 0:
             now = start   # sim time before /clock, start time set: nothing waits (topics come up first)
         else:
             now = self._wait_for_time()
+        probes = []
+        if now > start:
+            # joining a running team (late, or after a restart): connected to the neighbours that run
+            # before the first step, so that it fuses from that step. rospy shares one connection per
+            # topic, so the node's own subscribers below use the probes' connections (same queue size).
+            # Before a future start time there is nothing to wait for: the connections form meanwhile.
+            probes = self._connect_neighbours(sc, robot, connect_wait)
+            now = self.now()
         first = max(0, StepClock(start, sc.dt, latency, late).due_step(now))   # the grid step due now
         # a random id of this run: a neighbour that sees it change resets the link (docs/conservative.md)
         self.incarnation = int.from_bytes(os.urandom(4), "little") or 1
@@ -154,7 +162,7 @@ class FusionNode:
             # one message and one ack per step and link; 100 lets a burst of forged traffic be
             # counted (rospy drops the oldest beyond the queue, uncounted) without delaying genuine ones
             self.subs.append(rospy.Subscriber("/%s/fusion/to_%s" % (nb, robot), FusionMsg, self.on_fusion,
-                                              queue_size=100))
+                                              queue_size=FUSION_QUEUE))
             self.subs.append(rospy.Subscriber("/%s/fusion/ack_to_%s" % (nb, robot), AckMsg, self.on_ack,
                                               queue_size=100))
         self.settings = {"robot": robot, "scenario_name": sc.name, "rule": rule, "conservative": cons,
@@ -180,7 +188,7 @@ class FusionNode:
         connected to every publisher of them that the master knows; returns the probe subscribers."""
         import rosgraph   # a rospy dependency
         topics = ["/%s/fusion/to_%s" % (nb, robot) for nb in sc.neighbours(robot)]
-        probes = [rospy.Subscriber(t, FusionMsg, lambda m: None, queue_size=1) for t in topics]
+        probes = [rospy.Subscriber(t, FusionMsg, lambda m: None, queue_size=FUSION_QUEUE) for t in topics]
         master = rosgraph.Master(rospy.get_name())
         t_end = time.monotonic() + timeout
         while time.monotonic() < t_end and not rospy.is_shutdown():
