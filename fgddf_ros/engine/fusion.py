@@ -452,7 +452,8 @@ class HsIci(HsCi):
     The common marginals are fused by :func:`ici_weight` / :func:`ici_factor`: the sum of both
     informations less the largest common information they can share, instead of CI's convex
     combination. It is never less informative than CI with the same weight
-    (docs/tighter_ci.md), and needs no channel filter, so it also runs on cycles and under loss.
+    (docs/tighter_ci.md), and needs no channel filter, so it also runs on cycles (how conservative
+    it stays under loss is measured there, not assumed).
 
     Parameters
     ----------
