@@ -22,7 +22,7 @@ class ExperimentArgumentError(FgddfError, ValueError):
 
 #: seconds before step 0, by team size: every node must be up before the first step, or it
 #: joins at a later grid step (measured on a 2-core machine: about 1.3 s per robot's two nodes)
-WARMUP_BASE, WARMUP_PER_ROBOT = 3.0, 1.5
+WARMUP_BASE, WARMUP_PER_ROBOT = 3.0, 2.5   # 2.5 s: a 2-core machine starts 9 Python nodes in ~9 s
 
 
 def default_warmup(n_robots):
