@@ -335,8 +335,8 @@ def _ci_own(marg_z, marg_L, z_in, L_in):
     return ci_factor(marg_z, marg_L, z_in, L_in, w) + (w,)
 
 
-def _ici_own(marg_z, marg_L, z_in, L_in):
-    w, mu, Z = ici_weight(marg_L, L_in)
+def _ici_own(marg_z, marg_L, z_in, L_in, criterion="logdet"):
+    w, mu, Z = ici_weight(marg_L, L_in, criterion)
     return ici_factor(marg_z, marg_L, z_in, L_in, w, mu, Z) + (w,)
 
 
@@ -464,8 +464,8 @@ class HsIci(HsCi):
     name = "hs_ici"
 
     def fuse(self, link, marg_z, marg_L, z_in, L_in, msg=None):
-        w, mu, Z = ici_weight(marg_L, L_in, self.criterion)
-        return ici_factor(marg_z, marg_L, z_in, L_in, w, mu, Z) + ({"omega": w},)
+        dz, dL, w = _ici_own(marg_z, marg_L, z_in, L_in, self.criterion)
+        return dz, dL, {"omega": w}
 
 
 class Naive(FusionRule):
