@@ -48,6 +48,14 @@ def random_spd(rng, n, scale=1.0, cond=10.0):
     return (Q * w) @ Q.T
 
 
+def weight_minimum(objective):
+    """Smallest value of ``objective`` on [0, 1]: scipy's bounded scalar minimizer and both ends
+    (an oracle for the CI and ICI weights, independent of their Newton/bisection solver)."""
+    from scipy.optimize import minimize_scalar
+    res = minimize_scalar(objective, bounds=(0.0, 1.0), method="bounded", options={"xatol": 1e-12})
+    return min(objective(x) for x in (res.x, 0.0, 1.0))
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)

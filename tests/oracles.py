@@ -103,7 +103,16 @@ def team_worst_directions(bag, raw, dt):
     # steps each robot processed: from each run's start to the next run's start (or the end)
     last_seen = {r: max(list(recs[r]) + [m.step for (s, _), ms in bag.fusion.items() if s == r for m in ms])
                  for r in robots}
-    meas = {r: {m.key: m for m in bag.measurements.get(r, [])} for r in robots}
+    # a key (source, seq) recurs once per run of its producer (a restarted Vicon node numbers from 1
+    # again): an estimate of step k means the latest one stamped at or before t_k
+    meas = {r: {} for r in robots}
+    for r in robots:
+        for m in sorted(bag.measurements.get(r, []), key=lambda m: m.stamp):
+            meas[r].setdefault(m.key, []).append(m)
+
+    def used(r, key, t):
+        return [m for m in meas[r][key] if m.stamp <= t + 1e-6][-1]
+
     by_stamp = {}
     for r in robots:
         t0 = bag.settings[r]["start_time"]
@@ -122,7 +131,7 @@ def team_worst_directions(bag, raw, dt):
                 for name in raw["robots"][r]["variables"]:
                     cen.add_prior(raw, name)
             if k in recs[r]:
-                ms = [meas[r][key] for key in recs[r][k].measurements]
+                ms = [used(r, key, recs[r][k].stamp) for key in recs[r][k].measurements]
             elif starts[r][0] < k <= last_seen[r]:
                 ms = by_stamp.get((r, k), [])
             else:

@@ -16,6 +16,7 @@ says so instead of comparing.
 """
 import numpy as np
 
+from .measurements import MeasurementIndex
 from .metrics import worst_direction
 from ..runtime.robot import RobotRuntime
 
@@ -45,8 +46,8 @@ def centralized_on_bag(bag, sc):
     meas = {}
     for r in robots:
         rt = RobotRuntime(sc, r)   # its intake turns message fields into engine measurements
-        meas[r] = {m.key: rt.measurement(m.sensor, m.variables, m.landmark, m.value, m.cov)
-                   for m in bag.measurements.get(r, [])}
+        meas[r] = MeasurementIndex(bag.measurements.get(r, []),
+                                   lambda m, rt=rt: rt.measurement(m.sensor, m.variables, m.landmark, m.value, m.cov))
     c = sc.make_centralized()
     first = next(iter(firsts.values())) if firsts else 0
     last = max((bag.estimates[r][-1].step for r in robots), default=first)
@@ -56,10 +57,11 @@ def centralized_on_bag(bag, sc):
         ms = []
         for r in robots:
             for key in (recs[r][k].measurements if k in recs[r] else []):
-                if key not in meas[r]:
+                m = meas[r].get(key, recs[r][k].stamp)
+                if m is None:
                     raise NoCentralizedReference("%s used measurement %s #%d at step %d, which the bag does not "
                                                  "hold (the recorder connected late?)" % (r, key[0], key[1], k))
-                ms.append(meas[r][key])
+                ms.append(m)
         if ms:
             c.update(ms)
         if all(k in recs[r] for r in robots):

@@ -10,6 +10,7 @@ another rule or success probability (see :mod:`fgddf_ros.programs.cli`).
 import numpy as np
 
 from .bagio import BagError
+from .measurements import MeasurementIndex
 from ..engine import FusionMessage
 from ..runtime.robot import RobotRuntime
 
@@ -27,9 +28,21 @@ def _fallback(settings):
 
 
 def _measurement_index(bag, rt, robot):
-    """Engine measurements of ``robot`` by ``(source, seq)``, built by the runtime's intake."""
-    return {m.key: rt.measurement(m.sensor, m.variables, m.landmark, m.value, m.cov)
-            for m in bag.measurements.get(robot, [])}
+    """Engine measurements of ``robot`` by ``(source, seq)`` and time, built by the runtime's intake."""
+    return MeasurementIndex(bag.measurements.get(robot, []),
+                            lambda m: rt.measurement(m.sensor, m.variables, m.landmark, m.value, m.cov))
+
+
+def _used(meas, rec, robot):
+    """The engine measurements the estimate ``rec`` lists, from ``meas`` (a :class:`MeasurementIndex`)."""
+    out = []
+    for key in rec.measurements:
+        m = meas.get(key, rec.stamp)
+        if m is None:
+            raise BagError("%s used measurement %s #%d at step %d, which the bag does not hold (the recorder "
+                           "connected late?)" % (robot, key[0], key[1], rec.step))
+        out.append((key, m))
+    return out
 
 
 def _fusion_index(bag, scope, sender, recipient):
@@ -130,7 +143,7 @@ def reconstruct(bag, sc, robot, check=None):
                 raise BagError("%s: estimate for step %d follows step %d; the bag is missing steps"
                                % (robot, k, agent.step))
             agent.predict()
-            ms = [meas[key] for key in rec.measurements]
+            ms = [m for _, m in _used(meas, rec, robot)]
             if ms:
                 agent.update(ms)
             if check is not None and k in local:   # the estimate the node published before fusing
@@ -212,7 +225,7 @@ def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
                               start_step=st.get("start_step", 0), incarnation=st.get("incarnation", 0),
                               cf_fallback=_fallback(st))
         idx = _measurement_index(bag, rts[r], r)
-        meas[r] = {rec.step: [(key, idx[key]) for key in rec.measurements] for rec in bag.estimates[r]}
+        meas[r] = {rec.step: _used(idx, rec, r) for rec in bag.estimates[r]}
     last = min(bag.estimates[r][-1].step for r in robots)
     out = {r: [] for r in robots}
     for k in range(min(rt.agent.step for rt in rts.values()) + 1, last + 1):

@@ -293,6 +293,23 @@ class Agent:
                              % (self.name, neighbour, ", ".join(sorted(self.links)) or "none"))
 
     # ------------------------------------------------------------------ filtering
+    def start_at(self, step):
+        """Move the prior to grid step ``step`` (a later one), before anything else happened.
+
+        For a robot that joins a running team: the prior is the same at any step, only its step
+        number changes. Raises :class:`PhaseError` once the agent has predicted, fused or built
+        a message.
+        """
+        step = int(step)
+        if (self.filter.version or any(lk.outbox is not None for lk in self.links.values())
+                or step < self.filter.step):
+            raise PhaseError("%s: cannot move the start from step %d to %d once the filter has run"
+                             % (self.name, self.filter.step, step))
+        self.filter.step = step
+        for link in self.links.values():
+            if link.previous is not None:   # static links: the prior is the first common part
+                link.previous = LinkStep(step, PRIOR, own=link.prior, clean=True)
+
     def predict(self, to_step=None, controls=None):
         """Predict to ``to_step`` (default: the next step), one step of the models at a time.
 

@@ -11,7 +11,8 @@ Private parameters (``~name``, type, default):
 * ``~start_time`` (float, s of ROS time, 0): the epoch of the team's step grid: step k is valid
   at ``start_time + k dt``. The default 0 puts the grid on multiples of dt of ROS time (the Unix
   epoch on wall time), so robots started in any order, at any time, with nothing else agree on
-  step numbers. A node joins at the grid step due when it starts (no catching up from the epoch);
+  step numbers. A node joins at the grid step due when its loop starts (no catching up from the
+  epoch, nor over its own set-up time);
   a start time in the future is waited for.
 * ``~latency`` (float s, 0.3 dt): a step is processed this long after its time.
 * ``~late_margin`` (float s, 0): fusion messages of step k are fused until
@@ -69,7 +70,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..engine import MessageError
-from ..engine.errors import FgddfError
+from ..engine.errors import FgddfError, PhaseError
 from ..msg import Estimate as EstimateMsg
 from ..msg import FusionAck as AckMsg
 from ..msg import FusionMessage as FusionMsg
@@ -77,7 +78,7 @@ from ..msg import Measurement as MeasurementMsg
 from ..runtime.clock import StepClock
 from ..runtime.robot import RobotRuntime
 from ..runtime import auth
-from . import convert, params
+from . import connections, convert, params
 from .team_view import robot_color
 from .throttle import ReasonThrottle
 
@@ -176,7 +177,7 @@ class FusionNode:
         for sub in probes:
             sub.unregister()
         self.pub_settings = rospy.Publisher("settings", String, queue_size=1, latch=True)
-        self.pub_settings.publish(String(yaml.safe_dump(self.settings, sort_keys=False)))
+        self.joining = now > start    # the settings go out in spin(), once the start step is final
         rospy.loginfo("%s: scenario %s, rule %s, conservative %s, success_prob %.2f, seed %d, start_time %.3f,"
                       " dt %.3f, latency %.3f, late_margin %.3f, neighbours [%s]"
                       % (robot, sc.name, rule, cons, p, seed, start, sc.dt, latency, late,
@@ -186,20 +187,9 @@ class FusionNode:
     def _connect_neighbours(sc, robot, timeout):
         """Subscribe to the neighbours' fusion topics and wait (at most ``timeout`` s, wall) until
         connected to every publisher of them that the master knows; returns the probe subscribers."""
-        import rosgraph   # a rospy dependency
         topics = ["/%s/fusion/to_%s" % (nb, robot) for nb in sc.neighbours(robot)]
         probes = [rospy.Subscriber(t, FusionMsg, lambda m: None, queue_size=FUSION_QUEUE) for t in topics]
-        master = rosgraph.Master(rospy.get_name())
-        t_end = time.monotonic() + timeout
-        while time.monotonic() < t_end and not rospy.is_shutdown():
-            try:
-                pubs, _, _ = master.getSystemState()
-            except (OSError, rosgraph.MasterException):   # master unreachable: nothing to wait for
-                break
-            known = {t: len(nodes) for t, nodes in pubs}
-            if all(p.get_num_connections() >= known.get(t, 0) for t, p in zip(topics, probes)):
-                break
-            time.sleep(0.02)
+        connections.wait_for_connections(list(zip(topics, probes)), "publishers", timeout)
         return probes
 
     def now(self):
@@ -458,6 +448,21 @@ class FusionNode:
         now = self._wait_for_time()
         if not self._running():
             return self.shutdown()
+        if self.joining:
+            # joining a running team: the ROS set-up above may have taken more than a step on a loaded
+            # machine; start from the step due now rather than catch up steps without fusion
+            # (the prior moves to the step before the one due, so that one is processed, with fusion, now)
+            due = self.rt.due_step(now)
+            with self.lock:
+                if due > self.rt.agent.step + 1:
+                    try:
+                        rospy.loginfo("%s: set-up took %d steps; starting from step %d instead of %d"
+                                      % (self.robot, due - 1 - self.rt.agent.step, due - 1, self.rt.agent.step))
+                        self.rt.start_at(due - 1)
+                        self.settings["start_step"] = due - 1
+                    except PhaseError:   # a neighbour's message was fused into the prior already: catch up
+                        pass
+        self.pub_settings.publish(String(yaml.safe_dump(self.settings, sort_keys=False)))
         self.check_start(now)
         last = now
         next_diag = now + self.diag_period

@@ -33,7 +33,7 @@ from geometry_msgs.msg import PoseStamped
 
 from ..engine.errors import FgddfError
 from ..msg import Measurement as MeasurementMsg
-from . import convert, params
+from . import connections, convert, params
 from .throttle import ReasonThrottle
 
 NODE = "fgddf_vicon"
@@ -50,7 +50,8 @@ class ViconNode:
         self.seed, self.robot_index = seed, list(sc.robots).index(robot)
         # queue: ~20-100 measurements/s; 1000 keeps 10 s of them for a subscriber that stalls
         self.pub = rospy.Publisher("measurements", MeasurementMsg, queue_size=1000)
-        self._wait_for_subscribers(params.number("connect_wait", 2.0, 0.0))
+        connections.wait_for_connections([(self.pub.resolved_name, self.pub)], "subscribers",
+                                         params.number("connect_wait", 2.0, 0.0))
         self.lock = threading.Lock()   # seq and the rate limiter are shared by subscriber threads
         self.seq = 0
         self.rejected = {}    # reason -> poses rejected
@@ -165,24 +166,6 @@ class ViconNode:
             seq = self._take(model.name, st.to_sec())
             if seq is not None:
                 self._publish(sensor, model, st.to_sec(), bias + self._noise(model, st), seq)
-
-
-    def _wait_for_subscribers(self, timeout):
-        """Until every subscriber of ``measurements`` known to the master has connected (bounded)."""
-        import time
-        import rosgraph   # a rospy dependency
-        topic = self.pub.resolved_name
-        t_end = time.monotonic() + timeout
-        master = rosgraph.Master(rospy.get_name())
-        while time.monotonic() < t_end and not rospy.is_shutdown():
-            try:
-                _, subs, _ = master.getSystemState()
-            except (OSError, rosgraph.MasterException):   # master unreachable: nothing to wait for
-                return
-            known = sum(len(nodes) for t, nodes in subs if t == topic)
-            if self.pub.get_num_connections() >= known:
-                return
-            time.sleep(0.05)
 
 
 def main():

@@ -149,6 +149,24 @@ class RobotRuntime:
         self.record.fused.append((sender, seq))
         self.record.fused_omegas.append(omega)
 
+    def start_at(self, step):
+        """Move the start step (the prior's step) to ``step``, before any step is processed.
+
+        A node joining a running team picks the grid step due when it starts; if its set-up
+        (ROS registrations on a loaded machine) took longer than a step, it starts from the step
+        due when its loop begins instead of catching up steps without fusion. Queued measurements
+        of ``step`` and earlier are dropped and counted ``stale`` (the prior holds none of them).
+        Raises :class:`~fgddf_ros.engine.errors.PhaseError` once anything was processed or fused
+        (see :meth:`~fgddf_ros.engine.agent.Agent.start_at`).
+        """
+        self.agent.start_at(step)
+        self.record = self._new_record(self.agent.step)
+        self._fill_record()
+        old = self.intake.take(self.agent.step)
+        if old:
+            self.counters.measurement("stale", len(old))
+        return len(old)
+
     def tick(self, now):
         """Process every step that is due at ``now``.
 

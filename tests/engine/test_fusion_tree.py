@@ -15,7 +15,7 @@ from fgddf_ros.engine import (Agent, InfoGaussian, LinearMeasurement, Measuremen
                               ci_weight, product_of)
 from fgddf_ros.engine.fusion import ci_objective
 
-from conftest import psd_gap, random_spd
+from conftest import psd_gap, random_spd, weight_minimum
 
 
 def random_tree_problem(seed, n_robots=6):
@@ -172,7 +172,6 @@ def test_naive_fusion_double_counts():
 
 
 def test_ci_weight_is_the_bounded_minimum(rng):
-    from scipy.optimize import minimize_scalar
     hits = {0.0: 0, 1.0: 0, "inner": 0}
     for _ in range(200):
         n = int(rng.integers(1, 6))
@@ -180,10 +179,8 @@ def test_ci_weight_is_the_bounded_minimum(rng):
         for crit in ("logdet", "trace"):
             w = ci_weight(La, Lb, crit)
             assert 0.0 <= w <= 1.0
-            res = minimize_scalar(lambda x: ci_objective(La, Lb, x, crit), bounds=(0.0, 1.0),
-                                  method="bounded", options={"xatol": 1e-12})
-            oracle = min([res.x, 0.0, 1.0], key=lambda x: ci_objective(La, Lb, x, crit))
-            assert ci_objective(La, Lb, w, crit) <= ci_objective(La, Lb, oracle, crit) + 1e-10
+            best = weight_minimum(lambda x: ci_objective(La, Lb, x, crit))
+            assert ci_objective(La, Lb, w, crit) <= best + 1e-10
             hits[w if w in (0.0, 1.0) else "inner"] += 1
     assert min(hits.values()) > 0        # endpoints and interior optima both occur
     # 1-D log-det CI always picks the better estimate (an endpoint)

@@ -7,12 +7,11 @@ fused estimate when the two estimates share common information.
 """
 import numpy as np
 import pytest
-from scipy.optimize import minimize_scalar
 
 from fgddf_ros.engine.errors import NotPositiveDefiniteError
 from fgddf_ros.engine.fusion import ici_factor, ici_weight, make_rule
 
-from conftest import psd_gap, random_spd
+from conftest import psd_gap, random_spd, weight_minimum
 
 
 def _fused_information(La, Lb, w):
@@ -34,10 +33,7 @@ def test_ici_weight_is_the_bounded_minimum(rng):
         for crit in ("logdet", "trace"):
             w, mu, Z = ici_weight(La, Lb, crit)
             assert 0.0 <= w <= 1.0
-            res = minimize_scalar(lambda x: _objective(La, Lb, x, crit), bounds=(0.0, 1.0),
-                                  method="bounded", options={"xatol": 1e-12})
-            oracle = min([res.x, 0.0, 1.0], key=lambda x: _objective(La, Lb, x, crit))
-            assert _objective(La, Lb, w, crit) <= _objective(La, Lb, oracle, crit) + 1e-10
+            assert _objective(La, Lb, w, crit) <= weight_minimum(lambda x: _objective(La, Lb, x, crit)) + 1e-10
             np.testing.assert_allclose(Z.T @ Lb @ Z, np.eye(n), atol=1e-9)
             hits[w if w in (0.0, 1.0) else "inner"] += 1
     assert hits["inner"] > 0 and hits[0.0] + hits[1.0] > 0

@@ -82,17 +82,22 @@ def test_four_robots_fuse_every_link_and_stay_within_the_centralized_filter(team
     sc = scenario_of(bag)
     raw = sc.raw
     assert sorted(bag.estimates) == sorted(sc.robots)
+    # the warm-up lets every node start at step 0 on an idle machine; a node whose start-up took
+    # longer joins at the step due (the oracle starts its prior there): at most 2 s late
     firsts = {r: bag.estimates[r][0].step for r in sc.robots}
-    assert len(set(firsts.values())) == 1, firsts     # the warm-up let every node start at step 0
-    for r in sc.robots:
-        assert len({e.step for e in bag.estimates[r]}) >= 195, (r, len(bag.estimates[r]))
-    # every directed link fuses (almost) every step (measured: all 215 of 215 on each link)
+    print("first steps:", firsts)
+    assert max(firsts.values()) <= 20, firsts
+    for r in sc.robots:   # then every step to the end of the 20 s
+        steps = {e.step for e in bag.estimates[r]}
+        assert steps >= set(range(firsts[r], 195)), (r, sorted(set(range(firsts[r], 195)) - steps)[:5])
+    # every directed link fuses (almost) every step both ends run (measured: all 215 of 215 on each link)
     for (acker, sender), acks in bag.acks.items():
-        assert sum(a.fused for a in acks) >= 0.98 * len({e.step for e in bag.estimates[sender]}), (sender, acker)
+        both = {e.step for e in bag.estimates[sender] if e.step > max(firsts[sender], firsts[acker])}
+        assert sum(a.fused for a in acks if a.step in both) >= 0.98 * len(both), (sender, acker)
     # conservative against the centralized oracle at every step of every robot
     wd = team_worst_directions(bag, raw, sc.dt)
     for r, series in wd.items():
-        assert len(series) >= 195
+        assert len(series) >= 195 - firsts[r]
         worst = max(w for _, w in series)
         assert worst <= 1 + WD_TOL, (r, worst, max(series, key=lambda x: x[1]))
     # the product's own comparison (fgddf evaluate) agrees with the oracle

@@ -229,3 +229,30 @@ def test_gaps_in_the_sequence_numbers_are_counted_as_missing():
     # 100 - n numbers are skipped: 6 transitions in 7 steps
     n = len(rec.measurements["robot1"][0])
     assert a.meas_counts["missing"] == 6 * (100 - n)
+
+
+def test_a_joining_robot_moved_to_a_later_start_is_the_robot_started_there():
+    """start_at(k) before the first tick equals constructing the runtime with start_step=k: same
+    estimates and messages after the same inputs; older queued measurements are counted stale."""
+    from fgddf_ros.engine.errors import PhaseError
+    sc = load_scenario(HW)
+    rec = simulate(sc, 3, steps=12)
+    moved = RobotRuntime(sc, "robot1", start_time=T0, seed=5, start_step=2)
+    direct = RobotRuntime(sc, "robot1", start_time=T0, seed=5, start_step=7)
+    feed(moved, sc, rec, "robot1", 5)        # arrived while the node was setting up: before the new start
+    assert moved.start_at(7) == len(rec.measurements["robot1"][4])
+    assert moved.meas_counts["stale"] == len(rec.measurements["robot1"][4])
+    assert moved.agent.step == 7 and moved.record.step == 7
+    for k in range(8, 12):
+        outs = []
+        for rt in (moved, direct):
+            feed(rt, sc, rec, "robot1", k)
+            out, _ = rt.tick(rt.step_time(k) + rt.latency)
+            outs.append(out)
+        assert [m.step for m in outs[0]] == [m.step for m in outs[1]] == [k]
+        np.testing.assert_array_equal(outs[0][0].Lambda, outs[1][0].Lambda)
+        np.testing.assert_array_equal(moved.agent.moments()[0], direct.agent.moments()[0])
+    assert moved.counters.steps_without_fusion == direct.counters.steps_without_fusion == 0
+    assert [r.step for r in moved.finished] == [r.step for r in direct.finished] == list(range(7, 11))
+    with pytest.raises(PhaseError, match="robot1"):
+        moved.start_at(20)                   # once the filter has run, the start is fixed
