@@ -256,3 +256,59 @@ def test_a_joining_robot_moved_to_a_later_start_is_the_robot_started_there():
     assert [r.step for r in moved.finished] == [r.step for r in direct.finished] == list(range(7, 11))
     with pytest.raises(PhaseError, match="robot1"):
         moved.start_at(20)                   # once the filter has run, the start is fixed
+
+
+def _late_join_worst(solo):
+    """robot2 runs from step 0; robot1 starts from its prior at step 20 and runs ``solo`` steps
+    alone (messages of those steps lost both ways), then they exchange every step. Returns the
+    worst direction of both robots against a covariance-form centralized oracle (tests/oracles.py)
+    that takes robot1's prior at step 20 as an independent observation."""
+    from scipy.linalg import eigh
+    from oracles import OracleKF
+    import yaml
+    sc = load_scenario(HW)
+    with open(HW) as f:
+        raw = yaml.safe_load(f)
+    J, steps = 20, 20 + solo + 15
+    rec = simulate(sc, 4, steps=steps)
+    rts = {"robot2": RobotRuntime(sc, "robot2", start_time=T0, incarnation=2),
+           "robot1": RobotRuntime(sc, "robot1", start_time=T0, incarnation=1, start_step=J)}
+    cen = OracleKF(raw, list(raw["variables"]))
+    worst = 1.0
+    for k in range(1, steps + 1):
+        cen.predict()
+        if k == J:
+            for name in raw["robots"]["robot1"]["variables"]:
+                cen.add_prior(raw, name)
+        outs = {}
+        for r, rt in rts.items():
+            if rt.agent.step >= k:
+                continue
+            assert len(rec.measurements[r][k - 1]) == len(raw["robots"][r]["sensors"])
+            for i, (m, s) in enumerate(zip(rec.measurements[r][k - 1], raw["robots"][r]["sensors"])):
+                rt.queue_measurement(rt.step_time(k), "sim", 100 * k + i, m)
+                cen.update(s, m.value)
+            outs[r], _ = rt.tick(rt.step_time(k) + rt.latency)
+        if k > J + solo and len(outs) == 2:
+            for r, out in outs.items():
+                for m in out:
+                    rts[m.recipient].on_fusion_message(m, rts[m.recipient].step_time(k) + rts[r].latency)
+        for r, rt in rts.items():
+            if rt.agent.step == k and (r == "robot2" or k > J):
+                mean, cov = rt.agent.moments()
+                _, Pc = cen.block(list(rt.agent.scope.names))
+                worst = max(worst, float(eigh(np.linalg.inv(cov), np.linalg.inv(Pc), eigvals_only=True).max()))
+    return worst
+
+
+def test_a_robot_that_joins_and_fuses_from_its_first_step_stays_within_the_centralized_filter():
+    assert _late_join_worst(0) <= 1 + 1e-6
+
+
+@pytest.mark.xfail(strict=True, reason="defect: a robot that joins a running team and runs alone for a step "
+                   "before its first exchange is over-confident (1.0040 here; 1.0225 after 2 steps alone, 1.065 "
+                   "after 8): its conditional of its local states formed apart from the team's "
+                   "(docs/conservative.md, 'What is left'). CI of the whole joint at the first exchange "
+                   "fixes one step alone, not two.")
+def test_a_robot_that_joins_and_runs_alone_for_a_step_stays_within_the_centralized_filter():
+    assert _late_join_worst(1) <= 1 + 1e-6
