@@ -455,13 +455,15 @@ class FusionNode:
             due = self.rt.due_step(now)
             with self.lock:
                 if due > self.rt.agent.step + 1:
+                    planned = self.rt.agent.step
                     try:
-                        rospy.loginfo("%s: set-up took %d steps; starting from step %d instead of %d"
-                                      % (self.robot, due - 1 - self.rt.agent.step, due - 1, self.rt.agent.step))
                         self.rt.start_at(due - 1)
-                        self.settings["start_step"] = due - 1
                     except PhaseError:   # a neighbour's message was fused into the prior already: catch up
                         pass
+                    else:
+                        self.settings["start_step"] = due - 1
+                        rospy.loginfo("%s: set-up took %d steps; starting from step %d instead of %d"
+                                      % (self.robot, due - 1 - planned, due - 1, planned))
         self.pub_settings.publish(String(yaml.safe_dump(self.settings, sort_keys=False)))
         self.check_start(now)
         last = now
