@@ -9,14 +9,17 @@ messages). Its marginal on a robot's variables is the most that robot could know
   recorded covariance against it is at most 1 for a conservative rule, whatever was lost;
 * a robot's RMSE divided by the centralized RMSE on the same steps shows what fusion recovered.
 
-The comparison needs a common start: every robot's first recorded step must be the same
-(the robots were given one ``start_time``), otherwise a robot that joined later holds a fresh
-prior that the centralized filter has already predicted, and :func:`compare_to_centralized`
-says so instead of comparing.
+Robots need not start together: a robot that joins later (or restarts) brings its prior into
+the team at the step it started, and the centralized filter takes it as an independent
+observation (:func:`centralized_on_bag`).
 """
+import math
+
 import numpy as np
 
-from .measurements import MeasurementIndex
+from .measurements import STAMP_EPS, MeasurementIndex
+from ..engine import Measurement
+from ..engine.models import LinearMeasurement
 from .metrics import worst_direction
 from ..runtime.robot import RobotRuntime
 
@@ -25,47 +28,82 @@ class NoCentralizedReference(ValueError):
     """The bag does not allow the centralized reference (the message says why)."""
 
 
-class NoCommonStart(NoCentralizedReference):
-    """The robots of a bag did not start at the same step (the message lists them)."""
+def _runs(bag, robot, first_recorded):
+    """Start steps of the runs of ``robot``'s node (one per recorded settings message)."""
+    starts = sorted({int(st["start_step"]) for st in bag.settings_history.get(robot, []) if "start_step" in st})
+    return starts or [first_recorded]
 
 
 def centralized_on_bag(bag, sc):
     """Run the centralized filter on the bag's measurements.
 
+    The filter knows everything the team knew:
+
+    * the prior of every variable at the first step any robot started from, and, for a robot
+      that started later (joined a running team, or restarted: a new run of its node), the prior
+      of its variables at the step that run started, as an independent observation
+      :math:`(H = I, R = P_0)` of them (that robot brings it into the team);
+    * at each step, every measurement a robot's node used at that step (the lists in the recorded
+      ``Estimate`` messages) and, for a step a run processed but did not record (before the
+      recorder connected, or before the node was killed), every measurement stamped in that step
+      (a superset, so still a bound).
+
     Returns
     -------
     (scope, dict)
-        The centralized scope and ``{step: (mean, cov)}`` for every step that all robots recorded.
+        The centralized scope and ``{step: (mean, cov)}`` for every step from the first start to
+        the last recorded step.
     """
     robots = [r for r in sc.robots if bag.estimates.get(r)]
-    firsts = {r: bag.estimates[r][0].step for r in robots}
-    if len(set(firsts.values())) > 1:
-        raise NoCommonStart("robots started at different steps (%s): no common centralized reference"
-                            % ", ".join("%s %d" % kv for kv in sorted(firsts.items())))
-    recs = {r: {e.step: e for e in bag.estimates[r]} for r in robots}
-    meas = {}
+    recs = {r: {} for r in robots}
+    for r in robots:
+        for e in bag.estimates[r]:
+            recs[r].setdefault(e.step, e)   # the shutdown flush repeats the current step
+    starts = {r: _runs(bag, r, min(recs[r])) for r in robots}
+    meas, stamped = {}, {}
     for r in robots:
         rt = RobotRuntime(sc, r)   # its intake turns message fields into engine measurements
-        meas[r] = MeasurementIndex(bag.measurements.get(r, []),
-                                   lambda m, rt=rt: rt.measurement(m.sensor, m.variables, m.landmark, m.value, m.cov))
+        build = (lambda m, rt=rt: rt.measurement(m.sensor, m.variables, m.landmark, m.value, m.cov))
+        meas[r] = MeasurementIndex(bag.measurements.get(r, []), build)
+        t0 = float(bag.settings.get(r, {}).get("start_time", 0.0))
+        for m in bag.measurements.get(r, []):   # step k holds the stamps in (t_{k-1}, t_k] (the intake's rule)
+            k = int(math.ceil((m.stamp - t0) / sc.dt - STAMP_EPS / sc.dt))
+            stamped.setdefault((r, k), []).append(m)
+    # the steps each run processed: from its start to the last step it recorded or sent a fusion message
+    # of (a node killed after sending its step's messages did not publish that step's estimate)
+    processed = {r: set() for r in robots}
+    for r in robots:
+        bounds = starts[r] + [float("inf")]
+        sent = [m.step for (sender, _), msgs in bag.fusion.items() if sender == r for m in msgs]
+        for s0, s1 in zip(bounds, bounds[1:]):
+            mine = [k for k in list(recs[r]) + sent if s0 <= k < s1]
+            if mine:
+                processed[r].update(range(s0 + 1, max(mine) + 1))
     c = sc.make_centralized()
-    first = next(iter(firsts.values())) if firsts else 0
-    last = max((bag.estimates[r][-1].step for r in robots), default=first)
-    out = {}
+    first = min(min(s) for s in starts.values()) if starts else 0
+    last = max((max(recs[r]) for r in robots), default=first)
+    out = {first: c.moments()}
     for k in range(first + 1, last + 1):
         c.predict()
         ms = []
         for r in robots:
-            for key in (recs[r][k].measurements if k in recs[r] else []):
-                m = meas[r].get(key, recs[r][k].stamp)
-                if m is None:
-                    raise NoCentralizedReference("%s used measurement %s #%d at step %d, which the bag does not "
-                                                 "hold (the recorder connected late?)" % (r, key[0], key[1], k))
-                ms.append(m)
+            if k in starts[r]:
+                ms += [Measurement(LinearMeasurement([(v, np.eye(v.dim))], sc.specs[v].prior_cov,
+                                                     name="prior of %s (%s started)" % (v.name, r)),
+                                   sc.specs[v].prior_mean) for v in sc.robots[r].variables]
+            if k in recs[r]:
+                for key in recs[r][k].measurements:
+                    m = meas[r].get(key, recs[r][k].stamp)
+                    if m is None:
+                        raise NoCentralizedReference("%s used measurement %s #%d at step %d, which the bag does "
+                                                     "not hold (the recorder connected late?)"
+                                                     % (r, key[0], key[1], k))
+                    ms.append(m)
+            elif k in processed[r]:
+                ms += [meas[r].build(m) for m in stamped.get((r, k), [])]
         if ms:
             c.update(ms)
-        if all(k in recs[r] for r in robots):
-            out[k] = c.moments()
+        out[k] = c.moments()
     return c.scope, out
 
 
@@ -73,8 +111,8 @@ def compare_to_centralized(bag, sc, truth=None):
     """Per robot: worst direction against the centralized filter and RMSE ratios.
 
     Returns ``{robot: {"worst_direction_max", "worst_direction_median", "steps",
-    "rmse_to_centralized": {variable: ratio}}}``; raises :class:`NoCommonStart` when the
-    robots did not start together. ``truth``: a :class:`~fgddf_ros.analysis.truth.Truth` for the
+    "rmse_to_centralized": {variable: ratio}}}``; raises :class:`NoCentralizedReference` when an
+    estimate lists a measurement the bag does not hold. ``truth``: a :class:`~fgddf_ros.analysis.truth.Truth` for the
     RMSE ratios (none computed without it).
     """
     scope, cen = centralized_on_bag(bag, sc)

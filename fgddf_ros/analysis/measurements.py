@@ -41,7 +41,10 @@ class MeasurementIndex:
         i = bisect.bisect_right([s for s, _ in runs], step_time + STAMP_EPS) - 1
         if i < 0:
             return None
-        rec = runs[i][1]
+        return self.build(runs[i][1])
+
+    def build(self, rec):
+        """The engine measurement of one recorded measurement (built once)."""
         m = self._built.get(id(rec))
         if m is None:
             m = self._built[id(rec)] = self._build(rec)
