@@ -46,8 +46,9 @@ def _used(meas, rec, robot):
 
 
 def _fusion_index(bag, scope, sender, recipient):
-    """Recorded messages ``sender -> recipient`` by seq, variables resolved in ``scope`` (exact names)."""
-    return {m.seq: FusionMessage(m.sender, m.recipient, m.step, m.rule, [scope.by_name(n) for n in m.variables],
+    """Recorded messages ``sender -> recipient`` by (seq, step), variables resolved in ``scope`` (exact
+    names): a restarted sender numbers its messages from 1 again, and a message is fused at its step."""
+    return {(m.seq, m.step): FusionMessage(m.sender, m.recipient, m.step, m.rule, [scope.by_name(n) for n in m.variables],
                                  m.zeta, m.Lambda, seq=m.seq, stamp=m.stamp, header=m.header)
             for m in bag.fusion.get((sender, recipient), [])}
 
@@ -119,14 +120,32 @@ class ReplayCheck:
 def reconstruct(bag, sc, robot, check=None):
     """Offline estimates of ``robot`` from its recorded inputs: its measurements, its own
     messages with the acks its node applied (``EstimateRecord.confirmed``; in older bags the
-    recorded acks), and the neighbours' messages it fused.
+    recorded acks), and the neighbours' messages it fused. Each run of the node (a restart is a
+    new run, with its own recorded settings) is replayed from its own start step.
 
     Returns a list of ``(recorded, offline_mean, offline_cov)`` in the scope order of the
     recorded estimate, one per recorded step. When a :class:`ReplayCheck` is given, every
     estimate and every outgoing message the engine builds is compared with the recorded
     one into it (nothing is asserted here: see :func:`check_replay`).
     """
-    st = _settings(bag, robot)
+    runs = _runs(bag, robot)
+    out = []
+    for i, st in enumerate(runs):
+        end = runs[i + 1].get("start_step", 0) if i + 1 < len(runs) else None
+        ests = [e for e in bag.estimates[robot]
+                if e.step >= st.get("start_step", 0) and (end is None or e.step < end)]
+        out += _reconstruct_run(bag, sc, robot, st, ests, check)
+    return out
+
+
+def _runs(bag, robot):
+    """The recorded settings of each run of ``robot``'s node (a restart is a new run), by start step."""
+    hist = [h for h in bag.settings_history.get(robot, []) if "start_step" in h]
+    return sorted(hist, key=lambda h: h["start_step"]) if len(hist) > 1 else [_settings(bag, robot)]
+
+
+def _reconstruct_run(bag, sc, robot, st, estimates, check):
+    """:func:`reconstruct` for one run of the node (its settings ``st``, its ``estimates``)."""
     rt = RobotRuntime(sc, robot, rule=st["rule"], conservative=st["conservative"], cf_fallback=_fallback(st),
                       start_step=st.get("start_step", 0), incarnation=st.get("incarnation", 0))
     agent = rt.agent
@@ -136,7 +155,7 @@ def reconstruct(bag, sc, robot, check=None):
     acks = {nb: {(a.step, a.seq): a.fused for a in bag.acks.get((nb, robot), [])} for nb in agent.links}
     local = {e.step: e for e in bag.local_estimates.get(robot, [])}   # phase "local": before fusion
     out = []
-    for rec in bag.estimates[robot]:
+    for rec in estimates:
         k = rec.step
         if k > agent.step:
             if k != agent.step + 1:
@@ -174,11 +193,11 @@ def reconstruct(bag, sc, robot, check=None):
                     delivered = acks[nb].get((k, m.seq), False)
                 agent.confirm(m, delivered)
             for sender, seq in rec.fused:
-                if seq not in incoming[sender]:
+                if (seq, k) not in incoming[sender]:
                     raise BagError("%s: step %d fused %s's message seq %d, which the bag does not hold (the "
                                    "recorder connected to /%s/fusion/to_%s after it was sent?)"
                                    % (robot, k, sender, seq, sender, robot))
-                agent.receive(incoming[sender][seq])
+                agent.receive(incoming[sender][(seq, k)])
         order = [agent.scope.by_name(n) for n in rec.variables]
         idx = agent.scope.indices(order)
         mu, cov = agent.moments()

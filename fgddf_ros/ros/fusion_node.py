@@ -31,7 +31,10 @@ Private parameters (``~name``, type, default):
   error (nearer ones are waited for, logged once).
 * ``~connect_wait`` (float s, 2.0): a node that starts after its start time (joining a running
   team, or restarting) first waits at most this long (wall) until it is connected to every
-  neighbour fusion topic's publisher that the master lists, so that it fuses from its first step.
+  neighbour fusion topic's publisher that the master lists, so that it fuses from its first step,
+  and as long again until every subscriber the master lists for its estimates, settings and
+  fusion messages (a recorder subscribed by name, the neighbours) is connected, so that its first
+  steps are recorded.
 * ``~shutdown_grace`` (float s, 0.3): on SIGINT/SIGTERM the node finishes the current step,
   publishes its estimate and diagnostics and waits this long (wall) before leaving ROS, so
   that a recorder still running gets them.
@@ -70,7 +73,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..engine import MessageError
-from ..engine.errors import FgddfError, PhaseError
+from ..engine.errors import FgddfError
 from ..msg import Estimate as EstimateMsg
 from ..msg import FusionAck as AckMsg
 from ..msg import FusionMessage as FusionMsg
@@ -146,6 +149,11 @@ class FusionNode:
                                start_time=start, latency=latency, late_margin=late, start_step=first,
                                incarnation=self.incarnation)
         self.lock = threading.Lock()
+        self.joining = now > start    # joining a running team (late, or a restart)
+        if self.joining:
+            # held until spin() has fixed the start step: a message that arrives meanwhile waits in its
+            # subscriber's queue instead of being fused into a prior that is about to move
+            self.lock.acquire()
         self.pub_est = rospy.Publisher("estimate", EstimateMsg, queue_size=20)
         self.pub_ell = rospy.Publisher("ellipses", MarkerArray, queue_size=5)
         self.pub_diag = rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=5)
@@ -177,7 +185,13 @@ class FusionNode:
         for sub in probes:
             sub.unregister()
         self.pub_settings = rospy.Publisher("settings", String, queue_size=1, latch=True)
-        self.joining = now > start    # the settings go out in spin(), once the start step is final
+        if self.joining:
+            # a recorder (or a neighbour) subscribed to these topics by name connects only after the
+            # master tells it about the new publishers: wait (bounded) so that the first steps are
+            # recorded; spin() then starts from the step due (no steps lost to the wait)
+            outputs = [self.pub_est, self.pub_local, self.pub_settings] + list(self.pub_fusion.values())
+            connections.wait_for_connections([(p.resolved_name, p) for p in outputs], "subscribers",
+                                             connect_wait)
         rospy.loginfo("%s: scenario %s, rule %s, conservative %s, success_prob %.2f, seed %d, start_time %.3f,"
                       " dt %.3f, latency %.3f, late_margin %.3f, neighbours [%s]"
                       % (robot, sc.name, rule, cons, p, seed, start, sc.dt, latency, late,
@@ -445,25 +459,24 @@ class FusionNode:
             self.stop.wait(0.01)
 
     def spin(self):
-        now = self._wait_for_time()
-        if not self._running():
-            return self.shutdown()
-        if self.joining:
-            # joining a running team: the ROS set-up above may have taken more than a step on a loaded
-            # machine; start from the step due now rather than catch up steps without fusion
-            # (the prior moves to the step before the one due, so that one is processed, with fusion, now)
-            due = self.rt.due_step(now)
-            with self.lock:
+        try:
+            now = self._wait_for_time()
+            if self.joining and self._running():
+                # the ROS set-up above may have taken more than a step on a loaded machine: start from
+                # the step due now rather than catch up steps without fusion (the prior moves to the step
+                # before the one due, so that one is processed, with fusion, at once)
+                due = self.rt.due_step(now)
                 if due > self.rt.agent.step + 1:
                     planned = self.rt.agent.step
-                    try:
-                        self.rt.start_at(due - 1)
-                    except PhaseError:   # a neighbour's message was fused into the prior already: catch up
-                        pass
-                    else:
-                        self.settings["start_step"] = due - 1
-                        rospy.loginfo("%s: set-up took %d steps; starting from step %d instead of %d"
-                                      % (self.robot, due - 1 - planned, due - 1, planned))
+                    self.rt.start_at(due - 1)   # nothing ran yet: the lock kept every callback out
+                    self.settings["start_step"] = due - 1
+                    rospy.loginfo("%s: set-up took %d steps; starting from step %d instead of %d"
+                                  % (self.robot, due - 1 - planned, due - 1, planned))
+        finally:
+            if self.joining:
+                self.lock.release()
+        if not self._running():
+            return self.shutdown()
         self.pub_settings.publish(String(yaml.safe_dump(self.settings, sort_keys=False)))
         self.check_start(now)
         last = now

@@ -23,6 +23,7 @@ import pytest
 
 from fgddf_ros.analysis.bagio import read_bag
 from fgddf_ros.analysis.evaluate import evaluate_bag, scenario_of
+from fgddf_ros.analysis.replay import check_replay
 from fgddf_ros.programs import experiment
 from fgddf_ros.ros import processes
 from fgddf_ros.ros.launchgen import record_topics
@@ -310,6 +311,15 @@ def test_fgddf_evaluate_compares_a_team_with_a_late_start_and_a_restart_with_the
         ref = summary["centralized"][r]
         assert ref["steps"] >= len(wd[r]) - 1, (r, ref["steps"], len(wd[r]))
         assert abs(ref["worst_direction_max"] - max(w for _, w in wd[r])) < 1e-6, (r, ref, max(wd[r], key=lambda x: x[1]))
+
+
+def test_the_bag_of_a_late_start_and_a_restart_replays_exactly(rejoin):
+    """Every run of every node is recorded from its first step (the joining node waits for the
+    recorder's connections) and replays from its own start to the recorded estimates and messages."""
+    bag, _ = rejoin
+    sc = scenario_of(bag)
+    for r, check in check_replay(bag, sc).items():
+        assert check.ok and check.steps >= 100 and check.messages >= 100, check.line()
 
 
 def test_no_warning_is_left_once_the_restarted_robot_fuses_again(rejoin):
