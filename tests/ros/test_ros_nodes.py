@@ -147,7 +147,11 @@ def test_replay_equivalence_hs_cf(hs_cf_bag):
     bag.fusion[("robot1", "robot2")] = sent[10:]
     check = ReplayCheck("robot1")
     reconstruct(bag, sc, "robot1", check)
-    assert check.scaled <= REPLAY_RTOL and len(sent) - 11 <= check.messages <= len(sent) - 10, check.line()
+    # compared: the remaining recorded messages of the steps whose estimate the bag holds (the recorder
+    # may stop before the last step's estimate is out)
+    steps = {e.step for e in bag.estimates["robot1"]}
+    expected = sum(1 for m in sent[10:] if m.step in steps)
+    assert check.scaled <= REPLAY_RTOL and expected - 1 <= check.messages <= expected, (expected, check.line())
     bag.fusion[("robot1", "robot2")] = sent
     # after a complete exchange both robots hold the same marginal of the common target
     e1 = {e.step: e for e in bag.estimates["robot1"]}
