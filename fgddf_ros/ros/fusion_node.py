@@ -150,6 +150,7 @@ class FusionNode:
                                incarnation=self.incarnation)
         self.lock = threading.Lock()
         self.joining = now > start    # joining a running team (late, or a restart)
+        self.first = None             # a joining node's first tick, made in spin() under the lock
         if self.joining:
             # held until spin() has fixed the start step: a message that arrives meanwhile waits in its
             # subscriber's queue instead of being fused into a prior that is about to move
@@ -464,7 +465,9 @@ class FusionNode:
             if self.joining and self._running():
                 # the ROS set-up above may have taken more than a step on a loaded machine: start from
                 # the step due now rather than catch up steps without fusion (the prior moves to the step
-                # before the one due, so that one is processed, with fusion, at once)
+                # before the one due, so that one is processed, with fusion, at once). The first tick runs
+                # under the same hold of the lock: the callbacks queued meanwhile (measurements, messages)
+                # cannot delay it into a catch-up
                 due = self.rt.due_step(now)
                 if due > self.rt.agent.step + 1:
                     planned = self.rt.agent.step
@@ -472,6 +475,8 @@ class FusionNode:
                     self.settings["start_step"] = due - 1
                     rospy.loginfo("%s: set-up took %d steps; starting from step %d instead of %d"
                                   % (self.robot, due - 1 - planned, due - 1, planned))
+                self._wait_until(self.rt.next_tick())
+                self.first = self.rt.tick(self.now()), self.rt.take_finished(), self.rt.take_local()
         finally:
             if self.joining:
                 self.lock.release()
@@ -505,10 +510,13 @@ class FusionNode:
                 self._drain()
                 now = max(now, self.now())
                 t_top = time.monotonic()   # the drain's own wait is not a stall
-            with self.lock:
-                outgoing, acks = self.rt.tick(now)
-                records = self.rt.take_finished()
-                local = self.rt.take_local()
+            if self.first is not None:   # the first tick of a joining node, done under the set-up lock
+                ((outgoing, acks), records, local), self.first = self.first, None
+            else:
+                with self.lock:
+                    outgoing, acks = self.rt.tick(now)
+                    records = self.rt.take_finished()
+                    local = self.rt.take_local()
             for msg in outgoing:
                 self.pub_fusion[msg.recipient].publish(convert.fusion_to_msg(msg, self.frame, self.key))
             for rec in local:   # the step's estimate before fusion: nobody waits for the window

@@ -242,9 +242,9 @@ def rejoin(ros_master):
         procs.append(_robot(env, d, "robot2", "restarted"))
         wait_until(lambda: _fusion_up(master, "robot2"), 40, "the restarted robot2")
         events["robot2_restarted"] = time.time()
-        # its first estimate comes up to ~3.5 s after it registers on a slow machine (imports, the Vicon
-        # node's connect wait); then the no-warning test needs a few diagnostics periods
-        time.sleep(9.0)
+        # its first estimate comes up to ~5 s after it registers on a slow machine (imports, the Vicon
+        # node's and its own connect waits); then the no-warning test needs a few diagnostics periods
+        time.sleep(12.0)
         events["stopping"] = time.time()
     finally:
         for p in reversed(procs):      # the recorder last
