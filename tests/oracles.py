@@ -146,3 +146,17 @@ def team_worst_directions(bag, raw, dt):
             w = eigh(np.linalg.inv(e.cov), np.linalg.inv(Pc), eigvals_only=True)
             out[r].append((k, float(w.max())))
     return out
+
+
+def incomplete_measurement_steps(bag, sc):
+    """(robot, step) whose recorded estimate used fewer measurements than the robot has sensors
+    (irregular measurement sets: every sensor reports every step only when the machine keeps up),
+    between each robot's first and last recorded steps, by step."""
+    out = []
+    for r in sc.robots:
+        recs = {}
+        for e in bag.estimates[r]:
+            recs.setdefault(e.step, e)   # the shutdown flush repeats the current step
+        first, last = min(recs), max(recs)
+        out += [(r, k) for k, e in recs.items() if first < k < last and len(e.measurements) < len(sc.robots[r].sensors)]
+    return sorted(out, key=lambda x: x[1])

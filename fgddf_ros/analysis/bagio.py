@@ -65,6 +65,14 @@ class BagData:
     def robots(self):
         return sorted(self.estimates)
 
+    def runs(self, robot):
+        """The settings of each run of ``robot``'s node (a restart is a new run), by start step:
+        the settings history when it holds several runs, else the last settings ([] if none)."""
+        hist = [h for h in self.settings_history.get(robot, []) if "start_step" in h]
+        if len(hist) > 1:
+            return sorted(hist, key=lambda h: h["start_step"])
+        return [self.settings[robot]] if robot in self.settings else []
+
 
 def _msgdef_text(connection):
     """The embedded message definition: a ``MessageDefinition`` with ``.data`` in rosbags

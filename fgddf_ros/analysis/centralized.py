@@ -13,11 +13,9 @@ Robots need not start together: a robot that joins later (or restarts) brings it
 the team at the step it started, and the centralized filter takes it as an independent
 observation (:func:`centralized_on_bag`).
 """
-import math
-
 import numpy as np
 
-from .measurements import STAMP_EPS, MeasurementIndex
+from .measurements import MeasurementIndex
 from ..engine import Measurement
 from ..engine.models import LinearMeasurement
 from .metrics import worst_direction
@@ -26,12 +24,6 @@ from ..runtime.robot import RobotRuntime
 
 class NoCentralizedReference(ValueError):
     """The bag does not allow the centralized reference (the message says why)."""
-
-
-def _runs(bag, robot, first_recorded):
-    """Start steps of the runs of ``robot``'s node (one per recorded settings message)."""
-    starts = sorted({int(st["start_step"]) for st in bag.settings_history.get(robot, []) if "start_step" in st})
-    return starts or [first_recorded]
 
 
 def centralized_on_bag(bag, sc):
@@ -59,16 +51,17 @@ def centralized_on_bag(bag, sc):
     for r in robots:
         for e in bag.estimates[r]:
             recs[r].setdefault(e.step, e)   # the shutdown flush repeats the current step
-    starts = {r: _runs(bag, r, min(recs[r])) for r in robots}
+    # the start step of each run of each node (older bags without one: the first recorded step)
+    starts = {r: sorted({int(st["start_step"]) for st in bag.runs(r) if "start_step" in st}) or [min(recs[r])]
+              for r in robots}
     meas, stamped = {}, {}
     for r in robots:
-        rt = RobotRuntime(sc, r)   # its intake turns message fields into engine measurements
+        # its intake turns message fields into engine measurements; its clock assigns stamps to steps
+        rt = RobotRuntime(sc, r, start_time=float(bag.settings.get(r, {}).get("start_time", 0.0)))
         build = (lambda m, rt=rt: rt.measurement(m.sensor, m.variables, m.landmark, m.value, m.cov))
         meas[r] = MeasurementIndex(bag.measurements.get(r, []), build)
-        t0 = float(bag.settings.get(r, {}).get("start_time", 0.0))
-        for m in bag.measurements.get(r, []):   # step k holds the stamps in (t_{k-1}, t_k] (the intake's rule)
-            k = int(math.ceil((m.stamp - t0) / sc.dt - STAMP_EPS / sc.dt))
-            stamped.setdefault((r, k), []).append(m)
+        for m in bag.measurements.get(r, []):
+            stamped.setdefault((r, rt.clock.step_of(m.stamp)), []).append(m)
     # the steps each run processed: from its start to the last step it recorded or sent a fusion message
     # of (a node killed after sending its step's messages did not publish that step's estimate)
     processed = {r: set() for r in robots}

@@ -1,8 +1,7 @@
 """Recorded measurements looked up the way an estimate refers to them: ``(source, seq)`` and time."""
 import bisect
 
-#: a stamp this much after a step's time still counts as in the step (the intake's rounding)
-STAMP_EPS = 1e-6
+from ..runtime.clock import TIME_EPS
 
 
 class MeasurementIndex:
@@ -10,9 +9,9 @@ class MeasurementIndex:
 
     A producer that restarts (the Vicon node of a rebooted robot) numbers its measurements from 1
     again, so a key can occur once per run of the producer. An estimate of step :math:`k` uses
-    measurements stamped at or before :math:`t_k` (in the step, or queued from earlier ones after
-    a stall), so the measurement it means is the latest one with that key stamped at or before
-    :math:`t_k`.
+    measurements stamped at or before :math:`t_k` (to the intake's ``TIME_EPS``; in the step, or
+    queued from earlier ones after a stall), so the measurement it means is the latest one with
+    that key stamped at or before :math:`t_k`.
 
     Parameters
     ----------
@@ -38,7 +37,7 @@ class MeasurementIndex:
         runs = self._by_key.get(tuple(key))
         if not runs:
             return None
-        i = bisect.bisect_right([s for s, _ in runs], step_time + STAMP_EPS) - 1
+        i = bisect.bisect_right([s for s, _ in runs], step_time + TIME_EPS) - 1
         if i < 0:
             return None
         return self.build(runs[i][1])

@@ -48,8 +48,9 @@ def _used(meas, rec, robot):
 def _fusion_index(bag, scope, sender, recipient):
     """Recorded messages ``sender -> recipient`` by (seq, step), variables resolved in ``scope`` (exact
     names): a restarted sender numbers its messages from 1 again, and a message is fused at its step."""
-    return {(m.seq, m.step): FusionMessage(m.sender, m.recipient, m.step, m.rule, [scope.by_name(n) for n in m.variables],
-                                 m.zeta, m.Lambda, seq=m.seq, stamp=m.stamp, header=m.header)
+    return {(m.seq, m.step): FusionMessage(m.sender, m.recipient, m.step, m.rule,
+                                           [scope.by_name(n) for n in m.variables], m.zeta, m.Lambda,
+                                           seq=m.seq, stamp=m.stamp, header=m.header)
             for m in bag.fusion.get((sender, recipient), [])}
 
 
@@ -128,7 +129,7 @@ def reconstruct(bag, sc, robot, check=None):
     estimate and every outgoing message the engine builds is compared with the recorded
     one into it (nothing is asserted here: see :func:`check_replay`).
     """
-    runs = _runs(bag, robot)
+    runs = bag.runs(robot) or [_settings(bag, robot)]   # (no settings: the error names the topic)
     out = []
     for i, st in enumerate(runs):
         end = runs[i + 1].get("start_step", 0) if i + 1 < len(runs) else None
@@ -136,12 +137,6 @@ def reconstruct(bag, sc, robot, check=None):
                 if e.step >= st.get("start_step", 0) and (end is None or e.step < end)]
         out += _reconstruct_run(bag, sc, robot, st, ests, check)
     return out
-
-
-def _runs(bag, robot):
-    """The recorded settings of each run of ``robot``'s node (a restart is a new run), by start step."""
-    hist = [h for h in bag.settings_history.get(robot, []) if "start_step" in h]
-    return sorted(hist, key=lambda h: h["start_step"]) if len(hist) > 1 else [_settings(bag, robot)]
 
 
 def _reconstruct_run(bag, sc, robot, st, estimates, check):

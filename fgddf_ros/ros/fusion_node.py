@@ -133,8 +133,9 @@ class FusionNode:
             now = start   # sim time before /clock, start time set: nothing waits (topics come up first)
         else:
             now = self._wait_for_time()
+        self.joining = now > start    # joining a running team (late, or a restart)
         probes = []
-        if now > start:
+        if self.joining:
             # joining a running team (late, or after a restart): connected to the neighbours that run
             # before the first step, so that it fuses from that step. rospy shares one connection per
             # topic, so the node's own subscribers below use the probes' connections (same queue size).
@@ -149,8 +150,6 @@ class FusionNode:
                                start_time=start, latency=latency, late_margin=late, start_step=first,
                                incarnation=self.incarnation)
         self.lock = threading.Lock()
-        self.joining = now > start    # joining a running team (late, or a restart)
-        self.first = None             # a joining node's first tick, made in spin() under the lock
         if self.joining:
             # held until spin() has fixed the start step: a message that arrives meanwhile waits in its
             # subscriber's queue instead of being fused into a prior that is about to move
@@ -459,7 +458,22 @@ class FusionNode:
                 return
             self.stop.wait(0.01)
 
+    def _tick(self, now):
+        """The runtime's tick at ``now`` and what it finished (the caller holds :attr:`lock`)."""
+        outgoing, acks = self.rt.tick(now)
+        return outgoing, acks, self.rt.take_finished(), self.rt.take_local()
+
+    def _publish_tick(self, outgoing, acks, records, local):
+        for msg in outgoing:
+            self.pub_fusion[msg.recipient].publish(convert.fusion_to_msg(msg, self.frame, self.key))
+        for rec in local:   # the step's estimate before fusion: nobody waits for the window
+            self.pub_local.publish(convert.estimate_to_msg(rec, self.frame))
+        for a in acks:
+            self._answer(a)
+        self.publish_records(records)
+
     def spin(self):
+        first = None   # a joining node's first tick, made under the set-up hold of the lock
         try:
             now = self._wait_for_time()
             if self.joining and self._running():
@@ -476,7 +490,7 @@ class FusionNode:
                     rospy.loginfo("%s: set-up took %d steps; starting from step %d instead of %d"
                                   % (self.robot, due - 1 - planned, due - 1, planned))
                 self._wait_until(self.rt.next_tick())
-                self.first = self.rt.tick(self.now()), self.rt.take_finished(), self.rt.take_local()
+                first = self._tick(self.now())
         finally:
             if self.joining:
                 self.lock.release()
@@ -484,6 +498,8 @@ class FusionNode:
             return self.shutdown()
         self.pub_settings.publish(String(yaml.safe_dump(self.settings, sort_keys=False)))
         self.check_start(now)
+        if first is not None:
+            self._publish_tick(*first)
         last = now
         next_diag = now + self.diag_period
         while self._running():
@@ -510,20 +526,9 @@ class FusionNode:
                 self._drain()
                 now = max(now, self.now())
                 t_top = time.monotonic()   # the drain's own wait is not a stall
-            if self.first is not None:   # the first tick of a joining node, done under the set-up lock
-                ((outgoing, acks), records, local), self.first = self.first, None
-            else:
-                with self.lock:
-                    outgoing, acks = self.rt.tick(now)
-                    records = self.rt.take_finished()
-                    local = self.rt.take_local()
-            for msg in outgoing:
-                self.pub_fusion[msg.recipient].publish(convert.fusion_to_msg(msg, self.frame, self.key))
-            for rec in local:   # the step's estimate before fusion: nobody waits for the window
-                self.pub_local.publish(convert.estimate_to_msg(rec, self.frame))
-            for a in acks:
-                self._answer(a)
-            self.publish_records(records)
+            with self.lock:
+                done = self._tick(now)
+            self._publish_tick(*done)
             if now >= next_diag:
                 self.publish_diagnostics()
                 next_diag = now + self.diag_period

@@ -51,6 +51,10 @@ class StepClock:
         """The latest step whose processing time has come at ``now``."""
         return int(math.floor((now - self.latency - self.start_time) / self.dt + TIME_EPS / self.dt))
 
+    def step_of(self, stamp):
+        """The step a measurement stamped ``stamp`` belongs to: the first ``k`` with :meth:`in_step`."""
+        return int(math.ceil((stamp - self.start_time - TIME_EPS) / self.dt))
+
     def in_step(self, stamp, k):
         """Whether a measurement stamped ``stamp`` belongs to step ``k`` or earlier: :math:`\\le t_k`."""
         return stamp <= self.step_time(k) + TIME_EPS

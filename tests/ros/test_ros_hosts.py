@@ -49,7 +49,7 @@ from fgddf_ros.ros import processes  # noqa: E402
 from fgddf_ros.ros.launchgen import record_topics  # noqa: E402
 from fgddf_ros.scenario.loader import load_scenario  # noqa: E402
 
-from oracles import team_worst_directions  # noqa: E402
+from oracles import incomplete_measurement_steps, team_worst_directions  # noqa: E402
 
 HW4 = os.path.join(CONFIG, "hardware_4r7t.yaml")
 HW2 = os.path.join(CONFIG, "hardware_2r5t.yaml")
@@ -173,18 +173,17 @@ def figures(bag, sc, dropped):
         links["%s->%s" % (sender, acker)] = {"sent": sent, "fused": sum(a.fused for a in acks if a.step in both),
                                              "not_fused": reasons}
     wd = team_worst_directions(bag, sc.raw, sc.dt)
-    # robot-steps that used fewer measurements than the robot has sensors (Vicon rate limit, clock
-    # offsets moving a stamp into the next step, delays): irregular measurement sets
-    short = sum(1 for r in sc.robots for k, e in {e.step: e for e in bag.estimates[r]}.items()
-                if len(e.measurements) < len(sc.robots[r].sensors) and k > min(steps[r]))
-    return {"short_measurement_steps": short,"latency_ms": {k: {kk: (None if vv is None else (vv * 1e3 if kk != "n" else vv)) for kk, vv in v.items()}
+    return {"latency_ms": {k: {kk: (None if vv is None else (vv * 1e3 if kk != "n" else vv)) for kk, vv in v.items()}
                            for k, v in lat.items()},
             "links": links,
             "fused_ratio": sum(v["fused"] for v in links.values()) / float(sum(v["sent"] for v in links.values())),
             "late": sum(v["not_fused"].get("late", 0) for v in links.values()),
             "stale": sum(v["not_fused"].get("stale", 0) for v in links.values()),
             "worst_direction": {r: max(w for _, w in s) for r, s in wd.items()},
-            "packets_dropped": dropped, "clock_offsets_s": {r: OFFSETS[r] for r in sc.robots}}
+            "packets_dropped": dropped, "clock_offsets_s": {r: OFFSETS[r] for r in sc.robots},
+            # irregular measurement sets (Vicon rate limit, clock offsets moving a stamp into the next
+            # step, delays): robot-steps that used fewer measurements than the robot has sensors
+            "short_measurement_steps": len(incomplete_measurement_steps(bag, sc))}
 
 
 @pytest.fixture(scope="module")

@@ -29,7 +29,7 @@ from fgddf_ros.ros import processes
 from fgddf_ros.ros.launchgen import record_topics
 
 from conftest import CONFIG, ROOT, require_ros, wait_until
-from oracles import OracleKF, sensor_of, team_worst_directions
+from oracles import OracleKF, incomplete_measurement_steps, sensor_of, team_worst_directions
 
 require_ros()
 
@@ -118,7 +118,7 @@ def test_four_robots_fuse_every_link_and_stay_within_the_centralized_filter(team
     for r, series in wd.items():
         assert len(series) >= 195 - firsts[r]
     worst = max(((w, r, k) for r, series in wd.items() for k, w in series), key=lambda x: x[0])
-    short = _incomplete_measurement_steps(bag, sc, firsts)
+    short = incomplete_measurement_steps(bag, sc)
     print("worst direction %.6f (%s, step %d); robot-steps short of a measurement: %d" % (worst + (len(short),)))
     if worst[0] > 1 + WD_TOL:
         if short:   # measurement sets of varying size (rate limit, delays on a loaded machine): a known defect,
@@ -128,22 +128,6 @@ def test_four_robots_fuse_every_link_and_stay_within_the_centralized_filter(team
                          "steps short of a measurement per sensor, first %s): docs/conservative.md, 'Missing "
                          "measurements'" % (worst[0], worst[1], worst[2], len(short), short[:3]))
     assert worst[0] <= 1 + WD_TOL, worst
-
-
-def _incomplete_measurement_steps(bag, sc, firsts):
-    """(robot, step) whose estimate used fewer measurements than the robot has sensors (all sensors
-    report every step when the machine keeps up)."""
-    out = []
-    for r in sc.robots:
-        n = len(sc.robots[r].sensors)
-        last = bag.estimates[r][-1].step
-        seen = set()
-        for e in bag.estimates[r]:
-            if firsts[r] < e.step < last and e.step not in seen:
-                seen.add(e.step)
-                if len(e.measurements) < n:
-                    out.append((r, e.step))
-    return sorted(out, key=lambda x: x[1])
 
 
 def _oracle_rmse(bag, sc):

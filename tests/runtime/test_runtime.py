@@ -312,3 +312,13 @@ def test_a_robot_that_joins_and_fuses_from_its_first_step_stays_within_the_centr
                    "fixes one step alone, not two.")
 def test_a_robot_that_joins_and_runs_alone_for_a_step_stays_within_the_centralized_filter():
     assert _late_join_worst(1) <= 1 + 1e-6
+
+
+def test_the_step_of_a_stamp_is_the_first_step_that_holds_it():
+    from fgddf_ros.runtime.clock import StepClock
+    clock = StepClock(T0, 0.1, 0.03, 0.0)
+    rng = np.random.default_rng(7)
+    stamps = T0 + np.concatenate([rng.uniform(-1.0, 5.0, 200), 0.1 * np.arange(-5, 50)])   # and exact t_k
+    for s in stamps:
+        k = clock.step_of(s)
+        assert clock.in_step(s, k) and not clock.in_step(s, k - 1), (s, k)
