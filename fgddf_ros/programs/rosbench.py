@@ -134,6 +134,7 @@ def ros_chain_bench(n, duration, out):
     total = sum(len(s) for s in steps.values())
     skipped = sum(int(d.get("steps_without_fusion", 0)) for d in data.diagnostics.values())
     catchups = sum(int(d.get("catchups", 0)) for d in data.diagnostics.values())
+    early = sum(int(d.get("early_steps", 0)) for d in data.diagnostics.values())
     not_fused = {}
     msgs = 0
     for acks in data.acks.values():
@@ -146,7 +147,7 @@ def ros_chain_bench(n, duration, out):
     fused_d = np.array([e.received - e.stamp for rs in data.estimates.values() for e in rs if e.received])
     pct = cpu.percent()
     res = {"robots": n, "duration_s": duration, "robot_steps": total, "steps_without_fusion": skipped,
-           "catchups": catchups, "late_step_percent": 100.0 * skipped / max(1, total),
+           "catchups": catchups, "early_steps": early, "late_step_percent": 100.0 * skipped / max(1, total),
            "messages_acked": msgs, "not_fused": not_fused,
            "late_message_percent": 100.0 * (not_fused.get("late", 0) + not_fused.get("stale", 0)) / max(1, msgs),
            "latency_ms": {k: (v * 1e3 if k != "n" and v is not None else v) for k, v in lat.items()},
@@ -159,6 +160,7 @@ def ros_chain_bench(n, duration, out):
     print("\n== ROS chain: %d robots, 10 Hz, %.0f s, one machine (%d cores)" % (n, duration, os.cpu_count()))
     rows = [["robot steps recorded", total], ["steps without a fusion phase (late)", "%d (%.3f %%)" % (
         skipped, res["late_step_percent"])], ["catch-ups", catchups],
+        ["steps processed as soon as their inputs were in", "%d (%.1f %%)" % (early, 100.0 * early / max(1, total))],
         ["messages not fused: late + stale", "%d of %d (%.3f %%)" % (
             not_fused.get("late", 0) + not_fused.get("stale", 0), msgs, res["late_message_percent"])],
         ["fusion latency p50 / p99 / max [ms]", "%.1f / %.1f / %.1f" % (

@@ -14,7 +14,15 @@ Private parameters (``~name``, type, default):
   step numbers. A node joins at the grid step due when its loop starts (no catching up from the
   epoch, nor over its own set-up time);
   a start time in the future is waited for.
-* ``~latency`` (float s, 0.3 dt): a step is processed this long after its time.
+* ``~latency`` (float s, 0.3 dt): a step is processed at the latest this long after its time.
+* ``~sensor_min_period`` (float s, 0.5 dt; 0: never early): a step is processed as soon as its
+  inputs are final, before ``t_k + latency``: ``t_k`` has come, every sensor of the robot has
+  delivered a measurement stamped in ``(t_k - sensor_min_period, t_k]`` and a valid message of
+  step k-1 came from every neighbour. It must not exceed the measurement producer's rate limit
+  (the Vicon node's ``~min_period``, 0.5 dt by default): a producer that sends a sensor's
+  measurements closer together than this may have one for step k after the step was processed
+  (counted ``stale``). The estimate is the one of processing at ``t_k + latency`` with the same
+  inputs; it is published earlier (``early_steps`` in the diagnostics counts such steps).
 * ``~late_margin`` (float s, 0): fusion messages of step k are fused until
   ``t_{k+1} + latency - late_margin``, i.e. until the node processes step k+1. Acks change no
   estimate (HS-CF reconciles from the accounts the messages carry), so the window runs to the
@@ -53,7 +61,8 @@ the first ``/clock`` message before it looks at the time, so robots may be start
 Topics (relative to the robot namespace ``/<robot>``): subscribes ``measurements``
 (fgddf_ros/Measurement), ``/<peer>/fusion/to_<robot>`` and ``/<peer>/fusion/ack_to_<robot>``;
 publishes ``fusion/to_<peer>``, ``fusion/ack_to_<peer>``, ``estimate_local`` (fgddf_ros/Estimate of
-phase ``local``: the step's prediction and measurements, at ``t_k + latency``, before any fusion),
+phase ``local``: the step's prediction and measurements, as soon as they are in and at the latest at
+``t_k + latency``, before any fusion),
 ``estimate`` (fgddf_ros/Estimate of phase ``fused``, when the step's fusion window has closed),
 ``settings`` (std_msgs/String, latched YAML: the effective settings and the scenario),
 ``targets/<variable>`` (geometry_msgs/PoseWithCovarianceStamped), ``ellipses``
@@ -108,6 +117,7 @@ class FusionNode:
         start = params.number("start_time", 0.0, low=0.0)
         latency = params.number("latency", 0.3 * sc.dt, 0.0, sc.dt)
         late = params.number("late_margin", 0.0, 0.0, sc.dt)
+        early = params.number("sensor_min_period", 0.5 * sc.dt, 0.0, sc.dt)
         self.diag_period = params.number("diagnostics_period", 1.0, 0.01)
         key_file = params.get("team_key_file", "")
         try:
@@ -123,6 +133,7 @@ class FusionNode:
         self.grace = params.number("shutdown_grace", 0.3, 0.0, 5.0)
         self.start_param = start
         self.stop = threading.Event()
+        self.wake = threading.Event()   # set by the callbacks: an input came (the step may be ready)
         self.last_intake = time.monotonic()
         self.newest_intake = None   # stamp of the newest measurement received (any status)
         self.catchups = 0           # times the loop caught up several steps (stall, late start)
@@ -148,7 +159,7 @@ class FusionNode:
         self.sc, self.robot = sc, robot
         self.rt = RobotRuntime(sc, robot, rule=rule, conservative=cons, success_prob=p, seed=seed,
                                start_time=start, latency=latency, late_margin=late, start_step=first,
-                               incarnation=self.incarnation)
+                               incarnation=self.incarnation, early_window=early)
         self.lock = threading.Lock()
         if self.joining:
             # held until spin() has fixed the start step: a message that arrives meanwhile waits in its
@@ -178,7 +189,7 @@ class FusionNode:
                          "cf_fallback": sc.fusion.cf_fallback, "ci_criterion": sc.ci_criterion,
                          "success_prob": p, "seed": seed, "start_time": start, "dt": sc.dt,
                          "start_step": first, "incarnation": self.incarnation, "clock_offset": self.clock_offset,
-                         "latency": latency, "late_margin": late, "neighbours": list(self.rt.agent.links),
+                         "latency": latency, "late_margin": late, "sensor_min_period": early, "neighbours": list(self.rt.agent.links),
                          "check_publisher": self.check_publisher, "publisher_pattern": self.publisher_pattern,
                          "team_key": self.key is not None,
                          "scenario_yaml": yaml.safe_dump(sc.raw, sort_keys=False)}
@@ -221,16 +232,24 @@ class FusionNode:
             self.stop.wait(0.01)
         return 0.0
 
-    def _wait_until(self, t):
-        """Wait until ROS time ``t`` or a stop request; wall waits are short so SIGINT acts at once."""
+    def _wait_until(self, t, early=False):
+        """Wait until ROS time ``t``, a stop request or, with ``early``, until the next step is
+        ready (its inputs are in: :meth:`RobotRuntime.ready`, woken by the callbacks); wall waits
+        are short so SIGINT acts at once."""
         wall = rospy.rostime.is_wallclock()
         while self._running():
             now = self.now()
             if now >= t:
                 return now
+            self.wake.clear()   # cleared before the check: an input after it ends the wait below
+            if early:
+                with self.lock:
+                    if self.rt.ready(now):
+                        return now
             # sim time may run faster than the wall: poll it at 100 Hz; wall time: sleep the rest
             w0 = time.monotonic()
-            self.stop.wait(min(t - now, 0.1) if wall else 0.01)
+            if self.wake.wait(min(t - now, 0.1) if wall else 0.01) and early:
+                self.stop.wait(0.001)   # inputs come in bursts (all bodies of a mocap frame): check once
             if time.monotonic() - w0 > 0.5:   # a chunk of at most 0.1 s took this long: stopped, swapped
                 self.overslept = True
         return self.now()
@@ -261,6 +280,7 @@ class FusionNode:
     def request_stop(self, *_):
         """SIGINT/SIGTERM handler: the spin loop finishes the step, publishes and leaves."""
         self.stop.set()
+        self.wake.set()
 
     # -- callbacks ---------------------------------------------------------------------------
     def on_measurement(self, m):
@@ -272,6 +292,8 @@ class FusionNode:
         with self.lock:
             status = self.rt.on_measurement(t, m.source, m.seq, m.sensor, list(m.variables), m.landmark,
                                             list(m.value), list(m.covariance), now=now if now > 0 else None)
+        if status == "queued":
+            self.wake.set()   # the step's measurements may be complete: the loop checks
         if status.startswith("rejected"):
             self.throttle.log("measurement " + status.split(":")[1].strip(),
                               "%s: measurement %s/%d %s (counted)" % (self.robot, m.source, m.seq, status))
@@ -302,6 +324,8 @@ class FusionNode:
             else:
                 ack = self.rt.on_fusion_message(em, now)
                 detail = ""
+        if ack is None or ack.fused or ack.reason == "dropped":
+            self.wake.set()   # the neighbour's message may be the last input the next step waits for
         if ack is None and m.sender not in self.pub_ack:
             self.throttle.log("unknown_sender", "%s: fusion message from unknown sender %r ignored (counted)"
                               % (self.robot, m.sender))
@@ -373,7 +397,8 @@ class FusionNode:
         st = DiagnosticStatus(name="fgddf/%s" % self.robot, hardware_id=self.robot)
         kv = [("step", d["step"]), ("rule", d["rule"]), ("conservative", d["conservative"]),
               ("lambda", "%.6f" % d["lambda"]), ("unknown_sender", d["unknown_sender"]),
-              ("steps_without_fusion", d["steps_without_fusion"]), ("catchups", self.catchups)]
+              ("steps_without_fusion", d["steps_without_fusion"]), ("catchups", self.catchups),
+              ("early_steps", d["early_steps"])]
         kv += [("measurements/%s" % k, v) for k, v in sorted(d["measurements"].items())]
         problems, error = self._problems(d), False
         for nb, c in d["links_runtime"].items():
@@ -534,7 +559,7 @@ class FusionNode:
                 next_diag = now + self.diag_period
             if time.monotonic() - t_top > 0.5:   # this iteration's processing itself stalled
                 self.overslept = True
-            self._wait_until(min(self.rt.next_tick(), next_diag))
+            self._wait_until(min(self.rt.next_tick(), next_diag), early=True)
         self.shutdown()
 
     def shutdown(self):

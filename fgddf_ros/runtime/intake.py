@@ -52,8 +52,9 @@ class MeasurementIntake:
         self.integrity = scenario.integrity
         self.models = self._model_table(scenario, robot)
         self.custom = OrderedDict()   # (sensor key, R bytes) -> model, LRU-bounded
-        self.pending = []      # (stamp, source, seq, Measurement)
+        self.pending = []      # (stamp, source, seq, Measurement, sensor key or None)
         self.last_seq = {}     # source -> highest seq accepted (missing measurements)
+        self._complete = None  # (k, window, sensor keys with a measurement in the window): complete()
 
     @staticmethod
     def _model_table(sc, robot):
@@ -134,7 +135,7 @@ class MeasurementIntake:
         if len(self.pending) >= self.integrity.max_pending:
             self.counters.measurement("rejected:queue_full")
             return "rejected: queue_full: %d measurements queued" % len(self.pending)
-        self.queue(stamp, source, seq, m)
+        self.queue(stamp, source, seq, m, (sensor, tuple(variables), int(landmark)))
         self.counters.measurement("accepted")
         last = self.last_seq.get(source)   # producers number their measurements 1, 2, 3, ...
         if last is not None and seq > last + 1:
@@ -145,13 +146,35 @@ class MeasurementIntake:
             self.last_seq[source] = seq
         return "queued"
 
-    def queue(self, stamp, source, seq, m):
-        """Queue an already built engine measurement (replay feeds recorded ones this way)."""
-        self.pending.append((float(stamp), source, int(seq), m))
+    def queue(self, stamp, source, seq, m, key=None):
+        """Queue an already built engine measurement (replay feeds recorded ones this way);
+        ``key``: its sensor model's key (sensor, variables, landmark), for :meth:`complete`."""
+        self.pending.append((float(stamp), source, int(seq), m, key))
+        c = self._complete
+        if c is not None and key is not None and self._in_window(float(stamp), c[0], c[1]):
+            c[2].add(key)
+
+    def complete(self, k, window):
+        """Whether every sensor model of the robot has a measurement of step ``k`` stamped after
+        :math:`t_k - \\text{window}`.
+
+        A producer that delivers each sensor's measurements in order and at least ``window``
+        apart (the Vicon node's rate limit ``~min_period``, 0.5 dt by default) sends no other
+        measurement of that sensor stamped in step ``k`` after such a one, so the step's
+        measurement set is final."""
+        c = self._complete
+        if c is None or c[0] != k or c[1] != window:   # once per step; queue() keeps it up to date
+            c = self._complete = (k, window, {p[4] for p in self.pending
+                                              if p[4] is not None and self._in_window(p[0], k, window)})
+        return len(c[2]) == len(self.models)
+
+    def _in_window(self, stamp, k, window):
+        return stamp > self.clock.step_time(k) - window and self.clock.in_step(stamp, k)
 
     def take(self, k):
         """The queued measurements of step ``k`` and earlier, in (stamp, source, seq) order."""
         use = [p for p in self.pending if self.clock.in_step(p[0], k)]
+        self._complete = None
         if use:
             self.pending = [p for p in self.pending if not self.clock.in_step(p[0], k)]
             use.sort(key=lambda p: (p[0], p[1], p[2]))

@@ -64,6 +64,7 @@ class MessageProtocol:
         self.future = {nb: {} for nb in agent.links}
         self.last_seq = {}   # neighbour -> highest seq seen (for missing messages)
         self.incarnations = {}   # neighbour -> incarnation of its last valid message
+        self.heard = {}   # neighbour -> latest step of a valid message of it (fused, dropped or buffered)
 
     def _ack(self, msg, fused, reason, now):
         return Ack(self.robot, msg.sender, msg.step, msg.seq, fused, reason, now)
@@ -101,12 +102,14 @@ class MessageProtocol:
                 c["peer_restarts"] += 1
                 self.last_seq.pop(msg.sender, None)
             self.incarnations[msg.sender] = inc
-        if self.agent.step - self.future_steps <= msg.step <= self.agent.step + self.future_steps:
+        step = self.agent.step
+        if step - self.future_steps <= msg.step <= step + self.future_steps:
             self._track_seq(c, msg.sender, msg.seq)
+            if msg.step > self.heard.get(msg.sender, msg.step - 1):
+                self.heard[msg.sender] = msg.step   # its message of this step is in (see heard_all)
         if self.success_prob < 1.0 and not self.drop_rngs[msg.sender].random() < self.success_prob:
             c["dropped"] += 1
             return self._ack(msg, False, "dropped", now)
-        step = self.agent.step
         if msg.step > step + self.future_steps:
             self.agent.reject(msg.sender, "step_window")
             return self._ack(msg, False, "step_window", now)
@@ -125,6 +128,12 @@ class MessageProtocol:
             c["late"] += 1
             return self._ack(msg, False, "late", now)
         return self._fuse(msg, checked, now)
+
+    def heard_all(self, step):
+        """Whether a valid message of ``step`` (or later) came from every neighbour: fused,
+        dropped by the link's draw or buffered. Then nothing more can change the robot's
+        step-``step`` estimate, and the next step may be processed before its time."""
+        return all(self.heard.get(nb, step - 1) >= step for nb in self.agent.links)
 
     def _track_seq(self, c, sender, seq):
         """Count the messages of a link that never arrived (``missing``): the sender numbers its

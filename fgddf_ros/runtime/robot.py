@@ -15,7 +15,7 @@ when step ``k + 1`` starts (or at shutdown, :meth:`RobotRuntime.flush`); a recor
 (:meth:`RobotRuntime.take_local`), so a consumer need not wait for the fusion window.
 """
 from ..engine.errors import FgddfError, InputError
-from .clock import StepClock
+from .clock import TIME_EPS, StepClock
 from .counters import Counters
 from .intake import MeasurementIntake
 from .protocol import MessageProtocol, drop_generators
@@ -39,6 +39,12 @@ class RobotRuntime:
         ROS time [s] of step 0, shared by all robots.
     latency, late_margin : float, optional
         Seconds; default ``0.3 dt`` and 0 (see the module docstring).
+    early_window : float, optional
+        Seconds; 0 (default) processes every step at its time. Above 0, :meth:`tick` processes
+        the next step as soon as its inputs are final (:meth:`ready`): every sensor has delivered
+        a measurement stamped in :math:`(t_k - \\text{early\\_window}, t_k]` and every neighbour's
+        step-:math:`(k-1)` message is in. The result is the one of processing at :math:`t_k +`
+        latency with the same inputs; it comes earlier.
     max_buffer : int
         Future messages kept per link.
     start_step : int
@@ -50,7 +56,7 @@ class RobotRuntime:
 
     def __init__(self, scenario, robot, rule=None, conservative=None, success_prob=None, seed=0,
                  start_time=0.0, latency=None, late_margin=None, max_buffer=10, start_step=0, incarnation=0,
-                 cf_fallback=None):
+                 cf_fallback=None, early_window=0.0):
         self.sc = scenario
         self.robot = robot
         self.agent = scenario.make_agent(robot, rule=rule, conservative=conservative, cf_fallback=cf_fallback,
@@ -58,6 +64,8 @@ class RobotRuntime:
         dt = scenario.dt
         self.clock = StepClock(start_time, dt, 0.3 * dt if latency is None else latency,
                                0.0 if late_margin is None else late_margin)
+        self.early_window = float(early_window)
+        self.early_steps = 0                   # steps processed before their time (ready)
         self.success_prob = scenario.success_prob if success_prob is None else float(success_prob)
         if not 0.0 <= self.success_prob <= 1.0:
             raise InputError("success_prob must be in [0, 1], got %r" % (self.success_prob,))
@@ -167,8 +175,24 @@ class RobotRuntime:
             self.counters.measurement("stale", len(old))
         return len(old)
 
+    def ready(self, now):
+        """Whether the next step :math:`k` may be processed at ``now``, before its time
+        :math:`t_k +` latency, with the result of processing it then: ``early_window`` > 0,
+        :math:`t_k` has come, every sensor's measurement set of step :math:`k` is final
+        (:meth:`~.intake.MeasurementIntake.complete`) and a valid step-:math:`(k-1)` message of
+        every neighbour is in (:meth:`~.protocol.MessageProtocol.heard_all`), so the fusion window
+        of step :math:`k-1` has nothing left to wait for."""
+        if self.early_window <= 0.0:
+            return False
+        k = self.agent.step + 1
+        if now + TIME_EPS < self.clock.step_time(k):
+            return False
+        if self.agent.rule.communicates and not self.protocol.heard_all(self.agent.step):
+            return False
+        return self.intake.complete(k, self.early_window)
+
     def tick(self, now):
-        """Process every step that is due at ``now``.
+        """Process every step that is due at ``now``, or the next one if it is :meth:`ready`.
 
         Returns ``(outgoing, acks)``: the fusion messages to publish for the new step
         and the acks of buffered messages fused now. Finished steps are collected for
@@ -176,7 +200,10 @@ class RobotRuntime:
         """
         due = self.clock.due_step(now)
         if due <= self.agent.step:
-            return [], []
+            if not self.ready(now):
+                return [], []
+            due = self.agent.step + 1
+            self.early_steps += 1
         self._finish(self.record)
         while self.agent.step < due:
             k = self.agent.step + 1
@@ -250,4 +277,5 @@ class RobotRuntime:
         """Counters, lambda and omega as a plain dict."""
         d = self.agent.diagnostics()
         d.update(self.counters.snapshot(self.agent))
+        d["early_steps"] = self.early_steps
         return d

@@ -322,3 +322,119 @@ def test_the_step_of_a_stamp_is_the_first_step_that_holds_it():
     for s in stamps:
         k = clock.step_of(s)
         assert clock.in_step(s, k) and not clock.in_step(s, k - 1), (s, k)
+
+
+def _early_pair(sc, early, success_prob=1.0):
+    kw = dict(start_time=T0, seed=5, early_window=0.5 * sc.dt if early else 0.0, success_prob=success_prob)
+    return RobotRuntime(sc, "robot1", **kw), RobotRuntime(sc, "robot2", **kw)
+
+
+def test_a_step_whose_inputs_are_in_is_processed_at_once_with_the_result_of_processing_it_on_time():
+    """With an early window, step k is processed as soon as every sensor's measurement of the step
+    and the neighbour's step-(k-1) message are in (here 1 ms after t_k) instead of t_k + latency:
+    the same estimates, local records and messages, bit for bit, as a pair that waits."""
+    sc = load_scenario(HW)
+    rec = simulate(sc, 6, steps=8)
+    early, ontime = _early_pair(sc, True), _early_pair(sc, False)
+    for k in range(1, 9):
+        outs = {}
+        for pair, dt_after in ((early, 1e-3), (ontime, None)):
+            a, b = pair
+            feed(a, sc, rec, "robot1", k)
+            feed(b, sc, rec, "robot2", k)
+            now = a.step_time(k) + (a.latency if dt_after is None else dt_after)
+            assert a.ready(now) == b.ready(now) == (dt_after is not None and k > 1)   # step 1: no step-0 messages
+            if k == 1:
+                now = a.step_time(k) + a.latency
+            ma, _ = a.tick(now)
+            mb, _ = b.tick(now)
+            assert a.agent.step == b.agent.step == k
+            a.on_ack(b.on_fusion_message(ma[0], now), now)
+            b.on_ack(a.on_fusion_message(mb[0], now), now)
+            outs[dt_after is None] = (ma[0], mb[0], a.take_local()[0], b.take_local()[0])
+        for e, o in zip(outs[False][:2], outs[True][:2]):
+            np.testing.assert_array_equal(e.Lambda, o.Lambda)
+            np.testing.assert_array_equal(e.zeta, o.zeta)
+        for e, o in zip(outs[False][2:], outs[True][2:]):
+            np.testing.assert_array_equal(e.mean, o.mean)
+            np.testing.assert_array_equal(e.cov, o.cov)
+            assert e.measurements == o.measurements and e.measurements
+    for (x, y) in zip(early, ontime):
+        np.testing.assert_array_equal(x.agent.moments()[1], y.agent.moments()[1])
+        assert x.early_steps == 7 and y.early_steps == 0
+        assert x.diagnostics()["early_steps"] == 7
+
+
+@pytest.mark.parametrize("missing", ["sensor", "message", "old_stamp", "before_t_k"])
+def test_a_step_waits_for_its_time_while_an_input_may_still_come(missing):
+    """Not ready: a sensor has no measurement in the step yet; the neighbour's step-(k-1) message
+    is not in; the sensor's only measurement is older than the window (another one may follow
+    within the step); or t_k has not come. The step is then processed at t_k + latency."""
+    sc = load_scenario(HW)
+    rec = simulate(sc, 7, steps=3)
+    a, b = _early_pair(sc, True)
+    feed(a, sc, rec, "robot1", 1)
+    feed(b, sc, rec, "robot2", 1)
+    now = a.step_time(1) + a.latency
+    a.tick(now)
+    mb, _ = b.tick(now)
+    if missing != "message":
+        a.on_fusion_message(mb[0], now)
+    t2 = a.step_time(2)
+    for i, m in enumerate(rec.measurements["robot1"][1]):
+        if missing == "sensor" and i == 0:
+            continue
+        sensor = next(s for s in sc.robots["robot1"].sensors if m.model in s.models)
+        t = t2 - (0.6 * a.dt if missing == "old_stamp" and i == 0 else 0.0)
+        assert a.on_measurement(t, "sim", 200 + i, sensor.kind, [v.name for v in m.model.variables], -1, m.value,
+                                m.model.R.ravel()) == "queued"
+    now = t2 - 1e-3 if missing == "before_t_k" else t2 + 1e-3
+    assert not a.ready(now)
+    assert a.tick(now) == ([], []) and a.agent.step == 1
+    if missing == "before_t_k":
+        assert a.ready(t2 + 1e-3)        # complete once t_2 has come
+    out, _ = a.tick(t2 + a.latency)      # on time: processed with what is in
+    assert a.agent.step == 2 and out[0].step == 2 and a.early_steps == 0
+    n = len(rec.measurements["robot1"][1])
+    assert len(a.record.measurements) == (n - 1 if missing == "sensor" else n)
+
+
+def test_a_dropped_neighbour_message_counts_as_in_for_processing_early():
+    """The link's drop draw is the message's outcome: nothing more can come for its step."""
+    sc = load_scenario(HW)
+    rec = simulate(sc, 8, steps=30)
+    a, b = _early_pair(sc, True, success_prob=0.5)
+    for k in range(1, 31):
+        feed(a, sc, rec, "robot1", k)
+        feed(b, sc, rec, "robot2", k)
+        now = a.step_time(k) + (a.latency if k == 1 else 1e-3)
+        ma, _ = a.tick(now)
+        mb, _ = b.tick(now)
+        assert a.agent.step == k and b.agent.step == k
+        a.on_fusion_message(mb[0], now)
+        b.on_fusion_message(ma[0], now)
+    assert a.links["robot2"]["dropped"] > 5 and a.early_steps == b.early_steps == 29
+
+
+def test_the_last_sensor_of_a_step_makes_it_ready():
+    """The completeness check follows each queued measurement (it is cached per step)."""
+    sc = load_scenario(HW)
+    rec = simulate(sc, 9, steps=3)
+    a, b = _early_pair(sc, True)
+    feed(a, sc, rec, "robot1", 1)
+    feed(b, sc, rec, "robot2", 1)
+    now = a.step_time(1) + a.latency
+    a.tick(now)
+    mb, _ = b.tick(now)
+    a.on_fusion_message(mb[0], now)
+    t2 = a.step_time(2)
+    ms = rec.measurements["robot1"][1]
+    for i, m in enumerate(ms):
+        assert not a.ready(t2 + 1e-3)
+        sensor = next(s for s in sc.robots["robot1"].sensors if m.model in s.models)
+        a.on_measurement(t2 - 0.1 * a.dt, "sim", 300 + i, sensor.kind, [v.name for v in m.model.variables], -1,
+                         m.value, m.model.R.ravel())
+    assert a.ready(t2 + 1e-3)
+    a.tick(t2 + 1e-3)
+    assert a.agent.step == 2 and a.early_steps == 1 and len(a.record.measurements) == len(ms)
+    assert not a.ready(a.step_time(3) + 1e-3)      # a new step: nothing of it in yet
