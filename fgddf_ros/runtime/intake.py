@@ -17,6 +17,7 @@ import numpy as np
 from ..engine import Measurement
 from ..engine.errors import FgddfError, InputError
 from ..engine.models import LinearMeasurement, RangeBearing
+from .clock import TIME_EPS
 
 
 #: models with a message-specific R kept at most (an attacker sending 10^5 distinct valid R
@@ -156,12 +157,13 @@ class MeasurementIntake:
 
     def complete(self, k, window):
         """Whether every sensor model of the robot has a measurement of step ``k`` stamped after
-        :math:`t_k - \\text{window}`.
+        :math:`t_k - \\text{window}` (by more than 2 TIME_EPS).
 
         A producer that delivers each sensor's measurements in order and at least ``window``
         apart (the Vicon node's rate limit ``~min_period``, 0.5 dt by default) sends no other
         measurement of that sensor stamped in step ``k`` after such a one, so the step's
-        measurement set is final."""
+        measurement set is final. One stamped exactly :math:`t_k - \\text{window}` does not
+        count: the next one may be stamped :math:`t_k`."""
         c = self._complete
         if c is None or c[0] != k or c[1] != window:   # once per step; queue() keeps it up to date
             c = self._complete = (k, window, {p[4] for p in self.pending
@@ -169,7 +171,9 @@ class MeasurementIntake:
         return len(c[2]) == len(self.models)
 
     def _in_window(self, stamp, k, window):
-        return stamp > self.clock.step_time(k) - window and self.clock.in_step(stamp, k)
+        # 2 TIME_EPS inside: a step holds stamps up to t_k + TIME_EPS, and a measurement stamped exactly
+        # t_k - window (a 100 Hz mocap under a 0.5 dt rate limit) is followed by one stamped t_k
+        return stamp > self.clock.step_time(k) - window + 2.0 * TIME_EPS and self.clock.in_step(stamp, k)
 
     def take(self, k):
         """The queued measurements of step ``k`` and earlier, in (stamp, source, seq) order."""

@@ -365,11 +365,12 @@ def test_a_step_whose_inputs_are_in_is_processed_at_once_with_the_result_of_proc
         assert x.diagnostics()["early_steps"] == 7
 
 
-@pytest.mark.parametrize("missing", ["sensor", "message", "old_stamp", "before_t_k"])
+@pytest.mark.parametrize("missing", ["sensor", "message", "old_stamp", "window_edge", "before_t_k"])
 def test_a_step_waits_for_its_time_while_an_input_may_still_come(missing):
     """Not ready: a sensor has no measurement in the step yet; the neighbour's step-(k-1) message
     is not in; the sensor's only measurement is older than the window (another one may follow
-    within the step); or t_k has not come. The step is then processed at t_k + latency."""
+    within the step), or stamped on its edge t_k - window (a 100 Hz mocap under the Vicon node's
+    0.5 dt rate limit: the next one is stamped t_k); or t_k has not come. The step is then processed at t_k + latency."""
     sc = load_scenario(HW)
     rec = simulate(sc, 7, steps=3)
     a, b = _early_pair(sc, True)
@@ -385,7 +386,8 @@ def test_a_step_waits_for_its_time_while_an_input_may_still_come(missing):
         if missing == "sensor" and i == 0:
             continue
         sensor = next(s for s in sc.robots["robot1"].sensors if m.model in s.models)
-        t = t2 - (0.6 * a.dt if missing == "old_stamp" and i == 0 else 0.0)
+        t = t2 - (0.6 * a.dt if missing == "old_stamp" and i == 0 else 0.0) \
+            - (a.early_window - 1e-6 if missing == "window_edge" else 0.0)   # ns stamps: within 1 us of it
         assert a.on_measurement(t, "sim", 200 + i, sensor.kind, [v.name for v in m.model.variables], -1, m.value,
                                 m.model.R.ravel()) == "queued"
     now = t2 - 1e-3 if missing == "before_t_k" else t2 + 1e-3
