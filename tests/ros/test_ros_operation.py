@@ -177,6 +177,32 @@ def final_counts(col, robot):
     return col.diag[robot][-1][1]
 
 
+def _inputs(col, robot, e):
+    """A step's inputs: its measurements by content (variables, stamp: the Vicon node numbers them
+    in its subscriber threads' order, which differs between runs) and the fusion messages it fused."""
+    by_seq = {m.seq: (tuple(m.variables), m.header.stamp.to_nsec()) for m in col.meas[robot] if m.source != "flood"}
+    return sorted(by_seq.get(q) for q in e.measurement_seqs), list(e.fused_senders), list(e.fused_seqs)
+
+
+def same_inputs_same_estimates(a, b):
+    """Steps, from the first, at which the team's inputs were the same in runs ``a`` and ``b`` (a
+    robot's messages carry its state, so every robot's inputs up to step k decide step k); asserts
+    that every robot's estimate of those steps is the same to 1e-9. Returns (steps, the first
+    difference or None)."""
+    runs = [{r: by_step(run.est[r]) for r in ROBOTS} for run in (a, b)]
+    same = 0
+    for k in sorted(set.intersection(*(set(run[r]) for run in runs for r in ROBOTS))):
+        diff = [r for r in ROBOTS if _inputs(a, r, runs[0][r][k]) != _inputs(b, r, runs[1][r][k])]
+        if diff:   # after a timing difference the two runs may differ legitimately
+            return same, (k, diff[0], [_inputs(c, diff[0], rs[diff[0]][k]) for c, rs in zip((a, b), runs)])
+        for r in ROBOTS:
+            x, y = runs[0][r][k], runs[1][r][k]
+            d = np.abs(np.array(x.mean) - np.array(y.mean)).max()
+            assert d <= 1e-9 * max(1.0, np.abs(x.mean).max()), (r, k, d)
+        same += 1
+    return same, None
+
+
 @pytest.fixture(scope="module")
 def two_runs(ros_master, rospy_node):
     env, d = ros_master
@@ -215,18 +241,8 @@ def test_same_seeds_give_identical_measurements_and_estimates(two_runs):
         common = set(ma) & set(mb)
         assert len(common) >= 0.95 * max(len(ma), len(mb)) and len(common) > 300, (len(ma), len(mb), len(common))
         assert all(ma[k] == mb[k] for k in common)   # bit-identical noise per (sensor, stamp)
-        ea, eb = by_step(a.est[r]), by_step(b.est[r])
-        same = 0
-        for k in sorted(set(ea) & set(eb)):
-            x, y = ea[k], eb[k]
-            if list(x.measurement_seqs) == list(y.measurement_seqs) and \
-                    list(x.fused_senders) == list(y.fused_senders) and len(x.fused_seqs) == len(y.fused_seqs):
-                d = np.abs(np.array(x.mean) - np.array(y.mean)).max()
-                assert d <= 1e-9 * max(1.0, np.abs(x.mean).max()), (r, k, d)
-                same += 1
-            else:
-                break   # after a timing difference the two runs may differ legitimately
-        assert same >= 40, (r, same)   # half the run; a timing difference later is legitimate
+    same, differ = same_inputs_same_estimates(a, b)
+    assert same >= 40, (same, differ)   # half the run; a timing difference later is legitimate
 
 
 def test_last_estimate_and_diagnostics_survive_sigint(two_runs):
@@ -424,8 +440,8 @@ def test_a_flood_of_garbage_is_counted_and_changes_nothing(two_runs, ros_master,
     """10^4 malformed messages - 2,500 each of fusion messages, acks, measurements and poses - into
     the running team (check_publisher off, so that the content checks are what stops them): both
     nodes stay alive, every fusion message and measurement is counted under the reason it was
-    built with, nothing forged is acked as fused, and robot2's estimates equal the clean run's
-    (same seeds and bag) to 1e-9 wherever the two runs used the same inputs."""
+    built with, nothing forged is acked as fused, and the robots' estimates equal the clean run's
+    (same seeds and bag) to 1e-9 wherever the team used the same inputs."""
     env, d = ros_master
     sent = {}
     t = {}
@@ -459,16 +475,10 @@ def test_a_flood_of_garbage_is_counted_and_changes_nothing(two_runs, ros_master,
     genuine = lambda col_: {(tuple(m.variables), m.header.stamp.to_nsec()) for m in col_.meas["robot2"]
                             if m.source != "flood" and m.header.stamp.to_sec() <= T0 + 7.9}
     assert genuine(col) == genuine(clean)
-    ea, eb = by_step(clean.est["robot2"]), by_step(col.est["robot2"])
-    same = 0
-    for k in sorted(set(ea) & set(eb)):
-        x, y = ea[k], eb[k]
-        if list(x.measurement_seqs) == list(y.measurement_seqs) and list(x.fused_seqs) == list(y.fused_seqs):
-            assert np.abs(np.array(x.mean) - np.array(y.mean)).max() <= 1e-9 * max(1.0, np.abs(x.mean).max()), k
-            same += 1
-        else:
-            break
-    assert same >= 40, same   # half the run; after a timing difference the runs may differ legitimately
+    same, differ = same_inputs_same_estimates(clean, col)
+    print("flood: the team's inputs were the same for %d steps; then %s" % (same, differ))
+    # half the run; after a timing difference the runs may differ legitimately
+    assert same >= 40, (same, "first step with other inputs (step, robot, inputs clean / flood):", differ)
     assert not any(seq >= 10 ** 6 for e in col.est["robot2"] for seq in e.fused_seqs)
     print("flood: %d messages in %.1f s; robot2 counted %s" % (sum(sent.values()), t["flood"],
           {k: v for k, v in c.items() if "rejected" in k or k in ("unknown_sender", "robot1/late_ack")}))
