@@ -21,4 +21,5 @@ uint32[] confirmed_seqs         # ... their seq numbers
 bool[] confirmed_delivered      # ... and whether the ack said fused (counters; no filter depends on acks)
 string[] sent_recipients        # own fusion messages sent in this step (none in a caught-up step): recipients ...
 uint32[] sent_seqs              # ... and their seq numbers
+float64 processed               # ROS time on the node's clock (~clock_offset included) at which the step was processed and its fusion messages sent (0: unknown, older bags)
 string phase                    # "local": prediction and the step's measurements, before any fusion; "fused": after the fusion window (empty in older bags: fused)

@@ -1,14 +1,15 @@
 """Fusion latency of a recorded run: from a sender's send to the recipient's fusion.
 
-A robot sends its step-``k`` fusion messages when its own clock reads the processing time
-:math:`t_k + L_s` (``latency`` of its settings), and the recipient stamps its ack with its
-own clock when it fuses (or rejects) the message. With the clock offsets :math:`o` of the
-settings (``clock_offset``: a node reads true time + o), both are brought to true time:
+A robot sends its step-``k`` fusion messages when it processes step ``k``, at :math:`p_k` on
+its own clock: recorded in its estimates (``processed``), else (older bags) the latest
+processing time :math:`t_k + L_s` (``latency`` of its settings). The recipient stamps its ack
+with its own clock when it fuses (or rejects) the message. With the clock offsets :math:`o`
+of the settings (``clock_offset``: a node reads true time + o), both are brought to true time:
 
-.. math:: \\ell = (a - o_r) - (t_k + L_s - o_s)
+.. math:: \\ell = (a - o_r) - (p_k - o_s)
 
-with :math:`a` the ack's stamp. :math:`\\ell` is the delay from the scheduled send to the
-fusion: transport, queueing and the recipient's scheduling; a message that arrives before the
+with :math:`a` the ack's stamp. :math:`\\ell` is the delay from the send to the fusion:
+transport, queueing and the recipient's scheduling; a message that arrives before the
 recipient reached step k waits (buffered), so :math:`\\ell` also holds the clock offsets
 between robots that the settings do not know of.
 """
@@ -18,8 +19,8 @@ import numpy as np
 def fusion_latencies(bag, dt):
     """``{"sender->recipient": array of seconds}`` of every fused message (see the module docstring).
 
-    Uses the last recorded settings of each robot (``start_time``, ``latency``, ``clock_offset``);
-    acks of robots without settings are skipped.
+    Uses the last recorded settings of each robot (``start_time``, ``latency``, ``clock_offset``)
+    and the processing times its estimates carry; acks of robots without settings are skipped.
     """
     out = {}
     for (acker, sender), acks in bag.acks.items():
@@ -28,7 +29,12 @@ def fusion_latencies(bag, dt):
             continue
         o_r, o_s = float(rs.get("clock_offset", 0.0)), float(ss.get("clock_offset", 0.0))
         t0, lat = float(ss["start_time"]), float(ss["latency"])
-        ell = [(a.stamp - o_r) - (t0 + a.step * dt + lat - o_s) for a in acks if a.fused]
+        sent = {e.step: e.processed for recs in (bag.estimates, bag.local_estimates)
+                for e in recs.get(sender, []) if e.processed}
+
+        def send_time(k):
+            return sent.get(k, t0 + k * dt + lat)
+        ell = [(a.stamp - o_r) - (send_time(a.step) - o_s) for a in acks if a.fused]
         out["%s->%s" % (sender, acker)] = np.asarray(ell, dtype=float)
     return out
 

@@ -123,6 +123,11 @@ class Link:
         self.omega = None
         self.last_stamp = None
 
+    def prior_account(self, step):
+        """The account of a static link at the start: its common prior, held by both ends alike,
+        is the first common part (docs/conservative.md)."""
+        return LinkStep(step, PRIOR, own=self.prior, clean=True)
+
     def _open_step(self):
         self.mode = NOT_FUSED
         self.peer = None
@@ -249,7 +254,7 @@ class Agent:
                 link.predictor = InformationFilter(cp, {v: dynamics[v] for v in common},
                                                    label="%s: channel filter to %s" % (self.name, nb))
                 if link.static:   # (dynamic links: the first exchange is by CI, docs/conservative.md)
-                    link.previous = LinkStep(self.step, PRIOR, own=link.prior, clean=True)
+                    link.previous = link.prior_account(self.step)
             self.links[nb] = link
         if holders is None:
             holders = {v: {self.name} | {nb for nb, l in self.links.items() if v in l.common}
@@ -308,7 +313,7 @@ class Agent:
         self.filter.step = step
         for link in self.links.values():
             if link.previous is not None:   # static links: the prior is the first common part
-                link.previous = LinkStep(step, PRIOR, own=link.prior, clean=True)
+                link.previous = link.prior_account(step)
 
     def predict(self, to_step=None, controls=None):
         """Predict to ``to_step`` (default: the next step), one step of the models at a time.

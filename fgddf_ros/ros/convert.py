@@ -100,6 +100,7 @@ def estimate_to_msg(rec, frame_id="world"):
     out.sent_recipients = [r for r, _ in rec.sent or []]
     out.sent_seqs = [q for _, q in rec.sent or []]
     out.phase = rec.phase
+    out.processed = float(rec.processed or 0.0)
     return out
 
 

@@ -42,6 +42,10 @@ class EstimateRecord:
         fusion; ``/<robot>/estimate_local``).
     received : float or None
         When a recorder received it (bag time), if known.
+    processed : float or None
+        ROS time on the robot's clock at which the step was processed (its fusion messages were
+        sent then: at :math:`t_k` + latency at the latest, earlier when its inputs were in); None
+        when unknown (older bags, offline runs).
     confirmed : list of (recipient, seq, delivered) or None
         The robot's own messages of this step whose ack it applied (in time), and what the
         ack said; None when unknown (bags recorded before this field existed).
@@ -63,6 +67,7 @@ class EstimateRecord:
     sent: Optional[List[Tuple[str, int]]] = field(default_factory=list)
     phase: str = "fused"
     received: Optional[float] = None
+    processed: Optional[float] = None
 
     def block(self, name):
         """The slice of variable ``name`` in :attr:`mean` (exact name)."""

@@ -210,6 +210,7 @@ class RobotRuntime:
             self.agent.predict()
             use = self.intake.take(k)
             rec = self._new_record(k)
+            rec.processed = now
             if use and self.nis:   # gross errors (motion-capture glitches) left out, counted per sensor
                 kept = self.agent.gate_measurements([p[3] for p in use], self.nis)
                 if len(kept) < len(use):
@@ -227,6 +228,7 @@ class RobotRuntime:
                 self.counters.steps_without_fusion += 1
                 self._finish(rec)
         loc = self._new_record(due)   # the due step before any fusion: published at once
+        loc.processed = now
         loc.mean, loc.cov = self.agent.moments()
         loc.deflation, loc.measurements, loc.phase = self.agent.lam, list(self.record.measurements), "local"
         self.local.append(loc)

@@ -83,7 +83,7 @@ def decode_estimate(msg):
                    if hasattr(msg, "confirmed_seqs") else None),
         sent=(list(zip(msg.sent_recipients, [int(x) for x in msg.sent_seqs]))
               if hasattr(msg, "sent_seqs") else None),
-        phase=getattr(msg, "phase", "") or "fused")
+        phase=getattr(msg, "phase", "") or "fused", processed=getattr(msg, "processed", 0.0) or None)
 
 
 def decode_measurement(msg, robot):

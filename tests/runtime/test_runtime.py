@@ -352,6 +352,7 @@ def test_a_step_whose_inputs_are_in_is_processed_at_once_with_the_result_of_proc
             a.on_ack(b.on_fusion_message(ma[0], now), now)
             b.on_ack(a.on_fusion_message(mb[0], now), now)
             outs[dt_after is None] = (ma[0], mb[0], a.take_local()[0], b.take_local()[0])
+            assert outs[dt_after is None][2].processed == now == a.record.processed   # when its messages went out
         for e, o in zip(outs[False][:2], outs[True][:2]):
             np.testing.assert_array_equal(e.Lambda, o.Lambda)
             np.testing.assert_array_equal(e.zeta, o.zeta)
