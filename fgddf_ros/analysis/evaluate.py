@@ -115,12 +115,17 @@ def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05, truth=None):
 
 def publish_delays(bag):
     """Per robot: p50/p95/max [s] from a step's time to the recorder's receipt of its first
-    published estimate (phase ``local``), and the same for the fused one (``/<robot>/estimate``)."""
+    published estimate (phase ``local``), the same for the fused one (``/<robot>/estimate``), and
+    (``processed``) from a step's time to its processing on the node's clock (the recorder's own
+    delay left out; bags that carry ``Estimate.processed``)."""
     out = {}
     for robot, recs in bag.local_estimates.items():
         row = {}
-        for phase, rs in (("local", recs), ("fused", bag.estimates.get(robot, []))):
-            d = np.array([e.received - e.stamp for e in rs if e.received is not None])
+        fused = bag.estimates.get(robot, [])
+        for phase, d in (("local", [e.received - e.stamp for e in recs if e.received is not None]),
+                         ("fused", [e.received - e.stamp for e in fused if e.received is not None]),
+                         ("processed", [e.processed - e.stamp for e in recs if e.processed])):
+            d = np.array(d)
             if d.size:
                 row[phase] = {"p50": float(np.percentile(d, 50)), "p95": float(np.percentile(d, 95)),
                               "max": float(d.max()), "n": int(d.size)}
@@ -170,12 +175,14 @@ def print_summary(summary):
     loc = summary.get("local")
     if loc:
         print("\nbefore fusion (phase local, /<robot>/estimate_local) vs fused (/<robot>/estimate): position RMSE [m] "
-              "and the delay from a step's time to the estimate's receipt by the recorder")
+              "and the delay from a step's time to its processing on the node's clock and to the estimate's "
+              "receipt by the recorder")
         rows = []
         for robot, rr in loc["robots"].items():
             fused = summary["robots"].get(robot, {}).get("variables", {})
             pd = loc["publish_delay"].get(robot, {})
-            delay = " / ".join("%s p95 %.0f ms" % (ph, 1e3 * pd[ph]["p95"]) for ph in ("local", "fused") if ph in pd)
+            delay = " / ".join("%s p95 %.0f ms" % (ph, 1e3 * pd[ph]["p95"]) for ph in ("processed", "local", "fused")
+                               if ph in pd)
             for name, d in rr["variables"].items():
                 if d.get("evaluated_steps"):
                     rows.append([robot, name, fmt(d["rmse"]), fmt(fused.get(name, {}).get("rmse")), delay])

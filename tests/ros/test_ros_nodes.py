@@ -14,7 +14,7 @@ import pytest
 
 from fgddf_ros.ros import processes
 from fgddf_ros.analysis.bagio import read_bag
-from fgddf_ros.analysis.evaluate import scenario_of
+from fgddf_ros.analysis.evaluate import publish_delays, scenario_of
 from fgddf_ros.analysis.replay import REPLAY_RTOL, ReplayCheck, reconstruct
 from fgddf_ros.scenario.loader import load_scenario
 from fgddf_ros.programs.experiment import default_warmup
@@ -138,6 +138,14 @@ def test_replay_equivalence_hs_cf(hs_cf_bag):
         both = [e for e in bag.estimates[robot] if e.step in local]
         assert len(both) >= 40 and all(local[e.step].received <= e.received for e in both)
         assert all(local[e.step].phase == "local" and e.phase == "fused" for e in both)
+        # a step is processed at its time at the earliest and t_k + latency at the latest (plus the
+        # scheduling delay of a loaded machine), earlier than that when its inputs were in
+        lat = float(bag.settings[robot]["latency"])
+        early = [e.processed - e.stamp for e in bag.local_estimates[robot] if e.processed]
+        assert len(early) >= 40 and min(early) >= -1e-4 and max(early) <= lat + 0.5, (min(early), max(early))
+        assert all(local[e.step].processed == e.processed for e in both)
+        assert sum(1 for d in early if d < lat - 1e-3) >= 1, sorted(early)[:5]
+        assert publish_delays(bag)[robot]["processed"]["n"] == len(early)
         fused += sum(len(rec.fused) for rec, _, _ in res)
         assert sum(1 for rec, _, _ in res if rec.measurements) >= 30
     assert fused >= 60
