@@ -17,8 +17,8 @@ Private parameters (``~name``, type, default):
 * ``~latency`` (float s, 0.3 dt): a step is processed at the latest this long after its time.
 * ``~sensor_min_period`` (float s, 0.5 dt; 0: never early): a step is processed as soon as its
   inputs are final, before ``t_k + latency``: ``t_k`` has come, every sensor of the robot has
-  delivered a measurement stamped in ``(t_k - sensor_min_period, t_k]`` and a valid message of
-  step k-1 came from every neighbour. It must not exceed the measurement producer's rate limit
+  delivered a measurement stamped in ``(t_k - sensor_min_period, t_k]`` (sensors silent for 10
+  steps are not waited for) and a valid message of step k-1 came from every neighbour. It must not exceed the measurement producer's rate limit
   (the Vicon node's ``~min_period``, 0.5 dt by default): a producer that sends a sensor's
   measurements closer together than this may have one for step k after the step was processed
   (counted ``stale``). The estimate is the one of processing at ``t_k + latency`` with the same

@@ -25,6 +25,9 @@ from .clock import TIME_EPS
 MODEL_CACHE = 64
 #: measurement sources whose numbering is followed at most (for ``missing``)
 MAX_SOURCES = 64
+#: steps without a measurement after which a sensor is no longer waited for by :meth:`complete`
+#: (a target out of the motion capture's view: 1 s at 10 Hz)
+SILENT_STEPS = 10
 
 
 class MeasurementRejected(InputError):
@@ -56,6 +59,8 @@ class MeasurementIntake:
         self.pending = []      # (stamp, source, seq, Measurement, sensor key or None)
         self.last_seq = {}     # source -> highest seq accepted (missing measurements)
         self._complete = None  # (k, window, sensor keys with a measurement in the window): complete()
+        self.last_step = {}    # sensor key -> last step that took a measurement of it
+        self.start_step = 0    # the robot's start step (sensors count as heard then)
 
     @staticmethod
     def _model_table(sc, robot):
@@ -156,8 +161,10 @@ class MeasurementIntake:
             c[2].add(key)
 
     def complete(self, k, window):
-        """Whether every sensor model of the robot has a measurement of step ``k`` stamped after
-        :math:`t_k - \\text{window}` (by more than 2 TIME_EPS).
+        """Whether every sensor model of the robot that is not silent has a measurement of step
+        ``k`` stamped after :math:`t_k - \\text{window}` (by more than 2 TIME_EPS). Silent: no
+        measurement of it in the last :data:`SILENT_STEPS` steps (counted from the start step); a
+        silent sensor that resumes may lose its first measurement (counted ``stale``).
 
         A producer that delivers each sensor's measurements in order and at least ``window``
         apart (the Vicon node's rate limit ``~min_period``, 0.5 dt by default) sends no other
@@ -166,9 +173,10 @@ class MeasurementIntake:
         count: the next one may be stamped :math:`t_k`."""
         c = self._complete
         if c is None or c[0] != k or c[1] != window:   # once per step; queue() keeps it up to date
+            expected = {key for key in self.models if self.last_step.get(key, self.start_step) >= k - SILENT_STEPS}
             c = self._complete = (k, window, {p[4] for p in self.pending
-                                              if p[4] is not None and self._in_window(p[0], k, window)})
-        return len(c[2]) == len(self.models)
+                                              if p[4] is not None and self._in_window(p[0], k, window)}, expected)
+        return c[3] <= c[2]
 
     def _in_window(self, stamp, k, window):
         # 2 TIME_EPS inside: a step holds stamps up to t_k + TIME_EPS, and a measurement stamped exactly
@@ -179,6 +187,9 @@ class MeasurementIntake:
         """The queued measurements of step ``k`` and earlier, in (stamp, source, seq) order."""
         use = [p for p in self.pending if self.clock.in_step(p[0], k)]
         self._complete = None
+        for p in use:
+            if p[4] is not None:
+                self.last_step[p[4]] = k
         if use:
             self.pending = [p for p in self.pending if not self.clock.in_step(p[0], k)]
             use.sort(key=lambda p: (p[0], p[1], p[2]))

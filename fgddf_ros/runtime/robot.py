@@ -41,8 +41,8 @@ class RobotRuntime:
         Seconds; default ``0.3 dt`` and 0 (see the module docstring).
     early_window : float, optional
         Seconds; 0 (default) processes every step at its time. Above 0, :meth:`tick` processes
-        the next step as soon as its inputs are final (:meth:`ready`): every sensor has delivered
-        a measurement stamped in :math:`(t_k - \\text{early\\_window}, t_k]` and every neighbour's
+        the next step as soon as its inputs are final (:meth:`ready`): every sensor (but those
+        silent for :data:`~.intake.SILENT_STEPS` steps) has delivered a measurement stamped in :math:`(t_k - \\text{early\\_window}, t_k]` and every neighbour's
         step-:math:`(k-1)` message is in. The result is the one of processing at :math:`t_k +`
         latency with the same inputs; it comes earlier.
     max_buffer : int
@@ -71,6 +71,7 @@ class RobotRuntime:
             raise InputError("success_prob must be in [0, 1], got %r" % (self.success_prob,))
         self.counters = Counters(self.agent.links)
         self.intake = MeasurementIntake(scenario, robot, self.clock, self.counters)
+        self.intake.start_step = self.agent.step
         self.protocol = MessageProtocol(self.agent, self.clock, self.counters, self.success_prob,
                                         drop_generators(scenario, robot, self.agent.links, seed), max_buffer,
                                         self._record_fused, scenario.integrity.future_steps,
@@ -168,6 +169,7 @@ class RobotRuntime:
         (see :meth:`~fgddf_ros.engine.agent.Agent.start_at`).
         """
         self.agent.start_at(step)
+        self.intake.start_step = self.agent.step
         self.record = self._new_record(self.agent.step)
         self._fill_record()
         old = self.intake.take(self.agent.step)

@@ -441,3 +441,41 @@ def test_the_last_sensor_of_a_step_makes_it_ready():
     a.tick(t2 + 1e-3)
     assert a.agent.step == 2 and a.early_steps == 1 and len(a.record.measurements) == len(ms)
     assert not a.ready(a.step_time(3) + 1e-3)      # a new step: nothing of it in yet
+
+
+def test_a_sensor_silent_for_ten_steps_is_no_longer_waited_for():
+    """A target out of the motion capture's view: its sensor sends nothing. For SILENT_STEPS steps
+    the robot still waits for it (t_k + latency), then processes without it as soon as the others
+    are in; the first measurement after the silence is waited for again."""
+    from fgddf_ros.runtime.intake import SILENT_STEPS
+    sc = load_scenario(HW)
+    n = SILENT_STEPS + 4
+    rec = simulate(sc, 10, steps=n + 1)
+    a, b = _early_pair(sc, True)
+    silent = rec.measurements["robot1"][0][0].model      # robot1's first sensor goes silent from step 2
+
+    def feed_a(k, with_silent):
+        for i, m in enumerate(rec.measurements["robot1"][k - 1]):
+            if m.model is silent and not with_silent:
+                continue
+            sensor = next(s for s in sc.robots["robot1"].sensors if m.model in s.models)
+            a.on_measurement(a.step_time(k), "sim", 100 * k + i, sensor.kind, [v.name for v in m.model.variables],
+                             -1, m.value, m.model.R.ravel())
+    early = []
+    for k in range(1, n + 1):
+        feed_a(k, k == 1 or k == n)
+        feed(b, sc, rec, "robot2", k)
+        now = a.step_time(k) + 1e-3
+        early.append(a.ready(now))
+        now = now if early[-1] else a.step_time(k) + a.latency
+        ma, _ = a.tick(now)
+        mb, _ = b.tick(now)
+        assert a.agent.step == k
+        a.on_fusion_message(mb[0], now)
+        b.on_fusion_message(ma[0], now)
+    # step 1: no step-0 messages; steps 2 .. 1 + SILENT_STEPS: the sensor last heard at step 1 is waited for
+    assert early[:SILENT_STEPS + 1] == [False] * (SILENT_STEPS + 1)
+    assert all(early[SILENT_STEPS + 1:-1]) and early[-1]        # the last step: all sensors in again
+    # ... and once it is heard again (step n), it is waited for again: step n + 1 without it is not ready
+    feed_a(n + 1, False)
+    assert a.protocol.heard_all(n) and not a.ready(a.step_time(n + 1) + 1e-3)
