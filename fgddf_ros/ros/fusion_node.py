@@ -63,7 +63,9 @@ Topics (relative to the robot namespace ``/<robot>``): subscribes ``measurements
 publishes ``fusion/to_<peer>``, ``fusion/ack_to_<peer>``, ``estimate_local`` (fgddf_ros/Estimate of
 phase ``local``: the step's prediction and measurements, as soon as they are in and at the latest at
 ``t_k + latency``, before any fusion),
-``estimate`` (fgddf_ros/Estimate of phase ``fused``, when the step's fusion window has closed),
+``estimate`` (fgddf_ros/Estimate of phase ``fused``, when the step's fusion window has closed: once
+every neighbour's message of the step is in and every own one acked, at the latest when the next step
+is processed),
 ``settings`` (std_msgs/String, latched YAML: the effective settings and the scenario),
 ``targets/<variable>`` (geometry_msgs/PoseWithCovarianceStamped), ``ellipses``
 (visualization_msgs/MarkerArray, 2-sigma) and ``/diagnostics``.
@@ -234,8 +236,9 @@ class FusionNode:
 
     def _wait_until(self, t, early=False):
         """Wait until ROS time ``t``, a stop request or, with ``early``, until the next step is
-        ready (its inputs are in: :meth:`RobotRuntime.ready`, woken by the callbacks); wall waits
-        are short so SIGINT acts at once."""
+        ready (its inputs are in: :meth:`RobotRuntime.ready`) or the current one's fusion window
+        closed (:meth:`RobotRuntime.close_window`: its fused estimate is to be published), woken
+        by the callbacks; wall waits are short so SIGINT acts at once."""
         wall = rospy.rostime.is_wallclock()
         while self._running():
             now = self.now()
@@ -244,7 +247,7 @@ class FusionNode:
             self.wake.clear()   # cleared before the check: an input after it ends the wait below
             if early:
                 with self.lock:
-                    if self.rt.ready(now):
+                    if self.rt.finished or self.rt.ready(now):   # a closed window, or the next step's inputs
                         return now
             # sim time may run faster than the wall: poll it at 100 Hz; wall time: sleep the rest
             w0 = time.monotonic()
@@ -346,6 +349,8 @@ class FusionNode:
                                                                                    m.auth))
         with self.lock:
             status = self.rt.on_ack(convert.ack_from_msg(m), now, authenticated=ok)
+        if status == "confirmed":
+            self.wake.set()   # the last ack of the step closes its fusion window: publish the fused estimate
         if status == "unauthenticated":
             self.throttle.log("ack_unauthenticated", "%s: ack claiming to be from %r failed authentication, "
                               "ignored and counted" % (self.robot, m.sender))

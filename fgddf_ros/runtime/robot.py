@@ -6,11 +6,13 @@
 (:mod:`fgddf_ros.ros.fusion_node`) only converts messages and calls it under a lock;
 tests and replay drive it with plain objects and explicit times.
 
-A robot processes step ``k`` at ``t_k + latency``: it predicts, adds the measurements
+A robot processes step ``k`` at ``t_k + latency`` (earlier once its inputs are in, with
+``early_window``: :meth:`RobotRuntime.ready`): it predicts, adds the measurements
 stamped in ``(t_{k-1}, t_k]``, publishes its fusion messages for step ``k`` and fuses its
 neighbours' step-``k`` messages until it processes step ``k + 1`` (less ``late_margin``). No robot waits for
 another: there is no barrier. Step ``k``'s :class:`~.records.EstimateRecord` is finished
-when step ``k + 1`` starts (or at shutdown, :meth:`RobotRuntime.flush`); a record of phase
+when step ``k + 1`` starts (or at shutdown, :meth:`RobotRuntime.flush`; with ``early_window``, as
+soon as every message and ack of the step is in: :meth:`RobotRuntime.close_window`); a record of phase
 ``local`` (prediction and the step's measurements, before any fusion) is ready at once
 (:meth:`RobotRuntime.take_local`), so a consumer need not wait for the fusion window.
 """
@@ -44,7 +46,8 @@ class RobotRuntime:
         the next step as soon as its inputs are final (:meth:`ready`): every sensor (but those
         silent for :data:`~.intake.SILENT_STEPS` steps) has delivered a measurement stamped in :math:`(t_k - \\text{early\\_window}, t_k]` and every neighbour's
         step-:math:`(k-1)` message is in. The result is the one of processing at :math:`t_k +`
-        latency with the same inputs; it comes earlier.
+        latency with the same inputs; it comes earlier. A step's fused record is likewise
+        finished as soon as nothing can change it (:meth:`close_window`).
     max_buffer : int
         Future messages kept per link.
     start_step : int
@@ -80,6 +83,7 @@ class RobotRuntime:
         self.record = self._new_record(self.agent.step)
         self._fill_record()
         self.finished = []                     # EstimateRecords waiting to be published
+        self.closed = False                    # the current step's record is finished (close_window)
         self.local = []                        # records of phase local, not yet taken
 
     # -- clock (delegated) ------------------------------------------------------------------
@@ -151,6 +155,30 @@ class RobotRuntime:
         self._fill_record()
         self.finished.append(rec)
 
+    def _finish_current(self):
+        if not self.closed:
+            self._finish(self.record)
+        self.closed = False
+
+    def close_window(self):
+        """Finish the current step's record before the next step starts, once nothing can change
+        it (with ``early_window`` > 0; returns whether it did): a valid message of the step came
+        from every neighbour (:meth:`~.protocol.MessageProtocol.heard_all`) and every own message
+        of the step was acked, so no fusion and no ack is left for it. The fused estimate then
+        goes out without waiting for the next step."""
+        if self.early_window <= 0.0 or self.closed or self.record.processed is None:   # None: the prior
+            return False
+        k = self.agent.step
+        if self.agent.rule.communicates:
+            if not self.protocol.heard_all(k):
+                return False
+            for link in self.agent.links.values():
+                if link.outbox is None or link.outbox.step != k or not link.confirmed:
+                    return False
+        self._finish(self.record)
+        self.closed = True
+        return True
+
     def _record_confirmed(self, recipient, seq, delivered):
         self.record.confirmed.append((recipient, seq, bool(delivered)))
 
@@ -206,7 +234,7 @@ class RobotRuntime:
                 return [], []
             due = self.agent.step + 1
             self.early_steps += 1
-        self._finish(self.record)
+        self._finish_current()
         while self.agent.step < due:
             k = self.agent.step + 1
             self.agent.predict()
@@ -241,7 +269,9 @@ class RobotRuntime:
                 outgoing.append(msg)
                 self.record.sent.append((nb, msg.seq))
                 self.counters.link(nb, "sent")
-        return outgoing, self.protocol.buffered_due(due, now)
+        acks = self.protocol.buffered_due(due, now)
+        self.close_window()   # a robot without neighbours: nothing to wait for
+        return outgoing, acks
 
     def take_local(self):
         """The records of phase ``local`` made since the last call (oldest first); clears the list."""
@@ -255,14 +285,16 @@ class RobotRuntime:
 
     def flush(self):
         """Finish the current step (at shutdown): its estimate goes to the finished records."""
-        self._finish(self.record)
+        self._finish_current()
 
     # -- fusion messages ----------------------------------------------------------------------
     def on_fusion_message(self, msg, now, authenticated=True):
         """Handle a received engine :class:`FusionMessage`; returns the :class:`Ack` or None.
 
         ``authenticated``: the caller's verdict on the sender (team-key HMAC, publisher id)."""
-        return self.protocol.received(msg, now, authenticated)
+        ack = self.protocol.received(msg, now, authenticated)
+        self.close_window()
+        return ack
 
     def on_unauthenticated(self, sender):
         """Count a fusion message whose sender failed authentication (never acked)."""
@@ -274,7 +306,10 @@ class RobotRuntime:
 
     def on_ack(self, ack, now, authenticated=True):
         """Handle an ack of one of this robot's messages; returns a status string."""
-        return self.protocol.ack_received(ack, now, authenticated)
+        status = self.protocol.ack_received(ack, now, authenticated)
+        if status == "confirmed":
+            self.close_window()
+        return status
 
     # -- reading ----------------------------------------------------------------------------------
     def diagnostics(self):

@@ -479,3 +479,42 @@ def test_a_sensor_silent_for_ten_steps_is_no_longer_waited_for():
     # ... and once it is heard again (step n), it is waited for again: step n + 1 without it is not ready
     feed_a(n + 1, False)
     assert a.protocol.heard_all(n) and not a.ready(a.step_time(n + 1) + 1e-3)
+
+
+@pytest.mark.parametrize("missing", [None, "message", "ack"])
+def test_the_fused_estimate_is_finished_once_every_message_and_ack_of_the_step_is_in(missing):
+    """With early processing the fusion window of step k closes as soon as the neighbour's step-k
+    message was fused and the own one acked: the fused record is finished then, equal to the one a
+    pair that waits finishes at step k+1; without the message or the ack it waits for step k+1."""
+    sc = load_scenario(HW)
+    rec = simulate(sc, 11, steps=4)
+    pairs = _early_pair(sc, True), _early_pair(sc, False)
+    got = []
+    for (a, b) in pairs:
+        for k in (1, 2):
+            feed(a, sc, rec, "robot1", k)
+            feed(b, sc, rec, "robot2", k)
+            now = a.step_time(k) + a.latency
+            ma, _ = a.tick(now)
+            mb, _ = b.tick(now)
+            a.take_finished()
+            ack_b = b.on_fusion_message(ma[0], now)
+            if k == 1 or missing != "message":
+                ack_a = a.on_fusion_message(mb[0], now)
+                b.on_ack(ack_a, now)
+            if k == 1 or missing != "ack":
+                a.on_ack(ack_b, now)
+        got.append(a.take_finished())
+        feed(a, sc, rec, "robot1", 3)
+        a.tick(a.step_time(3) + a.latency)
+        got.append(a.take_finished())
+    early_now, early_next, ontime_now, ontime_next = got
+    assert ontime_now == [] and [r.step for r in ontime_next] == [2]
+    if missing:
+        assert early_now == [] and [r.step for r in early_next] == [2]
+        return
+    assert [r.step for r in early_now] == [2] and early_next == []
+    e, o = early_now[0], ontime_next[0]
+    np.testing.assert_array_equal(e.mean, o.mean)
+    np.testing.assert_array_equal(e.cov, o.cov)
+    assert e.fused == o.fused == [("robot2", 2)] and e.confirmed == o.confirmed and e.sent == o.sent
