@@ -10,11 +10,15 @@ fusion ack (``/<robot>/fusion/ack_to_<peer>``), and publishes, at ``~rate`` Hz (
   rejected or late/stale (any other reason), grey nothing yet;
 * ``/team/estimates``: every robot's target estimates (``/<robot>/estimate``, fused) as 2-sigma
   ellipses in the robot's colour (:data:`COLORS`, the same as the fusion nodes' ``ellipses``), so
-  that a played bag, which holds the estimates, shows them too. Private parameters: ``~scenario`` (required),
+  that a played bag, which holds the estimates, shows them too. Estimates are decoded with the
+  definition their publisher sends (rospy.AnyMsg), so a bag recorded with an older
+  ``fgddf_ros/Estimate`` (fewer fields) shows as well. Private parameters: ``~scenario`` (required),
 ``~rate`` (float Hz, 5), ``~topic_prefix`` (the scenario's ``vicon.topic_prefix``).
 """
 import threading
 
+import genpy
+import genpy.dynamic
 import numpy as np
 import rospy
 from geometry_msgs.msg import Point, PoseStamped
@@ -22,7 +26,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from ..engine import Kind
 from ..engine.errors import FgddfError
-from ..msg import Estimate, FusionAck
+from ..msg import FusionAck
 from ..runtime import wire
 from . import params
 
@@ -64,8 +68,9 @@ class TeamView:
                 self.subs.append(rospy.Subscriber("/%s/fusion/ack_to_%s" % (r, s), FusionAck, self._ack,
                                                   callback_args=frozenset((a, b)), queue_size=20))
         self.est = {}        # robot -> last EstimateRecord
+        self.types = {}      # md5sum -> message class generated from the publisher's definition
         for r in sc.robots:
-            self.subs.append(rospy.Subscriber("/%s/estimate" % r, Estimate, self._estimate, queue_size=5))
+            self.subs.append(rospy.Subscriber("/%s/estimate" % r, rospy.AnyMsg, self._estimate, queue_size=5))
         self.pub_est = rospy.Publisher("/team/estimates", MarkerArray, queue_size=2)
         self.pub_truth = rospy.Publisher("/team/truth", MarkerArray, queue_size=2)
         self.pub_links = rospy.Publisher("/team/links", MarkerArray, queue_size=2)
@@ -74,10 +79,19 @@ class TeamView:
         with self.lock:
             self.pos[body] = (m.pose.position.x, m.pose.position.y)
 
-    def _estimate(self, m):
+    def _decode(self, raw):
+        """A received ``fgddf_ros/Estimate`` of any version, by its publisher's definition."""
+        h = raw._connection_header
+        cls = self.types.get(h["md5sum"])
+        if cls is None:
+            classes = genpy.dynamic.generate_dynamic(h["type"], h["message_definition"])
+            cls = self.types[h["md5sum"]] = classes[h["type"]]
+        return cls().deserialize(raw._buff)
+
+    def _estimate(self, raw):
         try:
-            rec = wire.decode_estimate(m)
-        except FgddfError:   # a malformed estimate is not drawn
+            rec = wire.decode_estimate(self._decode(raw))
+        except (FgddfError, KeyError, ValueError, genpy.DeserializationError):   # malformed: not drawn
             return
         if rec.robot in self.sc.robots:
             with self.lock:

@@ -121,6 +121,11 @@ def test_the_team_view_shows_truth_robots_links_and_each_robots_ellipses(view):
     link = last["links"].markers[0]
     assert len(link.points) == 2
     assert (link.color.r, link.color.g, link.color.b) == pytest.approx(OUTCOME_COLORS["fused"])   # p = 1 bag
+    # the bag predates Estimate.processed: the view decodes each publisher's own definition
+    from rosbags.rosbag1 import Reader
+    from fgddf_ros.analysis.bagio import _msgdef_text
+    with Reader(BAG) as rd:
+        assert all("processed" not in _msgdef_text(c) for c in rd.connections if c.msgtype == "fgddf_ros/msg/Estimate")
     by_robot = {}
     for m in last["estimates"].markers:
         by_robot.setdefault(m.ns.split("/")[0], []).append(m)
