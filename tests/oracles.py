@@ -80,6 +80,10 @@ def sensor_of(raw, robot, m):
     raise KeyError(m.sensor)
 
 
+class IncompleteRecording(AssertionError):
+    """A robot used a measurement that the bag does not hold: no centralized oracle can be built."""
+
+
 def team_worst_directions(bag, raw, dt):
     """Worst direction of every recorded estimate against a centralized covariance-form Kalman
     filter that knows everything the team knew:
@@ -91,7 +95,9 @@ def team_worst_directions(bag, raw, dt):
       before it was killed), every measurement stamped in that step (a superset: still a bound).
 
     Returns ``{robot: [(step, worst direction)]}``; worst direction = largest generalized
-    eigenvalue of (recorded information, oracle information) on the robot's variables.
+    eigenvalue of (recorded information, oracle information) on the robot's variables. Raises
+    :class:`IncompleteRecording` when an estimate used a measurement the bag does not hold (the
+    recorder connected late, e.g. over a lossy link).
     """
     from scipy.linalg import eigh
     robots = sorted(bag.estimates)
@@ -111,7 +117,11 @@ def team_worst_directions(bag, raw, dt):
             meas[r].setdefault(m.key, []).append(m)
 
     def used(r, key, t):
-        return [m for m in meas[r][key] if m.stamp <= t + 1e-6][-1]
+        ms = [m for m in meas[r].get(key, []) if m.stamp <= t + 1e-6]
+        if not ms:
+            raise IncompleteRecording("%s used measurement %s #%d at %.3f, which the bag does not hold"
+                                      % (r, key[0], key[1], t))
+        return ms[-1]
 
     by_stamp = {}
     for r in robots:

@@ -319,6 +319,7 @@ class FusionNode:
                                                                        .get("callerid")))
             return
         with self.lock:
+            heard = self.rt.protocol.heard.get(m.sender)
             try:
                 em = convert.fusion_from_msg(m, self.rt.agent.scope)
             except MessageError as e:
@@ -327,8 +328,9 @@ class FusionNode:
             else:
                 ack = self.rt.on_fusion_message(em, now)
                 detail = ""
-        if ack is None or ack.fused or ack.reason == "dropped":
-            self.wake.set()   # the neighbour's message may be the last input the next step waits for
+            # the neighbour's message may be the last input the next step waits for, or close the step
+            if self.rt.protocol.heard.get(m.sender) != heard or self.rt.finished:
+                self.wake.set()
         if ack is None and m.sender not in self.pub_ack:
             self.throttle.log("unknown_sender", "%s: fusion message from unknown sender %r ignored (counted)"
                               % (self.robot, m.sender))

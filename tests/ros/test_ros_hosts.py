@@ -49,7 +49,7 @@ from fgddf_ros.ros import processes  # noqa: E402
 from fgddf_ros.ros.launchgen import record_topics  # noqa: E402
 from fgddf_ros.scenario.loader import load_scenario  # noqa: E402
 
-from oracles import incomplete_measurement_steps, team_worst_directions  # noqa: E402
+from oracles import IncompleteRecording, incomplete_measurement_steps, team_worst_directions  # noqa: E402
 
 HW4 = os.path.join(CONFIG, "hardware_4r7t.yaml")
 HW2 = os.path.join(CONFIG, "hardware_2r5t.yaml")
@@ -172,14 +172,17 @@ def figures(bag, sc, dropped):
         sent = sum(1 for k, e in recs.items() if k in both and any(r == acker for r, _ in e.sent or []))
         links["%s->%s" % (sender, acker)] = {"sent": sent, "fused": sum(a.fused for a in acks if a.step in both),
                                              "not_fused": reasons}
-    wd = team_worst_directions(bag, sc.raw, sc.dt)
+    try:
+        wd = {r: max(w for _, w in s) for r, s in team_worst_directions(bag, sc.raw, sc.dt).items()}
+    except IncompleteRecording as e:   # over a lossy link the recorder may connect after the first measurements
+        wd = {"unavailable": str(e)}
     return {"latency_ms": {k: {kk: (None if vv is None else (vv * 1e3 if kk != "n" else vv)) for kk, vv in v.items()}
                            for k, v in lat.items()},
             "links": links,
             "fused_ratio": sum(v["fused"] for v in links.values()) / float(sum(v["sent"] for v in links.values())),
             "late": sum(v["not_fused"].get("late", 0) for v in links.values()),
             "stale": sum(v["not_fused"].get("stale", 0) for v in links.values()),
-            "worst_direction": {r: max(w for _, w in s) for r, s in wd.items()},
+            "worst_direction": wd,
             "packets_dropped": dropped, "clock_offsets_s": {r: OFFSETS[r] for r in sc.robots},
             # irregular measurement sets (Vicon rate limit, clock offsets moving a stamp into the next
             # step, delays): robot-steps that used fewer measurements than the robot has sensors
@@ -213,6 +216,7 @@ def test_every_robot_node_is_on_its_own_host(runs):
 
 def test_a_team_on_separate_hosts_is_conservative_with_clock_offsets(runs):
     f = runs["offsets"]
+    assert "unavailable" not in f["worst_direction"], f["worst_direction"]   # no loss: a complete recording
     for r, w in f["worst_direction"].items():
         if w > 1 + 1e-6:
             # every exchange two-sided: the claim holds exactly. A message that came too late (stale,

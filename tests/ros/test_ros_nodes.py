@@ -132,11 +132,14 @@ def test_replay_equivalence_hs_cf(hs_cf_bag):
         assert len(res) >= 40
         assert check.scaled <= REPLAY_RTOL, check.line()   # tolerance: tests/analysis/test_bags.py
         # every step was published twice: before fusion (estimate_local, replayed above too) and fused,
-        # the first before the second
+        # the first before the second. The fused one follows as soon as the exchange is complete (a few
+        # ms on loopback), on another topic: the recorder's threads may receive the two in either
+        # order, so the check is the median gap and a bound on any inversion
         assert check.steps_local >= 40, check.line()
         local = {e.step: e for e in bag.local_estimates[robot]}
         both = [e for e in bag.estimates[robot] if e.step in local]
-        assert len(both) >= 40 and all(local[e.step].received <= e.received for e in both)
+        gaps = [e.received - local[e.step].received for e in both]
+        assert len(both) >= 40 and np.median(gaps) >= 0 and min(gaps) >= -0.1, sorted(gaps)[:5]
         assert all(local[e.step].phase == "local" and e.phase == "fused" for e in both)
         # a step is processed at its time at the earliest and t_k + latency at the latest (plus the
         # scheduling delay of a loaded machine), earlier than that when its inputs were in
