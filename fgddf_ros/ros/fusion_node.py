@@ -245,13 +245,18 @@ class FusionNode:
             if now >= t:
                 return now
             self.wake.clear()   # cleared before the check: an input after it ends the wait below
+            until = t
             if early:
                 with self.lock:
                     if self.rt.finished or self.rt.ready(now):   # a closed window, or the next step's inputs
                         return now
+                    # ready() needs t_k: inputs that came before it (a clock behind the sensors') wake nobody
+                    t_k = self.rt.step_time(self.rt.agent.step + 1)
+                if now < t_k < t:
+                    until = t_k
             # sim time may run faster than the wall: poll it at 100 Hz; wall time: sleep the rest
             w0 = time.monotonic()
-            if self.wake.wait(min(t - now, 0.1) if wall else 0.01) and early:
+            if self.wake.wait(min(until - now, 0.1) if wall else 0.01) and early:
                 self.stop.wait(0.001)   # inputs come in bursts (all bodies of a mocap frame): check once
             if time.monotonic() - w0 > 0.5:   # a chunk of at most 0.1 s took this long: stopped, swapped
                 self.overslept = True
