@@ -82,6 +82,8 @@ class TeamView:
     def _decode(self, raw):
         """A received ``fgddf_ros/Estimate`` of any version, by its publisher's definition."""
         h = raw._connection_header
+        if h.get("type") != "fgddf_ros/Estimate":   # a foreign publisher on the topic: not decoded at all
+            raise ValueError("type %r" % (h.get("type"),))
         cls = self.types.get(h["md5sum"])
         if cls is None:
             classes = genpy.dynamic.generate_dynamic(h["type"], h["message_definition"])
@@ -91,7 +93,7 @@ class TeamView:
     def _estimate(self, raw):
         try:
             rec = wire.decode_estimate(self._decode(raw))
-        except (FgddfError, KeyError, ValueError, genpy.DeserializationError):   # malformed: not drawn
+        except (FgddfError, KeyError, ValueError, AttributeError, genpy.DeserializationError):   # not drawn
             return
         if rec.robot in self.sc.robots:
             with self.lock:

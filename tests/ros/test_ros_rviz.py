@@ -134,3 +134,27 @@ def test_the_team_view_shows_truth_robots_links_and_each_robots_ellipses(view):
         assert len(ms) == len([v for v in sc.robots[r].variables if v.kind.value == "target"])
         assert all((m.color.r, m.color.g, m.color.b) == pytest.approx(robot_color(sc, r)) for m in ms)
         assert all(len(m.points) == 33 for m in ms)
+
+
+def test_the_team_view_decodes_estimates_of_their_own_definition_and_nothing_else():
+    """An Estimate arrives with its publisher's definition (any version) and decodes by it; a foreign
+    type published on an estimate topic is refused before any code is generated for it."""
+    import io
+    from types import SimpleNamespace
+    from fgddf_ros.msg import Estimate
+    from fgddf_ros.ros.team_view import TeamView
+    view = TeamView.__new__(TeamView)   # the decoder alone: no subscriptions
+    view.types = {}
+    msg = Estimate(robot="robot2", step=7, variables=["T3"], dims=[2], mean=[1.0, 2.0],
+                   covariance=[1.0, 0.0, 0.0, 1.0], processed=12.5)
+    buff = io.BytesIO()
+    msg.serialize(buff)
+    raw = SimpleNamespace(_buff=buff.getvalue(), _connection_header={
+        "type": "fgddf_ros/Estimate", "md5sum": Estimate._md5sum, "message_definition": Estimate._full_text})
+    got = view._decode(raw)
+    assert (got.robot, got.step, list(got.mean), got.processed) == ("robot2", 7, [1.0, 2.0], 12.5)
+    foreign = SimpleNamespace(_buff=b"", _connection_header={"type": "std_msgs/String", "md5sum": "0",
+                                                             "message_definition": "string data"})
+    with pytest.raises(ValueError, match="std_msgs/String"):
+        view._decode(foreign)
+    assert list(view.types) == [Estimate._md5sum]
