@@ -18,7 +18,8 @@ Private parameters (``~name``, type, default):
 * ``~sensor_min_period`` (float s, 0.5 dt; 0: never early): a step is processed as soon as its
   inputs are final, before ``t_k + latency``: ``t_k`` has come, every sensor of the robot has
   delivered a measurement stamped in ``(t_k - sensor_min_period, t_k]`` (sensors silent for 10
-  steps are not waited for) and a valid message of step k-1 came from every neighbour. It must not exceed the measurement producer's rate limit
+  steps are not waited for) and a valid message of step k-1 came from every neighbour. It must
+  not exceed the measurement producer's rate limit
   (the Vicon node's ``~min_period``, 0.5 dt by default): a producer that sends a sensor's
   measurements closer together than this may have one for step k after the step was processed
   (counted ``stale``). The estimate is the one of processing at ``t_k + latency`` with the same
@@ -191,7 +192,8 @@ class FusionNode:
                          "cf_fallback": sc.fusion.cf_fallback, "ci_criterion": sc.ci_criterion,
                          "success_prob": p, "seed": seed, "start_time": start, "dt": sc.dt,
                          "start_step": first, "incarnation": self.incarnation, "clock_offset": self.clock_offset,
-                         "latency": latency, "late_margin": late, "sensor_min_period": early, "neighbours": list(self.rt.agent.links),
+                         "latency": latency, "late_margin": late, "sensor_min_period": early,
+                         "neighbours": list(self.rt.agent.links),
                          "check_publisher": self.check_publisher, "publisher_pattern": self.publisher_pattern,
                          "team_key": self.key is not None,
                          "scenario_yaml": yaml.safe_dump(sc.raw, sort_keys=False)}

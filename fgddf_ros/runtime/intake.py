@@ -58,7 +58,8 @@ class MeasurementIntake:
         self.custom = OrderedDict()   # (sensor key, R bytes) -> model, LRU-bounded
         self.pending = []      # (stamp, source, seq, Measurement, sensor key or None)
         self.last_seq = {}     # source -> highest seq accepted (missing measurements)
-        self._complete = None  # (k, window, sensor keys with a measurement in the window): complete()
+        # complete(): (k, window, sensor keys with a measurement in the window, sensor keys expected)
+        self._complete = None
         self.last_step = {}    # sensor key -> last step that took a measurement of it
         self.start_step = 0    # the robot's start step (sensors count as heard then)
 

@@ -22,12 +22,17 @@ def pair():
     return sc, RobotRuntime(sc, "robot1", **kw), RobotRuntime(sc, "robot2", **kw)
 
 
+def offer(rt, sc, robot, m, stamp, seq):
+    """Offer one simulated measurement ``m`` as its message fields; returns the intake's status."""
+    sensor = next(s for s in sc.robots[robot].sensors if m.model in s.models)
+    return rt.on_measurement(stamp, "sim", seq, sensor.kind, [v.name for v in m.model.variables], -1, m.value,
+                             m.model.R.ravel())
+
+
 def feed(rt, sc, rec, robot, k):
     """Queue the simulated measurements of step k, stamped at t_k (as the mocap does)."""
     for i, m in enumerate(rec.measurements[robot][k - 1]):
-        sensor = next(s for s in sc.robots[robot].sensors if m.model in s.models)
-        assert rt.on_measurement(rt.step_time(k), "sim", 100 * k + i, sensor.kind,
-                                 [v.name for v in m.model.variables], -1, m.value, m.model.R.ravel()) == "queued"
+        assert offer(rt, sc, robot, m, rt.step_time(k), 100 * k + i) == "queued"
 
 
 def test_steps_follow_the_shared_clock_and_measurement_windows(pair):
@@ -329,6 +334,19 @@ def _early_pair(sc, early, success_prob=1.0):
     return RobotRuntime(sc, "robot1", **kw), RobotRuntime(sc, "robot2", **kw)
 
 
+def _early_pair_after_step_one(sc, rec, deliver=True):
+    """An early pair that processed step 1 on time; robot1 fused robot2's step-1 message if ``deliver``."""
+    a, b = _early_pair(sc, True)
+    feed(a, sc, rec, "robot1", 1)
+    feed(b, sc, rec, "robot2", 1)
+    now = a.step_time(1) + a.latency
+    a.tick(now)
+    mb, _ = b.tick(now)
+    if deliver:
+        a.on_fusion_message(mb[0], now)
+    return a, b
+
+
 def test_a_step_whose_inputs_are_in_is_processed_at_once_with_the_result_of_processing_it_on_time():
     """With an early window, step k is processed as soon as every sensor's measurement of the step
     and the neighbour's step-(k-1) message are in (here 1 ms after t_k) instead of t_k + latency:
@@ -374,23 +392,14 @@ def test_a_step_waits_for_its_time_while_an_input_may_still_come(missing):
     0.5 dt rate limit: the next one is stamped t_k); or t_k has not come. The step is then processed at t_k + latency."""
     sc = load_scenario(HW)
     rec = simulate(sc, 7, steps=3)
-    a, b = _early_pair(sc, True)
-    feed(a, sc, rec, "robot1", 1)
-    feed(b, sc, rec, "robot2", 1)
-    now = a.step_time(1) + a.latency
-    a.tick(now)
-    mb, _ = b.tick(now)
-    if missing != "message":
-        a.on_fusion_message(mb[0], now)
+    a, b = _early_pair_after_step_one(sc, rec, deliver=missing != "message")
     t2 = a.step_time(2)
     for i, m in enumerate(rec.measurements["robot1"][1]):
         if missing == "sensor" and i == 0:
             continue
-        sensor = next(s for s in sc.robots["robot1"].sensors if m.model in s.models)
         t = t2 - (0.6 * a.dt if missing == "old_stamp" and i == 0 else 0.0) \
             - (a.early_window - 1e-6 if missing == "window_edge" else 0.0)   # ns stamps: within 1 us of it
-        assert a.on_measurement(t, "sim", 200 + i, sensor.kind, [v.name for v in m.model.variables], -1, m.value,
-                                m.model.R.ravel()) == "queued"
+        assert offer(a, sc, "robot1", m, t, 200 + i) == "queued"
     now = t2 - 1e-3 if missing == "before_t_k" else t2 + 1e-3
     assert not a.ready(now)
     assert a.tick(now) == ([], []) and a.agent.step == 1
@@ -423,24 +432,16 @@ def test_the_last_sensor_of_a_step_makes_it_ready():
     """The completeness check follows each queued measurement (it is cached per step)."""
     sc = load_scenario(HW)
     rec = simulate(sc, 9, steps=3)
-    a, b = _early_pair(sc, True)
-    feed(a, sc, rec, "robot1", 1)
-    feed(b, sc, rec, "robot2", 1)
-    now = a.step_time(1) + a.latency
-    a.tick(now)
-    mb, _ = b.tick(now)
-    a.on_fusion_message(mb[0], now)
+    a, b = _early_pair_after_step_one(sc, rec)
     t2 = a.step_time(2)
     ms = rec.measurements["robot1"][1]
     for i, m in enumerate(ms):
         assert not a.ready(t2 + 1e-3)
-        sensor = next(s for s in sc.robots["robot1"].sensors if m.model in s.models)
-        a.on_measurement(t2 - 0.1 * a.dt, "sim", 300 + i, sensor.kind, [v.name for v in m.model.variables], -1,
-                         m.value, m.model.R.ravel())
+        assert offer(a, sc, "robot1", m, t2 - 0.1 * a.dt, 300 + i) == "queued"
     assert a.ready(t2 + 1e-3)
     a.tick(t2 + 1e-3)
     assert a.agent.step == 2 and a.early_steps == 1 and len(a.record.measurements) == len(ms)
-    assert not a.ready(a.step_time(3) + 1e-3)      # a new step: nothing of it in yet
+    assert not a.ready(a.step_time(3) + 1e-3)      # a new step: none of its inputs in yet (measurements, message)
 
 
 def test_a_sensor_silent_for_ten_steps_is_no_longer_waited_for():
@@ -458,9 +459,7 @@ def test_a_sensor_silent_for_ten_steps_is_no_longer_waited_for():
         for i, m in enumerate(rec.measurements["robot1"][k - 1]):
             if m.model is silent and not with_silent:
                 continue
-            sensor = next(s for s in sc.robots["robot1"].sensors if m.model in s.models)
-            a.on_measurement(a.step_time(k), "sim", 100 * k + i, sensor.kind, [v.name for v in m.model.variables],
-                             -1, m.value, m.model.R.ravel())
+            assert offer(a, sc, "robot1", m, a.step_time(k), 100 * k + i) == "queued"
     early = []
     for k in range(1, n + 1):
         feed_a(k, k == 1 or k == n)
