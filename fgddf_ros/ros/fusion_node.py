@@ -97,8 +97,8 @@ from . import connections, convert, params
 from .team_view import robot_color
 from .throttle import ReasonThrottle
 
-#: queue of the neighbours' fusion topics (see the subscribers in FusionNode.__init__)
-FUSION_QUEUE = 100
+#: queue of the neighbours' fusion and ack topics (see the subscribers in FusionNode.__init__)
+FUSION_QUEUE = 1000
 
 NODE = "fgddf_fusion"
 
@@ -182,12 +182,14 @@ class FusionNode:
         for nb in self.rt.agent.links:
             self.pub_fusion[nb] = rospy.Publisher("fusion/to_%s" % nb, FusionMsg, queue_size=10)
             self.pub_ack[nb] = rospy.Publisher("fusion/ack_to_%s" % nb, AckMsg, queue_size=10)
-            # one message and one ack per step and link; 100 lets a burst of forged traffic be
-            # counted (rospy drops the oldest beyond the queue, uncounted) without delaying genuine ones
+            # one message and one ack per step and link; rospy drops, uncounted, the oldest of a read batch
+            # beyond the queue: 1000 lets a burst of forged traffic at 250/s through a 4 s stall of the
+            # callback (the lock held by a step on a loaded machine) be counted; a queue of 100 lost 7 of
+            # 313 in a CI run with 3 stalls
             self.subs.append(rospy.Subscriber("/%s/fusion/to_%s" % (nb, robot), FusionMsg, self.on_fusion,
                                               queue_size=FUSION_QUEUE))
             self.subs.append(rospy.Subscriber("/%s/fusion/ack_to_%s" % (nb, robot), AckMsg, self.on_ack,
-                                              queue_size=100))
+                                              queue_size=FUSION_QUEUE))
         self.settings = {"robot": robot, "scenario_name": sc.name, "rule": rule, "conservative": cons,
                          "cf_fallback": sc.fusion.cf_fallback, "ci_criterion": sc.ci_criterion,
                          "success_prob": p, "seed": seed, "start_time": start, "dt": sc.dt,
