@@ -361,6 +361,12 @@ class Agent:
         self._lam = lam
         self.phase = _MEASURE
 
+    def linearize_at(self, values):
+        """Linearize this robot's nonlinear models at ``values`` (mapping Variable -> value, extra
+        entries ignored) instead of its mean; ``None`` returns to the mean. An evaluation mode:
+        see :meth:`.InformationFilter.linearize_at`."""
+        self.filter.linearize_at(values)
+
     def gate_measurements(self, measurements, confidence):
         """The measurements whose NIS against the predicted estimate is below the
         :math:`\\chi^2_{\\dim z}(` ``confidence`` :math:`)` quantile (linear models; others pass).

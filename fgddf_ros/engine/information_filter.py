@@ -124,6 +124,10 @@ class InformationFilter:
         self._eye = eye(n)
         self._meas_cache = OrderedDict()   # tuple of models -> update plan, LRU (PLAN_CACHE)
         self._nis_index = {}               # model -> its variables' indices in the scope (bounded)
+        # components that are angles (wrapped by their dynamics): a linearization point is moved to
+        # the mean's branch of them
+        self._angles = np.array([s.start + i for v, s, m in self._models for i in m.angle_indices], dtype=int)
+        self._point = None    # fixed linearization point (linearize_at), None: the mean
         self._moments = None  # cached (mean, cov) of the current information
         self._chol = None     # cached Cholesky factor of the current information
         self.version = 0      # incremented on every change of (zeta, Lambda)
@@ -172,6 +176,43 @@ class InformationFilter:
         mu, cov = self.moments()
         return mu[s].copy(), cov[s, s].copy()
 
+    # -- linearization point -------------------------------------------------------------
+    def linearize_at(self, values):
+        """Linearize the nonlinear models at ``values`` instead of the mean, until changed.
+
+        The filter is then the linearized (Kalman) filter about that point: a transition
+        :math:`f(x) \approx f(p) + F_p(x - p)` and a measurement
+        :math:`z - h(p) + H_p p \approx H_p x` (Bar-Shalom, Li & Kirubarajan 2001, 10.3.1).
+        Given the true trajectory, every filter of a team and the centralized one share the
+        same Jacobians, so their information matrices do not depend on their estimates and
+        can be compared (the evaluation mode of ``fgddf losssweep --linearize truth``;
+        docs/conservative.md). Angle components of the point are moved to the mean's branch.
+
+        Parameters
+        ----------
+        values : mapping Variable -> array_like, or None
+            A value for every variable of the scope; ``None`` returns to the mean (EKF).
+        """
+        if values is None:
+            self._point = None
+            return
+        parts = []
+        for v in self.scope:
+            if v not in values:
+                raise ModelError("%s: the linearization point has no value for variable %r" % (self.label, v.name))
+            parts.append(as_vector(values[v], v.dim, "%s: linearization point of %s" % (self.label, v.name)))
+        self._point = np.concatenate(parts)
+
+    def _point_near(self, mu):
+        """The fixed linearization point with its angles on the branch of ``mu``, or ``mu``."""
+        if self._point is None:
+            return mu
+        p = self._point.copy()
+        if len(self._angles):
+            a = self._angles
+            p[a] = mu[a] + wrap_angle(p[a] - mu[a])
+        return p
+
     # -- prediction ------------------------------------------------------------------
     def propagate(self, controls=None):
         """Compute the prediction to the next step without committing it.
@@ -194,13 +235,18 @@ class InformationFilter:
         else:
             F = self._F_lin.copy() if self._nonlinear else self._F_lin
             mean = self._F_lin.dot(mu)
+            pt = self._point_near(mu)
             for v, s, m in self._nonlinear:
                 u = controls.get(v) if controls else None
                 if u is None and m.control_dim:
                     raise ModelError("%s: variable %r needs a control input" % (self.label, v.name))
                 if u is not None:
                     u = _control(u, m.control_dim, self.label, v)
-                fx, Fv = m.propagate(mu[s], u)
+                fx, Fv = m.propagate(pt[s], u)
+                if pt is not mu:   # linearized about the fixed point: f(p) + F_p (mu - p)
+                    fx = fx + Fv.dot(mu[s] - pt[s])
+                    for i in m.angle_indices:
+                        fx[i] = wrap_angle(fx[i])
                 mean[s] = fx
                 F[s, s] = Fv
             self._add_controls(mean, controls)
@@ -372,6 +418,8 @@ class InformationFilter:
             iters = self.max_iterations if max_iterations is None else int(max_iterations)
             tol = self.tolerance if tolerance is None else float(tolerance)
             mu = self.mean()
+            if self._point is not None:   # a fixed point: one linearization there (linearize_at)
+                mu, iters = self._point_near(mu), 1
             for it in range(max(1, iters)):
                 dL, dz = self._nonlinear_terms(measurements, plan, mu)
                 L_it, Z_it = L + dL, Z + dz

@@ -358,6 +358,10 @@ def build_parser():
     ls.add_argument("--missing", type=float, default=0.0, metavar="Q",
                     help="probability that each measurement is missing (seeded; irregular measurement sets, "
                          "as late measurements over a lossy network; default 0)")
+    ls.add_argument("--linearize", default="mean", choices=["mean", "truth"],
+                    help="where nonlinear models are linearized: 'mean' (the robots' extended filters, default) "
+                         "or 'truth' (every filter about the simulated truth, so that the worst direction "
+                         "compares one linearized system; docs/conservative.md)")
     ls.set_defaults(func=cmd_losssweep)
     x = sub.add_parser("experiment", help="run a scenario's whole team over ROS, then evaluate the bag")
     experiment.add_arguments(x)
@@ -368,11 +372,12 @@ def build_parser():
 
 
 def _ls_worker(args):
-    config, seed, rules, probs, acks, steps, conservative, missing = args
+    config, seed, rules, probs, acks, steps, conservative, missing, linearize = args
     sc = _WORKER.get(config)
     if sc is None:
         sc = _WORKER[config] = load_scenario(config)
-    return sweep_run(sc, seed, rules, probs, acks, steps=steps, conservative=conservative, missing=missing)
+    return sweep_run(sc, seed, rules, probs, acks, steps=steps, conservative=conservative, missing=missing,
+                     linearize=linearize)
 
 
 def cmd_losssweep(a):
@@ -390,7 +395,7 @@ def cmd_losssweep(a):
     os.makedirs(a.out, exist_ok=True)
     if not 0.0 <= a.missing < 1.0:
         raise UsageError("--missing: a probability in [0, 1), got %g" % a.missing)
-    tasks = [(os.path.abspath(a.config), seed, rules, probs, acks, steps, a.conservative, a.missing)
+    tasks = [(os.path.abspath(a.config), seed, rules, probs, acks, steps, a.conservative, a.missing, a.linearize)
              for seed in range(a.seed, a.seed + a.runs)]
     if jobs == 1:
         runs = [_ls_worker(t) for t in progress(tasks, len(tasks), "runs")]
@@ -399,7 +404,7 @@ def cmd_losssweep(a):
             runs = list(progress(pool.imap(_ls_worker, tasks), len(tasks), "runs"))
     summary = summarize(runs)
     doc = {"scenario": sc.name, "config": os.path.basename(a.config), "runs": a.runs, "first_seed": a.seed,
-           "conservative": a.conservative or sc.conservative, "missing": a.missing,
+           "conservative": a.conservative or sc.conservative, "missing": a.missing, "linearize": a.linearize,
            "steps": steps, "results": [{"rule": k[0], "success_prob": k[1], "ack_loss": k[2], "robots": v}
                                        for k, v in summary.items()]}
     with open(os.path.join(a.out, "losssweep.json"), "w") as f:
@@ -426,6 +431,8 @@ def cmd_losssweep(a):
     title = "%s: %d runs x %d steps (seeds %d-%d), conservative '%s'%s; worst robot per row" % (
         sc.name, a.runs, steps, a.seed, a.seed + a.runs - 1, a.conservative or sc.conservative,
         ", %g %% of measurements missing" % (100 * a.missing) if a.missing else "")
+    if a.linearize == "truth":
+        title += "; every filter linearized at the truth"
     state_header = ["rule", "p", "acks lost", "robot", "variable", "RMSE [m]", "/ centralized", "/ isolated",
                     "centralized / isolated"]
     with open(os.path.join(a.out, "table.md"), "w") as f:

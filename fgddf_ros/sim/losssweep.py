@@ -25,33 +25,34 @@ def _worst(res, robot, cen, gidx):
     return max(worst_direction(covs[k], ccov[k][np.ix_(gidx, gidx)]) for k in range(len(covs)))
 
 
-def sweep_run(sc, seed, rules, probs, ack_losses, steps=None, conservative=None, missing=0.0):
+def sweep_run(sc, seed, rules, probs, ack_losses, steps=None, conservative=None, missing=0.0, linearize="mean"):
     """One seeded run of every (rule, p, ack loss); returns ``{(rule, p, ack): {robot: figures}}``.
 
     ``conservative``: the conservative-filtering scheme (default: the scenario's); ``missing``: the
     probability that each measurement is missing (:meth:`~.recording.Recording.with_missing`), for
-    every filter, centralized and isolated included."""
+    every filter, centralized and isolated included; ``linearize``: ``"truth"`` linearizes every
+    filter's nonlinear models at the simulated truth (:meth:`.InformationFilter.linearize_at`), so
+    that the worst direction compares information of one linearized system (with ``"mean"``, the
+    extended filters' information depends on their own estimates and is not comparable)."""
     rec = simulate(sc, seed, steps=steps).with_missing(missing)
-    cen = run_centralized(sc, rec)
+    cen = run_centralized(sc, rec, linearize=linearize)
     gscope = cen.scopes[CENTRAL]
     robot_vars = {r: list(rb.variables) for r, rb in sc.robots.items()}
     holders = sc.holders
     shared = {r: [v.name for v in vs if len(holders[v]) > 1] for r, vs in robot_vars.items()}
     base = {"cen": error_series(sc, rec, cen, robot_vars),
-            "iso": error_series(sc, rec, run_team(sc, rec, rule="isolated"), robot_vars)}
-    gidx = {r: None for r in sc.robots}
+            "iso": error_series(sc, rec, run_team(sc, rec, rule="isolated", linearize=linearize), robot_vars)}
     out = {}
     for rule in rules:
         for p in probs:
             for ack in ack_losses:
                 res = run_team(sc, rec, rule=rule, success_prob=p, seed=seed, ack_loss=ack,
-                               conservative=conservative)
+                               conservative=conservative, linearize=linearize)
                 err = error_series(sc, rec, res, robot_vars)
                 figs = {}
                 for r in sc.robots:
-                    if gidx[r] is None:
-                        gidx[r] = gscope.indices(res.scopes[r])
-                    f = {"worst_direction": _worst(res, r, cen, gidx[r]),
+                    # per result: a robot's scope order depends on its links (isolated: none)
+                    f = {"worst_direction": _worst(res, r, cen, gscope.indices(res.scopes[r])),
                          "nees": float(np.mean(err[(r, None)]["nees"])) / err[(r, None)]["dim"]}
                     for label, names in (("shared", shared[r]), ("all", [v.name for v in robot_vars[r]])):
                         if not names:

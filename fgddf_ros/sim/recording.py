@@ -51,6 +51,10 @@ class Recording:
     def steps(self):
         return len(self.controls)
 
+    def truth_at(self, k):
+        """The true state at step ``k``: dict Variable -> ndarray (a view of :attr:`truth`)."""
+        return {v: x[k] for v, x in self.truth.items()}
+
     def with_missing(self, q):
         """The same run with each measurement missing with probability ``q`` (a new recording).
 

@@ -66,7 +66,7 @@ def _store(res, name, agent, k):
 
 
 def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None, ci_criterion=None,
-             robots=None, nis=None, consistency=None, ack_loss=0.0):
+             robots=None, nis=None, consistency=None, ack_loss=0.0, linearize="mean"):
     """Run every robot of ``sc`` with ``rule`` on recording ``rec``.
 
     Message delivery is drawn by the recipient, per link, with probability ``success_prob``
@@ -78,6 +78,8 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
     ``nis``, ``consistency``: confidences of the measurement NIS gate and of the track-to-track
     message gate that the fusion nodes apply (default off here: the Monte Carlo study and
     ``make bench`` measure the filter itself; the gates' false-rejection rates are in docs/ros.md).
+    ``linearize``: ``"mean"`` (the extended filter the robots run) or ``"truth"`` (nonlinear models
+    linearized at the recorded truth, :func:`linearize_at_truth`).
     """
     rule = rule or sc.rule
     p = sc.success_prob if success_prob is None else float(success_prob)
@@ -94,12 +96,17 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
         _alloc(res, r, a.scope, steps)
         res.omega[r] = {nb: np.full(steps, np.nan) for nb in a.links}
     clock = time.perf_counter
+    at_truth = _linearization(linearize)
     for k in range(steps):
         u = rec.controls[k]
         outbox = []
         for r, a in agents.items():
             t0 = clock()
+            if at_truth:
+                a.linearize_at(rec.truth_at(k))
             a.predict(controls=u)
+            if at_truth:
+                a.linearize_at(rec.truth_at(k + 1))
             ms = rec.measurements[r][k]
             a.update(a.gate_measurements(ms, nis) if nis else ms)
             if a.rule.communicates:
@@ -130,16 +137,32 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
     return res
 
 
-def run_centralized(sc, rec):
-    """The centralized estimator over the global state, fed every robot's measurements."""
+def _linearization(linearize):
+    """True for ``"truth"``, False for ``"mean"``; raises naming the value otherwise."""
+    if linearize not in ("mean", "truth"):
+        raise ValueError("linearize: %r is neither 'mean' nor 'truth'" % (linearize,))
+    return linearize == "truth"
+
+
+def run_centralized(sc, rec, linearize="mean"):
+    """The centralized estimator over the global state, fed every robot's measurements.
+
+    ``linearize="truth"``: nonlinear models linearized at the recorded truth, so that it is the
+    optimal filter of the linearized system the team's filters then share (an evaluation mode:
+    their information matrices become comparable, docs/conservative.md)."""
     c = sc.make_centralized()
     steps = rec.steps
     res = RunResult("centralized")
     _alloc(res, "centralized", c.scope, steps)
     clock = time.perf_counter
+    at_truth = _linearization(linearize)
     for k in range(steps):
         t0 = clock()
+        if at_truth:
+            c.linearize_at(rec.truth_at(k))
         c.predict(controls=rec.controls[k])
+        if at_truth:
+            c.linearize_at(rec.truth_at(k + 1))
         c.update([m for r in sc.robots for m in rec.measurements[r][k]])
         res.step_time["centralized"][k] = clock() - t0
         _store(res, "centralized", c, k)
@@ -149,5 +172,5 @@ def run_centralized(sc, rec):
 def run_rule(sc, rec, rule, **kw):
     """``run_centralized`` for ``rule == "centralized"``, else :func:`run_team`."""
     if rule == "centralized":
-        return run_centralized(sc, rec)
+        return run_centralized(sc, rec, linearize=kw.get("linearize", "mean"))
     return run_team(sc, rec, rule=rule, **kw)

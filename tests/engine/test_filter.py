@@ -197,3 +197,68 @@ def test_update_is_atomic_on_bad_measurement(rng):
     np.testing.assert_array_equal(f.Lambda, before)
     with pytest.raises(Exception, match="shape"):
         Measurement(good.model, [1.0, 2.0, 3.0])
+
+
+def test_filter_linearized_at_a_given_trajectory_equals_the_linearized_kalman_filter(rng):
+    """``linearize_at``: the filter about a fixed trajectory (as the evaluation about the truth)
+    against a covariance-form linearized KF whose Jacobians are central differences at the point:
+    x+ = f(p) + F_p (x - p), z - h(p) + H_p p = H_p x (Bar-Shalom et al. 2001, 10.3.1). Its
+    information does not depend on its mean: two filters with other prior means agree."""
+    dt = 0.1
+    bike = Bicycle(dt, 0.6, np.diag([0.02, 0.02, 0.005]))
+    tgt = controlled_position(np.eye(2) * 0.05)
+    dyn = {R: bike, P: tgt}
+    mu0 = np.array([1.0, 2.0, 0.3, 10.0, -4.0])
+    P0 = np.diag([1.0, 1.0, 0.1, 4.0, 4.0])
+
+    def make(m0):
+        return InformationFilter(product_of([InfoGaussian.from_moments([R], m0[:3], P0[:3, :3]),
+                                             InfoGaussian.from_moments([P], m0[3:], P0[3:, 3:])]), dyn,
+                                 max_iterations=3)
+    f, g = make(mu0), make(mu0 + np.array([0.8, -0.5, 0.2, 1.5, 1.0]))
+    mlm = RangeBearing(R, np.diag([0.5, 0.01]), landmark=[40.0, 35.0])
+    mtg = RangeBearing(R, np.diag([0.3, 0.02]), target=P)
+    Q = np.zeros((5, 5))
+    Q[:3, :3] = bike.Q
+    Q[3:, 3:] = tgt.Q
+    x, Pk = mu0.copy(), P0.copy()
+    path = mu0 + rng.normal(0, 0.3, 5)          # the point: not the filter's mean
+    for k in range(20):
+        u, ut = np.array([1.0, 0.2 * np.sin(k / 5.0)]), np.array([0.05, 0.02])
+        point = {R: path[:3], P: path[3:]}
+        f.linearize_at(point)
+        g.linearize_at(point)
+        step = lambda y: np.concatenate([bike.propagate(y[:3], u)[0], y[3:] + ut])
+        F = central_diff(step, path)
+        x = step(path) + F @ (x - path)
+        x[2] = wrap_angle(x[2])
+        Pk = F @ Pk @ F.T + Q
+        f.predict({R: u, P: ut})
+        g.predict({R: u, P: ut})
+        path = step(path) + rng.normal(0, 0.1, 5)
+        point = {R: path[:3], P: path[3:]}
+        f.linearize_at(point)
+        g.linearize_at(point)
+        h = lambda y: np.concatenate([mlm.linearize([y[:3]])[0], mtg.linearize([y[:3], y[3:]])[0]])
+        H = central_diff(h, path)
+        zs = [np.array([50.0, 0.7]) + rng.standard_normal(2) * 0.1, np.array([12.0, -0.5])]
+        z = np.concatenate(zs)
+        innov = z - h(path) + H @ path - H @ x
+        innov[[1, 3]] = wrap_angle(innov[[1, 3]])
+        Rr = np.zeros((4, 4))
+        Rr[:2, :2], Rr[2:, 2:] = mlm.R, mtg.R
+        K = Pk @ H.T @ np.linalg.inv(H @ Pk @ H.T + Rr)
+        x = x + K @ innov
+        Pk = (np.eye(5) - K @ H) @ Pk
+        f.update([Measurement(mlm, zs[0]), Measurement(mtg, zs[1])])
+        g.update([Measurement(mlm, zs[0]), Measurement(mtg, zs[1])])
+        mu, cov = f.moments()
+        np.testing.assert_allclose(cov, Pk, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(mu, x, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(g.Lambda, f.Lambda, rtol=1e-9, atol=1e-9)
+    f.linearize_at(None)                          # back to the mean: the extended filter again
+    mu = f.mean()
+    f.predict({R: np.array([1.0, 0.1]), P: np.zeros(2)})
+    np.testing.assert_allclose(f.mean()[:3], bike.propagate(mu[:3], np.array([1.0, 0.1]))[0], atol=1e-9)
+    with pytest.raises(ModelError, match="no value for variable 'P'"):
+        f.linearize_at({R: path[:3]})

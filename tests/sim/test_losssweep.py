@@ -12,6 +12,7 @@ import pytest
 
 from fgddf_ros.programs.cli import main
 from fgddf_ros.scenario.loader import load_scenario
+from fgddf_ros.sim.losssweep import sweep_run
 from fgddf_ros.sim.recording import simulate
 
 from oracles import OracleKF
@@ -75,3 +76,23 @@ def test_losssweep_isolated_reference_and_per_state_table(tmp_path):
                 iso = v["rmse"] / v["to_isolated"]
                 assert iso == pytest.approx(np.sqrt(np.mean(sq[(r, name)])), rel=1e-6), (r, name)
 
+
+
+def test_linearized_at_the_truth_the_worst_direction_certifies_the_nonlinear_scenario():
+    """sim_5r6t (bicycles, range-bearing): with every filter's Jacobians at the truth the team and
+    the centralized filter share one linear system, on which an isolated robot cannot know more
+    than the centralized filter (worst direction <= 1; about their own means the isolated EKFs
+    score above 1 against the centralized EKF, docs/conservative.md) and HS-CF with every message
+    delivered is exact (= 1). A linear scenario is the same in both modes."""
+    sc = load_scenario(os.path.join(CONFIG, "sim_5r6t.yaml"))
+    out = sweep_run(sc, 3, ["isolated", "hs_cf"], [1.0], [0.0], steps=60, linearize="truth")
+    for r in sc.robots:
+        assert out[("isolated", 1.0, 0.0)][r]["worst_direction"] <= 1.0 + 1e-9, r
+        assert abs(out[("hs_cf", 1.0, 0.0)][r]["worst_direction"] - 1.0) <= 1e-6, r
+    ekf = sweep_run(sc, 3, ["isolated"], [1.0], [0.0], steps=60)
+    assert max(ekf[("isolated", 1.0, 0.0)][r]["worst_direction"] for r in sc.robots) > 1.0 + 1e-3
+    hw = load_scenario(HW)
+    a, b = (sweep_run(hw, 4, ["hs_cf"], [0.5], [0.0], steps=30, linearize=m) for m in ("mean", "truth"))
+    assert a == b
+    with pytest.raises(ValueError, match="linearize"):
+        sweep_run(hw, 4, ["hs_cf"], [0.5], [0.0], steps=3, linearize="median")
