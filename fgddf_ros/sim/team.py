@@ -79,7 +79,7 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
     message gate that the fusion nodes apply (default off here: the Monte Carlo study and
     ``make bench`` measure the filter itself; the gates' false-rejection rates are in docs/ros.md).
     ``linearize``: ``"mean"`` (the extended filter the robots run) or ``"truth"`` (nonlinear models
-    linearized at the recorded truth, :func:`linearize_at_truth`).
+    linearized at the recorded truth before each prediction and update, :meth:`.Agent.linearize_at`).
     """
     rule = rule or sc.rule
     p = sc.success_prob if success_prob is None else float(success_prob)
