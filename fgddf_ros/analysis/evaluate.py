@@ -216,10 +216,14 @@ def print_summary(summary):
 
 
 def error_plot(results, path):
-    """Paper Fig. 3: east and north error with 2-sigma of each target, one line per bag."""
-    from .plots import plt
+    """Paper Fig. 3: east and north error with 2-sigma of each target, one line per bag.
+
+    Returns False, writing nothing, when no target of any bag has a truth (an empty figure)."""
     targets = sorted({n for s, ser, sc in results for r in ser for n in ser[r]["variables"]
                       if sc.variable(n).kind.value == "target"})
+    if not targets:
+        return False
+    from .plots import plt
     fig, axes = plt.subplots(2, max(1, len(targets)), figsize=(3.6 * max(1, len(targets)), 5.2),
                              squeeze=False, sharex=True)
     colors = ["tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:brown"]
@@ -253,6 +257,7 @@ def error_plot(results, path):
     fig.tight_layout(rect=(0, 0.08, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return True
 
 
 def lambda_omega_plot(results, path):
@@ -279,19 +284,27 @@ def lambda_omega_plot(results, path):
 
 
 def write_outputs(results, out_dir):
-    """Print tables; write summary.json, errors.png, lambda_omega.png into ``out_dir``."""
+    """Print tables; write summary.json, errors.png (if a target has a truth), lambda_omega.png
+    into ``out_dir``; returns the names of the files written."""
     os.makedirs(out_dir, exist_ok=True)
     for s, _, _ in results:
         print("\n== %s (scenario %s)" % (s["bag"], s["scenario"]))
         print_summary(s)
     with open(os.path.join(out_dir, "summary.json"), "w") as f:
         json.dump([s for s, _, _ in results], f, indent=1, sort_keys=True, default=float)
-    error_plot(results, os.path.join(out_dir, "errors.png"))
+    written = ["summary.json"]
+    if error_plot(results, os.path.join(out_dir, "errors.png")):
+        written.append("errors.png")
+    else:
+        print("\nerrors.png not written: no target has a truth in these bags (no motion-capture topics "
+              "recorded; give --truth FILE)")
     lambda_omega_plot(results, os.path.join(out_dir, "lambda_omega.png"))
+    return written + ["lambda_omega.png"]
 
 
 def evaluate(paths, out_dir, truth=None):
-    """Evaluate bags, print tables, write ``summary.json`` and plots into ``out_dir``."""
+    """Evaluate bags, print tables, write ``summary.json`` and plots into ``out_dir``.
+
+    Returns ``(results, files written)``."""
     results = [evaluate_bag(p, truth=truth) for p in paths]
-    write_outputs(results, out_dir)
-    return results
+    return results, write_outputs(results, out_dir)

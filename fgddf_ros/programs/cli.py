@@ -264,8 +264,8 @@ def cmd_scaling(a):
 def cmd_evaluate(a):
     from ..analysis.evaluate import evaluate
     from ..analysis.truth import load_truth
-    evaluate(a.bags, a.out, truth=load_truth(a.truth) if a.truth else None)
-    print("\nwrote %s/{summary.json, errors.png, lambda_omega.png}" % a.out)
+    _, written = evaluate(a.bags, a.out, truth=load_truth(a.truth) if a.truth else None)
+    print("\nwrote %s/{%s}" % (a.out, ", ".join(written)))
     return 0
 
 

@@ -128,8 +128,8 @@ def run_and_evaluate(a):
     bag = run(a.config, a.out, rule=a.rule, success_prob=a.success_prob, duration=a.duration, warmup=a.warmup,
               seed=a.seed, bag=a.bag, clock_offsets=offsets, conservative=getattr(a, "conservative", None),
               rviz=getattr(a, "rviz", False))
-    evaluate([bag], a.out)
-    print("\nwrote %s/summary.json and %s/errors.png" % (a.out, a.out))
+    _, written = evaluate([bag], a.out)
+    print("\nwrote %s/{%s}" % (a.out, ", ".join(written)))
     return 0
 
 

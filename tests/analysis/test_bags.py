@@ -259,6 +259,10 @@ def test_evaluate_with_an_external_truth_file(tmp_path, capsys):
     out = capsys.readouterr().out
     lines = [ln for ln in out.splitlines() if ln.startswith("no truth for")]
     assert len(lines) == 1 and "T3" in lines[0] and "--truth" in lines[0], out
+    # no target has a truth: no empty error figure (nor matplotlib's empty-legend warning), and the
+    # list of written files says so
+    assert not (tmp_path / "o0" / "errors.png").exists() and "errors.png not written" in out, out
+    assert "wrote %s/{summary.json, lambda_omega.png}" % (tmp_path / "o0") in out, out
     s0 = json.loads((tmp_path / "o0" / "summary.json").read_text())[0]
     assert "T3" in s0["no_truth"] and "T3" not in s0["robots"]["robot1"]["variables"]
     bag = read_bag(src)
