@@ -100,8 +100,11 @@ def centralized_on_bag(bag, sc):
     return c.scope, out
 
 
-def compare_to_centralized(bag, sc, truth=None):
+def compare_to_centralized(bag, sc, truth=None, estimates=None):
     """Per robot: worst direction against the centralized filter and RMSE ratios.
+
+    ``estimates``: per robot, the estimates to compare (default: the bag's; e.g. a re-run's with
+    another rule, :func:`~fgddf_ros.analysis.replay.rerun`). The centralized filter is the bag's.
 
     Returns ``{robot: {"worst_direction_max", "worst_direction_median", "steps",
     "rmse_to_centralized": {variable: ratio}}}``; raises :class:`NoCentralizedReference` when an
@@ -110,9 +113,10 @@ def compare_to_centralized(bag, sc, truth=None):
     """
     scope, cen = centralized_on_bag(bag, sc)
     out = {}
-    for r in (r for r in sc.robots if bag.estimates.get(r)):
+    estimates = bag.estimates if estimates is None else estimates
+    for r in (r for r in sc.robots if estimates.get(r)):
         wd, sq_r, sq_c = [], {}, {}
-        for e in bag.estimates[r]:
+        for e in estimates[r]:
             if e.step not in cen:
                 continue
             order = [sc.variable(n) for n in e.variables]

@@ -220,48 +220,78 @@ def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
 
     Each robot gets, at each step, the measurements its node used at that step; fusion
     messages are delivered within the step, the success probability is drawn per
-    message as online. Defaults: the recorded settings. Returns
+    message as online. Each run of a node (a restart is a new run, with its recorded start step
+    and incarnation) is a new runtime from its start to its last recorded step; while a robot has
+    no run, messages to it are lost, as they were. Defaults: the recorded settings. Returns
     ``(estimates, settings, diagnostics)``: :class:`~fgddf_ros.runtime.records.EstimateRecord`
-    lists shaped like :attr:`BagData.estimates`, and settings like :attr:`BagData.settings`.
+    lists shaped like :attr:`BagData.estimates`, settings like :attr:`BagData.settings` (each
+    robot's last run) and each robot's last run's diagnostics.
     """
     robots = [r for r in sc.robots if r in bag.estimates]
-    rts, meas, settings = {}, {}, {}
+    runs, settings = {}, {}
     for r in robots:
-        st = dict(_settings(bag, r))
-        st["rule"] = rule or st["rule"]
-        st["conservative"] = conservative or st["conservative"]
-        st["success_prob"] = st["success_prob"] if success_prob is None else float(success_prob)
-        st["seed"] = st["seed"] if seed is None else int(seed)
-        settings[r] = st
-        rts[r] = RobotRuntime(sc, r, rule=st["rule"], conservative=st["conservative"],
-                              success_prob=st["success_prob"], seed=st["seed"], start_time=st["start_time"],
-                              latency=st.get("latency"), late_margin=st.get("late_margin"),
-                              start_step=st.get("start_step", 0), incarnation=st.get("incarnation", 0),
-                              cf_fallback=_fallback(st))
-        idx = _measurement_index(bag, rts[r], r)
-        meas[r] = {rec.step: _used(idx, rec, r) for rec in bag.estimates[r]}
-    last = min(bag.estimates[r][-1].step for r in robots)
+        recorded = bag.runs(r) or [_settings(bag, r)]
+        runs[r] = []
+        for i, rec_st in enumerate(recorded):
+            st = dict(rec_st)
+            st["rule"] = rule or st["rule"]
+            st["conservative"] = conservative or st["conservative"]
+            st["success_prob"] = st["success_prob"] if success_prob is None else float(success_prob)
+            st["seed"] = st["seed"] if seed is None else int(seed)
+            start = st.get("start_step", 0)
+            end = recorded[i + 1].get("start_step", 0) if i + 1 < len(recorded) else None
+            ests = [e for e in bag.estimates[r] if e.step > start and (end is None or e.step < end)]
+            if ests:   # a run that recorded no step (killed during its set-up) is left out
+                runs[r].append((st, start, ests[-1].step, ests))
+        settings[r] = runs[r][-1][0] if runs[r] else dict(_settings(bag, r))
+    robots = [r for r in robots if runs[r]]
+    last = min(runs[r][-1][2] for r in robots)
+    active = {r: None for r in robots}   # robot -> [runtime, measurements by step, last step, run index]
     out = {r: [] for r in robots}
-    for k in range(min(rt.agent.step for rt in rts.values()) + 1, last + 1):
+
+    def _retire(r):
+        rt = active[r][0]
+        rt.flush()
+        out[r] += rt.take_finished()
+
+    diagnostics = {}
+    for k in range(min(runs[r][0][1] for r in robots) + 1, last + 1):
+        for r in robots:   # the run of each robot that covers step k, if any: started, or ended
+            i = next((j for j, run in enumerate(runs[r]) if run[1] < k <= run[2]), None)
+            cur = active[r]
+            if cur is not None and cur[3] != i:
+                _retire(r)
+                diagnostics[r] = cur[0].diagnostics()
+                active[r] = None
+            if i is not None and active[r] is None:
+                st, start, end, ests = runs[r][i]
+                rt = RobotRuntime(sc, r, rule=st["rule"], conservative=st["conservative"],
+                                  success_prob=st["success_prob"], seed=st["seed"], start_time=st["start_time"],
+                                  latency=st.get("latency"), late_margin=st.get("late_margin"),
+                                  start_step=start, incarnation=st.get("incarnation", 0), cf_fallback=_fallback(st))
+                idx = _measurement_index(bag, rt, r)
+                active[r] = [rt, {rec.step: _used(idx, rec, r) for rec in ests}, end, i]
         outbox = []
         for r in robots:
-            rt = rts[r]
-            if rt.agent.step >= k:    # joined the team later
+            if active[r] is None or active[r][0].agent.step >= k:
                 continue
+            rt, meas = active[r][0], active[r][1]
             now = rt.step_time(k) + rt.latency
-            for key, m in meas[r].get(k, []):
+            for key, m in meas.get(k, []):
                 rt.queue_measurement(rt.step_time(k), key[0], key[1], m)
             msgs, _ = rt.tick(now)
             out[r] += rt.take_finished()
             outbox += msgs
         for m in outbox:
-            if m.recipient not in rts:
+            if active.get(m.recipient) is None:   # not in the team, or down: lost
                 continue
-            rcv = rts[m.recipient]
+            rcv = active[m.recipient][0]
             ack = rcv.on_fusion_message(m, rcv.step_time(k) + rcv.latency)
-            if ack is not None:
-                rts[m.sender].on_ack(ack, rts[m.sender].step_time(k) + rts[m.sender].latency)
+            if ack is not None and active.get(m.sender) is not None:
+                snd = active[m.sender][0]
+                snd.on_ack(ack, snd.step_time(k) + snd.latency)
     for r in robots:
-        rts[r].flush()
-        out[r] += rts[r].take_finished()
-    return out, settings, {r: rts[r].diagnostics() for r in robots}
+        if active[r] is not None:
+            _retire(r)
+            diagnostics[r] = active[r][0].diagnostics()
+    return out, settings, diagnostics

@@ -273,6 +273,8 @@ def cmd_replay(a):
     from ..analysis.bagio import read_bag
     from ..analysis.evaluate import evaluate_estimates, link_counts, scenario_of, write_outputs
     from ..analysis.replay import REPLAY_RTOL, check_replay, rerun
+    from ..analysis.centralized import NoCentralizedReference, compare_to_centralized
+    from ..analysis.truth import from_bag_data
     bag = read_bag(a.bag)
     sc = scenario_of(bag)
     if a.success_prob is not None and not 0.0 <= a.success_prob <= 1.0:
@@ -296,6 +298,11 @@ def cmd_replay(a):
                                         ": rule %s, p %s, seed %s" % (a.rule, a.success_prob, a.seed))
     if same:
         summary["links"] = link_counts(bag)
+    else:   # the re-run team against the bag's centralized filter (worst direction, RMSE ratios)
+        try:
+            summary["centralized"] = compare_to_centralized(bag, sc, from_bag_data(bag), estimates)
+        except NoCentralizedReference as e:
+            summary["centralized"] = {"unavailable": str(e)}
     write_outputs([(summary, series, sc)], a.out)
     return 0 if ok else 1
 

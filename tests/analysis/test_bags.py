@@ -187,6 +187,9 @@ def test_replay_cli_with_other_settings(tmp_path):
     import json
     s = json.loads((tmp_path / "other" / "summary.json").read_text())[0]
     assert s["robots"]["robot1"]["rule"] == "hs_ci" and s["robots"]["robot1"]["omega_mean"] is not None
+    # the re-run team against the bag's centralized filter: HS-CI stays within it
+    assert all(s["centralized"][r]["worst_direction_max"] <= 1 + 1e-6 and s["centralized"][r]["steps"] > 100
+               for r in ("robot1", "robot2")), s["centralized"]
     assert (tmp_path / "other" / "errors.png").stat().st_size > 0
 
 

@@ -22,8 +22,9 @@ import numpy as np
 import pytest
 
 from fgddf_ros.analysis.bagio import read_bag
+from fgddf_ros.analysis.centralized import compare_to_centralized
 from fgddf_ros.analysis.evaluate import evaluate_bag, scenario_of
-from fgddf_ros.analysis.replay import check_replay
+from fgddf_ros.analysis.replay import check_replay, rerun
 from fgddf_ros.programs import experiment
 from fgddf_ros.ros import processes
 from fgddf_ros.ros.launchgen import record_topics
@@ -236,10 +237,10 @@ def rejoin(ros_master):
     return read_bag(bag), events
 
 
-def _runs(bag, robot):
-    """The robot's estimates split where its steps have a gap: one list per (re)start."""
+def _runs(bag, robot, estimates=None):
+    """The robot's estimates (default: the bag's) split where its steps have a gap: one list per (re)start."""
     runs, prev = [], None
-    for e in bag.estimates[robot]:
+    for e in (bag.estimates[robot] if estimates is None else estimates[robot]):
         if prev is not None and e.step == prev:
             continue
         if prev is None or e.step > prev + 1:
@@ -307,6 +308,27 @@ def test_the_bag_of_a_late_start_and_a_restart_replays_exactly(rejoin):
     sc = scenario_of(bag)
     for r, check in check_replay(bag, sc).items():
         assert check.ok and check.steps >= 100 and check.messages >= 100, check.line()
+
+
+def test_a_bag_with_a_late_start_and_a_restart_reruns_with_another_rule(rejoin):
+    """``fgddf replay --rule``: each run of a node is re-simulated from its own start to its last
+    recorded step (the down time reproduced: nothing reaches a robot that is down), the restarted
+    robot rejoins within two steps, and the re-run team stays within the centralized filter
+    (the product's reference, checked against the oracle above)."""
+    bag, _ = rejoin
+    sc = scenario_of(bag)
+    est, settings, _ = rerun(bag, sc, rule="hs_ci")
+    recorded, new = _runs(bag, "robot2"), _runs(bag, "robot2", est)
+    assert len(new) == 2, [len(x) for x in new]
+    assert [(x[0].step, x[-1].step) for x in new][:1] == [(x[0].step, x[-1].step) for x in recorded][:1]
+    assert new[1][0].step == recorded[1][0].step, (new[1][0].step, recorded[1][0].step)
+    down = set(range(new[0][-1].step + 1, new[1][0].step))
+    assert not any(s == "robot2" for e in est["robot1"] if e.step in down for s, _ in e.fused)
+    assert _steps_until_fused(_runs(bag, "robot1", est)[0], "robot2", new[1][0].step) <= 2
+    assert all(st["rule"] == "hs_ci" for st in settings.values())
+    cen = compare_to_centralized(bag, sc, estimates=est)
+    for r in ("robot1", "robot2"):
+        assert cen[r]["steps"] >= len(est[r]) - 2 and cen[r]["worst_direction_max"] <= 1 + WD_TOL, (r, cen[r])
 
 
 def test_no_warning_is_left_once_the_restarted_robot_fuses_again(rejoin):
