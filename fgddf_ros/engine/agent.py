@@ -264,8 +264,10 @@ class Agent:
                       if not self.filter.dynamics[v].static and len(self.holders[v]) > 1
                       and self.links]
         multiplicity = len(frozenset().union(*[self.holders[v] for v in shared_dyn])) if shared_dyn else 1
+        link_mult = [len(frozenset().union(*([self.holders[v] for v in l.common if v in shared_dyn] or [frozenset()])))
+                     for l in self.links.values()]
         self.layout = ConservativeLayout(self.scope, [l.common for l in self.links.values()],
-                                         shared_dyn, multiplicity)
+                                         shared_dyn, multiplicity, link_mult)
         self._lam = 1.0
         self.phase = _MEASURE
         self.rejected_unknown = dict.fromkeys(REJECT_REASONS, 0)

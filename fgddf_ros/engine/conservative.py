@@ -62,16 +62,30 @@ class ConservativeLayout:
         Dynamic (non-static) variables held by at least one other robot.
     multiplicity : int
         Number of robots (this one included) that hold any of ``shared_dynamic``.
+    link_multiplicities : sequence of int, optional
+        Per link (in the order of ``link_commons``): the robots that hold any of the link's
+        dynamic common variables. With two or more links that have some, each link's term
+        inflates the other links' shared variables given its own (:attr:`cross`); default 2.
     """
 
-    def __init__(self, scope, link_commons, shared_dynamic, multiplicity):
+    def __init__(self, scope, link_commons, shared_dynamic, multiplicity, link_multiplicities=None):
         self.scope = scope
-        dvars = [v for v in scope if v in set(shared_dynamic)]
+        shared = set(shared_dynamic)
+        dvars = [v for v in scope if v in shared]
         self.D = scope.indices(dvars)
         self.D_block = scope.block(dvars) if dvars else self.D
         self.D_dim = len(self.D)
         self.N = np.setdiff1d(np.arange(scope.dim), self.D)
         self.multiplicity = int(multiplicity)
+        # per link l with dynamic common variables D_l: (D_l, the other links' shared variables
+        # D \ D_l, the robots holding D_l); only when two or more links have some
+        mults = list(link_multiplicities) if link_multiplicities is not None else [2] * len(link_commons)
+        per_link = []
+        for c, m_l in zip(link_commons, mults):
+            own = [v for v in scope if v in set(c) and v in shared]
+            if own:
+                per_link.append((scope.indices(own), np.setdiff1d(self.D, scope.indices(own)), int(m_l)))
+        self.cross = [t for t in per_link if len(t[1])] if len(per_link) > 1 else []
         # groups for the uniform (paper) scheme: merge overlapping common sets, rest local
         groups = []
         for c in link_commons:
@@ -189,11 +203,39 @@ class ConditionalInflation(ConservativeScheme):
         W[D] = 0.0                          # (F is block diagonal: D rows carry no inflation)
         cov = W.dot(Pm).dot(W.T)
         cov += prediction.cov
+        for Dl, other, m_l in layout.cross:
+            cov[np.ix_(other, other)] += self._cross_term(S0, F, prediction.cov, Dl, other, m_l)
         c = cholesky(cov, "inflated predicted covariance")
         Lam, _ = potrs(c, eye(cov.shape[0]), lower=1)
         # lambda is a diagnostic: computed on first read (Agent.lam), not in the hot path.
         # (ndarray.dot is used in this hot path: ~2x less call overhead than @ on small matrices)
+        if layout.cross:
+            return Lam.dot(prediction.mean), Lam, _LazyLambda(self._lambda_general, (Lam, prediction.cov))
         return Lam.dot(prediction.mean), Lam, _LazyLambda(self._lambda, (Lam, W, Pm))
+
+    @staticmethod
+    def _cross_term(S0, F, P_pred, Dl, other, m_l):
+        """The inflation of the other links' shared variables :math:`O = D \\setminus D_l` given link
+        :math:`l`'s own, :math:`D_l` (docs/conservative.md, "Two links: a term per link"):
+
+        .. math:: (m_l - 1)\\,F_O K_l P_{e,l} K_l^T F_O^T,\\qquad K_l = \\Sigma_{O D_l}\\Sigma_{D_lD_l}^{-1}
+
+        with :math:`P_{e,l}` the backward residual covariance of :math:`D_l` alone (as
+        :math:`P_e` for the whole of :math:`D`)."""
+        S_ll = S0[np.ix_(Dl, Dl)]
+        c_ll = cholesky(S_ll, "covariance of a link's shared dynamic variables")
+        Kt, _ = potrs(c_ll, S0[np.ix_(Dl, other)], lower=1)        # Sigma_ll^-1 Sigma_lO = K_l^T
+        c_p = cholesky(P_pred[np.ix_(Dl, Dl)], "predicted covariance of a link's shared dynamic variables")
+        X = F[np.ix_(Dl, Dl)].dot(S_ll)
+        Y, _ = potrs(c_p, X, lower=1)
+        Pm = (m_l - 1) * (S_ll - X.T.dot(Y))                        # (m_l - 1) P_e,l
+        Wo = F[np.ix_(other, other)].dot(Kt.T)                      # F_O K_l
+        return Wo.dot(Pm).dot(Wo.T)
+
+    @staticmethod
+    def _lambda_general(Lam_cons, P_pred):
+        """:math:`\\lambda_{\\min}(\\Lambda_{cons}, \\Lambda)` by a generalized eigenvalue (several terms)."""
+        return float(smallest_generalized_eigenvalue(Lam_cons, spd_inverse(P_pred, "predicted covariance")))
 
     @staticmethod
     def _lambda(Lam_cons, W, Pm):

@@ -237,3 +237,63 @@ def test_hs_ici_with_irregular_measurements_and_loss_stays_within_centralized_ev
     """HS-ICI's worst case of the same sweep: seed 14, 10 steps, 30 % missing, p = 0.5: 1.0137."""
     sc = load_scenario(HW)
     assert _worst_on(sc, _thinned(sc, 14, 10, 0.3), "hs_ici", 0.5, 14) <= 1.0 + 1e-9
+
+
+def test_a_robot_with_two_links_inflates_each_links_shared_variables_given_the_others(rng):
+    """Two links with dynamic common variables D1, D2 and the rest N: the scheme adds, besides the
+    block term on N given D = (D1, D2), for each link l the term (m_l - 1) F_O K_l P_e,l K_l^T F_O^T
+    on the other link's variables O given D_l (docs/conservative.md, "Two links: a term per link").
+    Oracle: the same formulas written here with explicit inverses."""
+    vs = [Variable("D1", 2), Variable("D2", 2), Variable("N", 3)]
+    n = 7
+    blocks = [slice(0, 2), slice(2, 4), slice(4, 7)]
+    for _ in range(20):
+        S0 = random_spd(rng, n, cond=50)
+        F, Q = np.zeros((n, n)), np.zeros((n, n))
+        for b in blocks:
+            k = b.stop - b.start
+            F[b, b] = np.eye(k) + 0.1 * rng.standard_normal((k, k))
+        Q[:4, :4] = scipy.linalg.block_diag(random_spd(rng, 2, scale=0.1), random_spd(rng, 2, scale=0.1))
+        Q[4:, 4:] = random_spd(rng, 3, scale=0.05)
+        mu0 = rng.standard_normal(n)
+        pred = Prediction(mu0, S0, F, Q, F @ mu0, F @ S0 @ F.T + Q)
+        m, m1, m2 = 3, 2, 2
+        layout = ConservativeLayout(Scope(vs), [Scope(vs[:1]), Scope(vs[1:2])], vs[:2], multiplicity=m,
+                                    link_multiplicities=[m1, m2])
+        _, Lam, lam = ConditionalInflation().apply(pred, layout)
+        P = pred.cov
+
+        def term(D, O, mult):   # (mult - 1) F_O K P_e K^T F_O^T, K = S_OD S_DD^-1
+            S_dd = S0[np.ix_(D, D)]
+            P_e = S_dd - S_dd @ F[np.ix_(D, D)].T @ np.linalg.inv(P[np.ix_(D, D)]) @ F[np.ix_(D, D)] @ S_dd
+            W = F[np.ix_(O, O)] @ S0[np.ix_(O, D)] @ np.linalg.inv(S_dd)
+            out = np.zeros((n, n))
+            out[np.ix_(O, O)] = (mult - 1) * W @ P_e @ W.T
+            return out
+        D, N, D1, D2 = np.arange(4), np.arange(4, 7), np.arange(2), np.arange(2, 4)
+        expected = P + term(D, N, m) + term(D1, D2, m1) + term(D2, D1, m2)
+        np.testing.assert_allclose(np.linalg.inv(Lam), expected, rtol=1e-8, atol=1e-10)
+        L_true = np.linalg.inv(P)
+        assert float(lam) == pytest.approx(scipy.linalg.eigh(Lam, L_true, eigvals_only=True).min(), rel=1e-7)
+    one = ConservativeLayout(Scope(vs), [Scope(vs[:2])], vs[:2], multiplicity=2)
+    assert one.cross == []   # one link: the block term alone, as before
+
+
+def test_the_chain_under_rare_exchange_and_irregular_measurements_stays_within_centralized(monkeypatch):
+    """config/hardware_4r7t.yaml: robot3 holds T4 (with robot2) and T6 (with robot4). The block term
+    alone never inflates T4 given T6 or T6 given T4; with a term per link the chain stays within the
+    centralized filter where it did not:
+    - p = 0.05, seed 0, 200 steps: 1.011706 before, 1.000833 with the per-link terms (HS-CF, HS-ICI);
+    - 30 % of the measurements missing, p = 1, seed 0, 60 steps: 1.006195 (HS-CF) and 1.002151
+      (HS-ICI) before, 1.000000 with them."""
+    sc = load_scenario(os.path.join(CONFIG, "hardware_4r7t.yaml"))
+    rare = simulate(sc, 0, steps=200)
+    thin = _thinned(sc, 0, 60, 0.3)
+    new = {"rare": _worst_on(sc, rare, "hs_cf", 0.05, 0),
+           "thin_cf": _worst_on(sc, thin, "hs_cf", 1.0, 0), "thin_ici": _worst_on(sc, thin, "hs_ici", 1.0, 0)}
+    monkeypatch.setattr(ConditionalInflation, "_cross_term", staticmethod(lambda *a: 0.0))   # the block term only
+    old = {"rare": _worst_on(sc, rare, "hs_cf", 0.05, 0),
+           "thin_cf": _worst_on(sc, thin, "hs_cf", 1.0, 0), "thin_ici": _worst_on(sc, thin, "hs_ici", 1.0, 0)}
+    assert new["rare"] <= 1.001 < 1.01 < old["rare"], (new, old)
+    assert new["thin_cf"] <= 1 + 1e-9 and new["thin_ici"] <= 1 + 1e-9, (new, old)
+    assert old["thin_cf"] > 1.005 and old["thin_ici"] > 1.002, (new, old)
