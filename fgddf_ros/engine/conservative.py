@@ -85,7 +85,9 @@ class ConservativeLayout:
             own = [v for v in scope if v in set(c) and v in shared]
             if own:
                 per_link.append((scope.indices(own), np.setdiff1d(self.D, scope.indices(own)), int(m_l)))
-        self.cross = [t for t in per_link if len(t[1])] if len(per_link) > 1 else []
+        # with the index grids of the hot path: (D_l, O, m_l, D_l x D_l, D_l x O, O x O)
+        self.cross = [(d, o, m_l, np.ix_(d, d), np.ix_(d, o), np.ix_(o, o))
+                      for d, o, m_l in per_link if len(o)] if len(per_link) > 1 else []
         # groups for the uniform (paper) scheme: merge overlapping common sets, rest local
         groups = []
         for c in link_commons:
@@ -203,8 +205,8 @@ class ConditionalInflation(ConservativeScheme):
         W[D] = 0.0                          # (F is block diagonal: D rows carry no inflation)
         cov = W.dot(Pm).dot(W.T)
         cov += prediction.cov
-        for Dl, other, m_l in layout.cross:
-            cov[np.ix_(other, other)] += self._cross_term(S0, F, prediction.cov, Dl, other, m_l)
+        for term in layout.cross:
+            cov[term[5]] += self._cross_term(S0, F, prediction.cov, term)
         c = cholesky(cov, "inflated predicted covariance")
         Lam, _ = potrs(c, eye(cov.shape[0]), lower=1)
         # lambda is a diagnostic: computed on first read (Agent.lam), not in the hot path.
@@ -214,22 +216,22 @@ class ConditionalInflation(ConservativeScheme):
         return Lam.dot(prediction.mean), Lam, _LazyLambda(self._lambda, (Lam, W, Pm))
 
     @staticmethod
-    def _cross_term(S0, F, P_pred, Dl, other, m_l):
+    def _cross_term(S0, F, P_pred, term):
         """The inflation of the other links' shared variables :math:`O = D \\setminus D_l` given link
         :math:`l`'s own, :math:`D_l` (docs/conservative.md, "Two links: a term per link"):
 
         .. math:: (m_l - 1)\\,F_O K_l P_{e,l} K_l^T F_O^T,\\qquad K_l = \\Sigma_{O D_l}\\Sigma_{D_lD_l}^{-1}
 
         with :math:`P_{e,l}` the backward residual covariance of :math:`D_l` alone (as
-        :math:`P_e` for the whole of :math:`D`)."""
-        S_ll = S0[np.ix_(Dl, Dl)]
-        c_ll = cholesky(S_ll, "covariance of a link's shared dynamic variables")
-        Kt, _ = potrs(c_ll, S0[np.ix_(Dl, other)], lower=1)        # Sigma_ll^-1 Sigma_lO = K_l^T
-        c_p = cholesky(P_pred[np.ix_(Dl, Dl)], "predicted covariance of a link's shared dynamic variables")
-        X = F[np.ix_(Dl, Dl)].dot(S_ll)
-        Y, _ = potrs(c_p, X, lower=1)
-        Pm = (m_l - 1) * (S_ll - X.T.dot(Y))                        # (m_l - 1) P_e,l
-        Wo = F[np.ix_(other, other)].dot(Kt.T)                      # F_O K_l
+        :math:`P_e` for the whole of :math:`D`). ``term`` is an entry of
+        :attr:`ConservativeLayout.cross`. The blocks solved are principal blocks of positive
+        definite matrices (the filtered and the predicted covariance), so they are too."""
+        _, _, m_l, ll, lo, oo = term
+        S_ll = S0[ll]
+        Kt = np.linalg.solve(S_ll, S0[lo])           # Sigma_ll^-1 Sigma_lO = K_l^T
+        X = F[ll].dot(S_ll)
+        Pm = (m_l - 1) * (S_ll - X.T.dot(np.linalg.solve(P_pred[ll], X)))   # (m_l - 1) P_e,l
+        Wo = F[oo].dot(Kt.T)                         # F_O K_l
         return Wo.dot(Pm).dot(Wo.T)
 
     @staticmethod
