@@ -134,10 +134,11 @@ class Link:
         self.peer_incarnation = 0
         self.channel_used = None
 
-    def close_step(self, step, clean):
+    def close_step(self, step, clean, after=None):
         """Record this end's account of ``step`` (:class:`.channel.LinkStep`) and start the next."""
         own = self.marginal[1:] if self.outbox is not None and self.outbox.step == step else None
-        self.previous = LinkStep(step, self.mode, own, self.peer, self.peer_incarnation, self.channel_used, clean)
+        self.previous = LinkStep(step, self.mode, own, self.peer, self.peer_incarnation, self.channel_used, clean,
+                                 after)
         self._open_step()
 
     def predict_common(self, common):
@@ -344,7 +345,10 @@ class Agent:
             prev = link.previous
             if prev is not None and prev.mode == PRIOR and prev.step == self.step and link.outbox is None:
                 continue   # static common variables: still the common prior (measurements only add to it)
-            link.close_step(self.step, clean=not (fused - {nb}))
+            after = None   # the common marginal after the step's fusions, for the next exchange's union
+            if self.rule.uses_channel_filter and not link.static and link.mode in (FUSED_CF, FUSED_CI):
+                after = schur_marginal(self.filter.zeta, self.filter.Lambda, link.block, link.rest, link.label_rest)
+            link.close_step(self.step, clean=not (fused - {nb}), after=after)
         self._fused_now = set()
         p = self.filter.propagate(controls)
         res = self.scheme.apply(p, self.layout)

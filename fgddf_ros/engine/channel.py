@@ -50,13 +50,18 @@ class LinkStep:
     clean : bool
         No other link was fused in the step: the end's common estimate after the step is
         its own marginal combined with this link's fusion only.
+    after : tuple (zeta, Lambda) or None
+        The end's common marginal after all fusions of the step (:func:`union_parts`; only
+        kept when it fused the peer's message).
     """
 
-    __slots__ = ("step", "mode", "own", "peer", "peer_incarnation", "channel", "clean")
+    __slots__ = ("step", "mode", "own", "peer", "peer_incarnation", "channel", "clean", "after")
 
-    def __init__(self, step, mode, own=None, peer=None, peer_incarnation=0, channel=None, clean=True):
+    def __init__(self, step, mode, own=None, peer=None, peer_incarnation=0, channel=None, clean=True,
+                 after=None):
         self.step, self.mode, self.own, self.peer = int(step), int(mode), own, peer
         self.peer_incarnation, self.channel, self.clean = int(peer_incarnation), channel, bool(clean)
+        self.after = after
 
 
 class Header:
@@ -72,20 +77,24 @@ class Header:
         Random id the sender chose at start-up (0 offline).
     peer_incarnation : int
         Incarnation of the recipient whose message the sender fused in the previous step.
+    prev_after : tuple (zeta, Lambda) or None
+        The sender's common marginal after all fusions of the previous step (:attr:`LinkStep.after`),
+        None when it did not fuse the recipient's message then, or in older bags.
     """
 
-    __slots__ = ("prev_mode", "prev_clean", "incarnation", "peer_incarnation")
+    __slots__ = ("prev_mode", "prev_clean", "incarnation", "peer_incarnation", "prev_after")
 
-    def __init__(self, prev_mode=NOT_FUSED, prev_clean=False, incarnation=0, peer_incarnation=0):
+    def __init__(self, prev_mode=NOT_FUSED, prev_clean=False, incarnation=0, peer_incarnation=0, prev_after=None):
         self.prev_mode, self.prev_clean = int(prev_mode), bool(prev_clean)
         self.incarnation, self.peer_incarnation = int(incarnation), int(peer_incarnation)
+        self.prev_after = prev_after
 
     @classmethod
     def of(cls, account, step, incarnation):
         """The header of a step-``step`` message from the sender's account of step ``step - 1``."""
         if account is None or account.step != step - 1:
             return cls(NOT_FUSED, False, incarnation, 0)
-        return cls(account.mode, account.clean, incarnation, account.peer_incarnation)
+        return cls(account.mode, account.clean, incarnation, account.peer_incarnation, account.after)
 
 
 def common_information(mine, header, me, peer, my_incarnation, peer_incarnation, prior, combine, static=False):
@@ -160,3 +169,35 @@ def common_information(mine, header, me, peer, my_incarnation, peer_incarnation,
     if a in (FUSED_CF, FUSED_CI) and b in (FUSED_CF, FUSED_CI):
         return None, "mixed_rules"
     return None, "not_exchanged"
+
+
+def union_parts(mine, header, me, peer, my_incarnation, peer_incarnation, combine):
+    """The parts of the union rule for a link whose two ends both fused each other's message in the
+    previous step, both fused another link too, and both sent their marginal after that step.
+
+    Returns ``(C, M_lo, M_hi)`` (each ``(zeta, Lambda)``): the common part :math:`C` of the
+    exchange (as :func:`common_information` computes it, without the cleanliness condition) and
+    the two ends' common marginals after the step, :math:`M = C + ` what the end's other links
+    added, in the order of the robot names. ``None`` when any of it is unknown. HS-CF then fuses
+
+    .. math:: m^i + m^j - f(M^i) - f(M^j) + f(M^i + M^j - C)
+
+    the prediction :math:`f` of the union :math:`C + a + b` plus each end's new information
+    since (docs/conservative.md, "A channel filter on inner links"); with one end clean
+    (:math:`M = C`) this is :math:`m^i + m^j - f(C)`, the rule of :func:`common_information`.
+    """
+    if mine is None or header.prev_after is None or mine.after is None:
+        return None
+    if mine.peer_incarnation != peer_incarnation or header.peer_incarnation != my_incarnation:
+        return None
+    if not (mine.mode == header.prev_mode and mine.mode in (FUSED_CF, FUSED_CI)):
+        return None
+    lo, hi = (mine.own, mine.peer) if me < peer else (mine.peer, mine.own)
+    if mine.mode == FUSED_CF:
+        c = mine.channel
+        common = ((lo[0] + hi[0]) - c[0], (lo[1] + hi[1]) - c[1])
+    else:
+        z, L, _ = combine(lo, hi)
+        common = (z, L)
+    a_lo, a_hi = (mine.after, header.prev_after) if me < peer else (header.prev_after, mine.after)
+    return common, a_lo, a_hi

@@ -25,7 +25,7 @@ block replaces the common marginal by the fused one and keeps the conditional
 """
 import numpy as np
 
-from .channel import Header, common_information
+from .channel import Header, common_information, union_parts
 from .errors import InputError, NotPositiveDefiniteError
 from .linalg import generalized_eigh
 
@@ -417,6 +417,19 @@ class HsCf(FusionRule):
         if common is not None:
             cz, cL = link.predict_common(common)
             return z_in - cz, L_in - cL, {"mode": "cf", "channel": (cz, cL)}
+        if reason == "both_fused_elsewhere":   # both ends fused another link: the union rule, if known
+            parts = union_parts(link.previous, header, link.owner, link.neighbour, link.incarnation,
+                                header.incarnation, self.fallback.combine)
+            if parts is not None:
+                c, m_lo, m_hi = parts
+                u = ((m_lo[0] + m_hi[0]) - c[0], (m_lo[1] + m_hi[1]) - c[1])   # M^i + M^j - C
+                try:   # f of each (copies: the predictor's arrays are reused)
+                    f_lo, f_hi, f_u = (tuple(x.copy() for x in link.predict_common(g)) for g in (m_lo, m_hi, u))
+                except NotPositiveDefiniteError:
+                    f_u = None   # a union that is not positive definite: fall back, as when unknown
+                if f_u is not None:
+                    sz, sL = (f_lo[0] + f_hi[0]) - f_u[0], (f_lo[1] + f_hi[1]) - f_u[1]
+                    return z_in - sz, L_in - sL, {"mode": "cf", "channel": (sz, sL)}
         dz, dL, w = link.intersect(marg_z, marg_L, z_in, L_in, self.fallback)
         return dz, dL, {"mode": "ci", "omega": w, "reason": reason}
 

@@ -297,3 +297,17 @@ def test_the_chain_under_rare_exchange_and_irregular_measurements_stays_within_c
     assert new["rare"] <= 1.001 < 1.01 < old["rare"], (new, old)
     assert new["thin_cf"] <= 1 + 1e-9 and new["thin_ici"] <= 1 + 1e-9, (new, old)
     assert old["thin_cf"] > 1.005 and old["thin_ici"] > 1.002, (new, old)
+
+
+def test_inner_links_of_a_chain_fuse_by_the_channel_filter_and_stay_within_centralized():
+    """config/hardware_4r7t.yaml at p = 1: the links robot2-robot3 (both ends fuse another link in
+    every step) used to fuse by ICI in every step. With both ends' marginals after the step in the
+    messages (channel.union_parts) every link fuses by the channel filter after its first exchange,
+    within the centralized filter."""
+    sc = load_scenario(os.path.join(CONFIG, "hardware_4r7t.yaml"))
+    rec = simulate(sc, 0, steps=60)
+    team = run_team(sc, rec, rule="hs_cf", success_prob=1.0, seed=0)
+    for r in sc.robots:
+        for nb, d in team.diagnostics[r]["links"].items():
+            assert d["fused_ci"] <= 1 and d["fused_cf"] >= 58, (r, nb, d["fused_cf"], d["fused_ci"])
+    assert _worst_on(sc, rec, "hs_cf", 1.0, 0) <= 1.0 + 1e-9
