@@ -14,4 +14,6 @@ string[] variables              # common variable names, in array order
 uint32[] dims                   # their dimensions
 float64[] information_vector    # zeta, length sum(dims)
 float64[] information_matrix    # Lambda, sum(dims) x sum(dims), row-major
+float64[] prev_after_information_vector  # the sender's marginal after its previous step's fusions (hs_cf
+float64[] prev_after_information_matrix  #   on a link whose both ends fused another link; empty: none)
 uint8[] auth                    # HMAC-SHA256 with the team key (empty without one; fgddf_ros.runtime.auth)

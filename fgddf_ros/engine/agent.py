@@ -122,6 +122,7 @@ class Link:
         self.rejected = dict.fromkeys(REJECT_REASONS, 0)
         self.omega = None
         self.last_stamp = None
+        self.peer_after = None    # the checked prev_after of the message being fused
 
     def prior_account(self, step):
         """The account of a static link at the start: its common prior, held by both ends alike,
@@ -345,10 +346,13 @@ class Agent:
             prev = link.previous
             if prev is not None and prev.mode == PRIOR and prev.step == self.step and link.outbox is None:
                 continue   # static common variables: still the common prior (measurements only add to it)
-            after = None   # the common marginal after the step's fusions, for the next exchange's union
-            if self.rule.uses_channel_filter and not link.static and link.mode in (FUSED_CF, FUSED_CI):
+            clean = not (fused - {nb})
+            # the common marginal after the step's fusions, for the next exchange's union rule: needed
+            # only when this end fused the peer and another link too (channel.union_parts)
+            after = None
+            if not clean and self.rule.uses_channel_filter and not link.static and link.mode in (FUSED_CF, FUSED_CI):
                 after = schur_marginal(self.filter.zeta, self.filter.Lambda, link.block, link.rest, link.label_rest)
-            link.close_step(self.step, clean=not (fused - {nb}), after=after)
+            link.close_step(self.step, clean=clean, after=after)
         self._fused_now = set()
         p = self.filter.propagate(controls)
         res = self.scheme.apply(p, self.layout)
@@ -478,7 +482,7 @@ class Agent:
 
     def check_message(self, msg):
         """Validate a received message, content first, then its step; raises :class:`MessageError`
-        (counted under one reason) or returns ``(link, zeta, Lambda)`` in the link's order."""
+        (counted under one reason) or returns ``(link, zeta, Lambda, after)`` in the link's order."""
         checked = self.check_content(msg)
         self.check_timing(checked[0], msg)
         return checked
@@ -495,7 +499,8 @@ class Agent:
     def check_content(self, msg):
         """Validate what a message says (not when): sender, recipient, rule, variables, array
         shapes, finiteness, symmetry and the :class:`MessageGates`. Raises :class:`MessageError`
-        (counted) or returns ``(link, zeta, Lambda)`` in the link's order."""
+        (counted) or returns ``(link, zeta, Lambda, after)`` in the link's order; ``after`` is the
+        sender's common marginal after its previous step (``Header.prev_after``) or None."""
         s = msg.sender
         link = self.links.get(s)
         if link is None:
@@ -529,10 +534,41 @@ class Agent:
             g = self.gates.information_max
             if mz > g or mL > g:
                 self._reject(s, "out_of_bounds", "information entries up to %.3g, bound %.3g" % (max(mz, mL), g))
+        after = self._check_after(s, msg, n)
         if perm is not None:
             z = z[perm]
             L = L[np.ix_(perm, perm)]
-        return link, z, L
+            if after is not None:
+                after = (after[0][perm], after[1][np.ix_(perm, perm)])
+        return link, z, L, after
+
+    def _check_after(self, s, msg, n):
+        """The sender's common marginal after its previous step (``Header.prev_after``), checked as
+        the message's own arrays are, or None if the message has none."""
+        h = getattr(msg, "header", None)
+        pa = getattr(h, "prev_after", None)
+        if pa is None:
+            return None
+        try:
+            az = np.asarray(pa[0], dtype=float)
+            aL = np.asarray(pa[1], dtype=float)
+        except (TypeError, ValueError, IndexError):
+            self._reject(s, "wrong_dims", "the marginal after the previous step is not numeric")
+        if az.shape != (n,) or aL.shape != (n, n):
+            self._reject(s, "wrong_dims", "the marginal after the previous step has shapes %s and %s, expected "
+                         "(%d,) and (%d, %d)" % (az.shape, aL.shape, n, n, n))
+        if n:
+            mz, mL = np.abs(az).max(), np.abs(aL).max()
+            if not math.isfinite(mz + mL):
+                self._reject(s, "non_finite", "NaN or infinite values in the marginal after the previous step")
+            if not is_symmetric(aL):
+                self._reject(s, "not_symmetric", "the marginal after the previous step: max |L - L^T| = %.3g"
+                             % asymmetry(aL))
+            g = self.gates.information_max
+            if mz > g or mL > g:
+                self._reject(s, "out_of_bounds", "the marginal after the previous step: entries up to %.3g, "
+                             "bound %.3g" % (max(mz, mL), g))
+        return az, aL
 
     def _check_consistency(self, sender, link, mz, mL, z_in, L_in, threshold):
         """Track-to-track consistency of a message with the robot's own common marginal.
@@ -577,10 +613,11 @@ class Agent:
         message, when the caller validated it already (only its timing is checked then).
         """
         if checked is None:
-            link, z_in, L_in = self.check_message(msg)
+            link, z_in, L_in, after = self.check_message(msg)
         else:
-            link, z_in, L_in = checked
+            link, z_in, L_in, after = checked
             self.check_timing(link, msg)
+        link.peer_after = after   # the sender's marginal after its previous step (hs_cf's union rule)
         self._open_fusion()
         f = self.filter
         Z, Lam = f.zeta, f.Lambda

@@ -52,7 +52,7 @@ class LinkStep:
         its own marginal combined with this link's fusion only.
     after : tuple (zeta, Lambda) or None
         The end's common marginal after all fusions of the step (:func:`union_parts`; only
-        kept when it fused the peer's message).
+        kept when it fused the peer's message and another link's).
     """
 
     __slots__ = ("step", "mode", "own", "peer", "peer_incarnation", "channel", "clean", "after")
@@ -171,7 +171,7 @@ def common_information(mine, header, me, peer, my_incarnation, peer_incarnation,
     return None, "not_exchanged"
 
 
-def union_parts(mine, header, me, peer, my_incarnation, peer_incarnation, combine):
+def union_parts(mine, header, me, peer, my_incarnation, peer_incarnation, combine, peer_after):
     """The parts of the union rule for a link whose two ends both fused each other's message in the
     previous step, both fused another link too, and both sent their marginal after that step.
 
@@ -185,8 +185,9 @@ def union_parts(mine, header, me, peer, my_incarnation, peer_incarnation, combin
     the prediction :math:`f` of the union :math:`C + a + b` plus each end's new information
     since (docs/conservative.md, "A channel filter on inner links"); with one end clean
     (:math:`M = C`) this is :math:`m^i + m^j - f(C)`, the rule of :func:`common_information`.
+    ``peer_after``: the peer's ``header.prev_after``, checked and in this end's order.
     """
-    if mine is None or header.prev_after is None or mine.after is None:
+    if mine is None or peer_after is None or mine.after is None:
         return None
     if mine.peer_incarnation != peer_incarnation or header.peer_incarnation != my_incarnation:
         return None
@@ -199,5 +200,5 @@ def union_parts(mine, header, me, peer, my_incarnation, peer_incarnation, combin
     else:
         z, L, _ = combine(lo, hi)
         common = (z, L)
-    a_lo, a_hi = (mine.after, header.prev_after) if me < peer else (header.prev_after, mine.after)
+    a_lo, a_hi = (mine.after, peer_after) if me < peer else (peer_after, mine.after)
     return common, a_lo, a_hi

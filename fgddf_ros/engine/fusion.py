@@ -90,8 +90,10 @@ class FusionMessage:
 
     @property
     def floats(self):
-        """Numbers on the wire using the symmetry of :math:`\\Lambda`: :math:`n(n+3)/2`."""
-        return message_floats(len(self.zeta))
+        """Numbers on the wire using the symmetry of :math:`\\Lambda`: :math:`n(n+3)/2`, twice when the
+        message carries the sender's marginal after its previous step (``header.prev_after``)."""
+        n = message_floats(len(self.zeta))
+        return 2 * n if self.header is not None and self.header.prev_after is not None else n
 
 
 # ---------------------------------------------------------------------------
@@ -419,7 +421,7 @@ class HsCf(FusionRule):
             return z_in - cz, L_in - cL, {"mode": "cf", "channel": (cz, cL)}
         if reason == "both_fused_elsewhere":   # both ends fused another link: the union rule, if known
             parts = union_parts(link.previous, header, link.owner, link.neighbour, link.incarnation,
-                                header.incarnation, self.fallback.combine)
+                                header.incarnation, self.fallback.combine, link.peer_after)
             if parts is not None:
                 c, m_lo, m_hi = parts
                 u = ((m_lo[0] + m_hi[0]) - c[0], (m_lo[1] + m_hi[1]) - c[1])   # M^i + M^j - C

@@ -33,7 +33,9 @@ def fusion_fields(m):
     return auth.fusion_bytes(m.sender, m.recipient, m.seq, m.step, m.rule, list(m.variables), list(m.dims),
                              stamp_ns(m.header), np.asarray(m.information_vector, dtype=float),
                              np.asarray(m.information_matrix, dtype=float),
-                             (m.incarnation, m.prev_mode, m.prev_clean, m.peer_incarnation))
+                             (m.incarnation, m.prev_mode, m.prev_clean, m.peer_incarnation),
+                             np.asarray(m.prev_after_information_vector, dtype=float),
+                             np.asarray(m.prev_after_information_matrix, dtype=float))
 
 
 def ack_fields(m):
@@ -55,6 +57,9 @@ def fusion_to_msg(m, frame_id="world", key=None):
     if h is not None:
         out.incarnation, out.prev_mode, out.prev_clean = h.incarnation, h.prev_mode, h.prev_clean
         out.peer_incarnation = h.peer_incarnation
+        if h.prev_after is not None:
+            out.prev_after_information_vector = np.asarray(h.prev_after[0], dtype=float).tolist()
+            out.prev_after_information_matrix = np.asarray(h.prev_after[1], dtype=float).ravel().tolist()
     out.auth = auth.sign(key, fusion_fields(out)) if key is not None else b""
     return out
 

@@ -60,12 +60,16 @@ def _nanoseconds(stamp):
     return int(round(float(stamp) * 1e9))
 
 
-def fusion_bytes(sender, recipient, seq, step, rule, names, dims, stamp, zeta, Lambda, account=(0, 0, 0, 0)):
-    """Canonical bytes of a fusion message (``account``: incarnation, prev_mode, prev_clean, peer_incarnation)."""
+def fusion_bytes(sender, recipient, seq, step, rule, names, dims, stamp, zeta, Lambda, account=(0, 0, 0, 0),
+                 after_zeta=(), after_Lambda=()):
+    """Canonical bytes of a fusion message (``account``: incarnation, prev_mode, prev_clean, peer_incarnation;
+    ``after_*``: the sender's marginal after its previous step, covered when present)."""
     parts = [b"fgddf/FusionMessage", sender, recipient, seq, step, rule] + [int(x) for x in account] + \
         [len(names)] + list(names) + \
         [len(dims)] + [int(d) for d in dims] + [_nanoseconds(stamp), np.asarray(zeta, dtype=float),
                                                 np.asarray(Lambda, dtype=float)]
+    if len(after_zeta) or len(after_Lambda):   # (a message without it signs as before)
+        parts += [b"prev_after", np.asarray(after_zeta, dtype=float), np.asarray(after_Lambda, dtype=float)]
     return b"".join(_field(p) for p in parts)
 
 

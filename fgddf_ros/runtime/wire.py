@@ -55,8 +55,16 @@ def decode_fusion(msg, scope=None):
     mode = int(getattr(msg, "prev_mode", 0))
     if mode not in MODE_NAMES:
         raise MessageError("wrong_dims", "prev_mode %d is none of %s" % (mode, sorted(MODE_NAMES)))
+    az = np.asarray(getattr(msg, "prev_after_information_vector", ()), dtype=float)
+    aL = np.asarray(getattr(msg, "prev_after_information_matrix", ()), dtype=float)
+    after = None
+    if az.size or aL.size:   # (absent in older bags)
+        if az.size != n:
+            raise MessageError("wrong_dims", "the marginal after the previous step has %d values for dimension %d"
+                               % (az.size, n))
+        after = (az, _matrix(aL, n, "the information matrix after the previous step"))
     header = Header(mode, bool(getattr(msg, "prev_clean", False)), int(getattr(msg, "incarnation", 0)),
-                    int(getattr(msg, "peer_incarnation", 0)))
+                    int(getattr(msg, "peer_incarnation", 0)), after)
     return FusionMessage(msg.sender, msg.recipient, int(msg.step), msg.rule, variables, z, L, seq=int(msg.seq),
                          stamp=stamp_of(msg.header), header=header)
 

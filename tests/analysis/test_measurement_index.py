@@ -25,3 +25,4 @@ def test_a_key_of_two_runs_of_the_producer_resolves_by_the_step_time():
     assert idx.get(("robot2/vicon", 9), 30.0) is None and idx.get(("other", 1), 30.0) is None
     idx.get(key, 20.3)
     assert len(built) == 2                      # each record is built (validated) once
+

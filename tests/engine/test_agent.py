@@ -143,3 +143,26 @@ print('ok', len(res.lam))
                          cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "ok 2"
+
+
+def test_a_bad_marginal_after_the_previous_step_is_rejected_counted_and_changes_nothing(pair):
+    """``Header.prev_after`` (the sender's marginal after its previous step, hs_cf's union rule) is
+    checked as the message's own arrays are: shapes, finiteness, symmetry, bounds."""
+    from fgddf_ros.engine.channel import Header
+    sc, a, b = pair
+    good = b.outgoing("robot1")
+    n = len(good.zeta)
+    asym = good.Lambda.copy()
+    asym[0, 1] += 1.0
+    cases = {"wrong_dims": (np.zeros(n + 1), good.Lambda), "non_finite": (good.zeta, good.Lambda * np.nan),
+             "not_symmetric": (good.zeta, asym), "out_of_bounds": (good.zeta, good.Lambda * 1e300)}
+    before = a.information()
+    for reason, after in cases.items():
+        msg = FusionMessage(good.sender, good.recipient, good.step, good.rule, good.variables, good.zeta,
+                            good.Lambda, seq=good.seq, header=Header(0, False, 0, 0, after))
+        with pytest.raises(MessageError) as e:
+            a.receive(msg)
+        assert e.value.reason == reason and "after the previous step" in str(e.value), (reason, str(e.value))
+        assert a.information().allclose(before, atol=0, rtol=0)
+        assert a.diagnostics()["links"]["robot2"]["rejected"][reason] == 1
+    a.receive(good)
