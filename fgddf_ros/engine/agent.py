@@ -266,7 +266,7 @@ class Agent:
                       if not self.filter.dynamics[v].static and len(self.holders[v]) > 1
                       and self.links]
         multiplicity = len(frozenset().union(*[self.holders[v] for v in shared_dyn])) if shared_dyn else 1
-        link_mult = [len(frozenset().union(*([self.holders[v] for v in l.common if v in shared_dyn] or [frozenset()])))
+        link_mult = [len(frozenset().union(*[self.holders[v] for v in l.common if v in shared_dyn]))
                      for l in self.links.values()]
         self.layout = ConservativeLayout(self.scope, [l.common for l in self.links.values()],
                                          shared_dyn, multiplicity, link_mult)
@@ -517,24 +517,15 @@ class Agent:
                              % (", ".join(getattr(v, "name", str(v)) for v in msg.variables),
                                 ", ".join(link.common.names)))
         n = link.common.dim
-        try:
-            z = np.asarray(msg.zeta, dtype=float)
-            L = np.asarray(msg.Lambda, dtype=float)
-        except (TypeError, ValueError):
-            self._reject(s, "wrong_dims", "arrays are not numeric")
-        if z.shape != (n,) or L.shape != (n, n):
-            self._reject(s, "wrong_dims", "shapes %s and %s, expected (%d,) and (%d, %d)"
-                         % (z.shape, L.shape, n, n, n))
-        if n:
-            mz, mL = np.abs(z).max(), np.abs(L).max()   # NaN and inf propagate into these maxima
-            if not math.isfinite(mz + mL):
-                self._reject(s, "non_finite", "NaN or infinite values")
-            if not is_symmetric(L):
-                self._reject(s, "not_symmetric", "max |L - L^T| = %.3g" % asymmetry(L))
-            g = self.gates.information_max
-            if mz > g or mL > g:
-                self._reject(s, "out_of_bounds", "information entries up to %.3g, bound %.3g" % (max(mz, mL), g))
-        after = self._check_after(s, msg, n)
+        z, L = self._checked_arrays(s, msg.zeta, msg.Lambda, n, "")
+        pa = getattr(getattr(msg, "header", None), "prev_after", None)
+        after = None
+        if pa is not None:
+            try:
+                pz, pL = pa
+            except (TypeError, ValueError):
+                self._reject(s, "wrong_dims", "the marginal after the previous step is not a (zeta, Lambda) pair")
+            after = self._checked_arrays(s, pz, pL, n, "the marginal after the previous step: ")
         if perm is not None:
             z = z[perm]
             L = L[np.ix_(perm, perm)]
@@ -542,33 +533,29 @@ class Agent:
                 after = (after[0][perm], after[1][np.ix_(perm, perm)])
         return link, z, L, after
 
-    def _check_after(self, s, msg, n):
-        """The sender's common marginal after its previous step (``Header.prev_after``), checked as
-        the message's own arrays are, or None if the message has none."""
-        h = getattr(msg, "header", None)
-        pa = getattr(h, "prev_after", None)
-        if pa is None:
-            return None
+    def _checked_arrays(self, s, zeta, Lambda, n, what):
+        """``(zeta, Lambda)`` of a message from ``s`` as float arrays, checked for shapes, finiteness,
+        symmetry and :attr:`MessageGates.information_max`; ``what`` prefixes the rejection's detail
+        (the message's own arrays: empty; ``Header.prev_after``: its name)."""
         try:
-            az = np.asarray(pa[0], dtype=float)
-            aL = np.asarray(pa[1], dtype=float)
-        except (TypeError, ValueError, IndexError):
-            self._reject(s, "wrong_dims", "the marginal after the previous step is not numeric")
-        if az.shape != (n,) or aL.shape != (n, n):
-            self._reject(s, "wrong_dims", "the marginal after the previous step has shapes %s and %s, expected "
-                         "(%d,) and (%d, %d)" % (az.shape, aL.shape, n, n, n))
+            z = np.asarray(zeta, dtype=float)
+            L = np.asarray(Lambda, dtype=float)
+        except (TypeError, ValueError):
+            self._reject(s, "wrong_dims", what + "arrays are not numeric")
+        if z.shape != (n,) or L.shape != (n, n):
+            self._reject(s, "wrong_dims", what + "shapes %s and %s, expected (%d,) and (%d, %d)"
+                         % (z.shape, L.shape, n, n, n))
         if n:
-            mz, mL = np.abs(az).max(), np.abs(aL).max()
+            mz, mL = np.abs(z).max(), np.abs(L).max()   # NaN and inf propagate into these maxima
             if not math.isfinite(mz + mL):
-                self._reject(s, "non_finite", "NaN or infinite values in the marginal after the previous step")
-            if not is_symmetric(aL):
-                self._reject(s, "not_symmetric", "the marginal after the previous step: max |L - L^T| = %.3g"
-                             % asymmetry(aL))
+                self._reject(s, "non_finite", what + "NaN or infinite values")
+            if not is_symmetric(L):
+                self._reject(s, "not_symmetric", what + "max |L - L^T| = %.3g" % asymmetry(L))
             g = self.gates.information_max
             if mz > g or mL > g:
-                self._reject(s, "out_of_bounds", "the marginal after the previous step: entries up to %.3g, "
-                             "bound %.3g" % (max(mz, mL), g))
-        return az, aL
+                self._reject(s, "out_of_bounds", what + "information entries up to %.3g, bound %.3g"
+                             % (max(mz, mL), g))
+        return z, L
 
     def _check_consistency(self, sender, link, mz, mL, z_in, L_in, threshold):
         """Track-to-track consistency of a message with the robot's own common marginal.

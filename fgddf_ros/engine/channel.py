@@ -152,12 +152,7 @@ def common_information(mine, header, me, peer, my_incarnation, peer_incarnation,
     if a == b and a in (FUSED_CF, FUSED_CI):
         if not (static or mine.clean or header.prev_clean):
             return None, "both_fused_elsewhere"
-        lo, hi = (mine.own, mine.peer) if me < peer else (mine.peer, mine.own)
-        if a == FUSED_CF:
-            c = mine.channel
-            return ((lo[0] + hi[0]) - c[0], (lo[1] + hi[1]) - c[1]), None
-        z, L, _ = combine(lo, hi)
-        return (z, L), None
+        return _exchanged(mine, me, peer, combine), None
     if a == NOT_FUSED and b == FUSED_CF and mine.own is not None:
         # exact for the common marginal, not for this end's joint: the peer's message carries
         # f(m^i + x) - f(m^i) on top of m^i (f: the information-form prediction, concave), an
@@ -171,11 +166,24 @@ def common_information(mine, header, me, peer, my_incarnation, peer_incarnation,
     return None, "not_exchanged"
 
 
-def union_parts(mine, header, me, peer, my_incarnation, peer_incarnation, combine, peer_after):
+def _exchanged(mine, me, peer, combine):
+    """The common part of a step in which both ends fused each other's message by the same mode
+    (``mine.mode``): :math:`m^i + m^j - c` (channel filter) or the intersection of the two sent
+    marginals in the order of the robot names."""
+    lo, hi = (mine.own, mine.peer) if me < peer else (mine.peer, mine.own)
+    if mine.mode == FUSED_CF:
+        c = mine.channel
+        return (lo[0] + hi[0]) - c[0], (lo[1] + hi[1]) - c[1]
+    z, L, _ = combine(lo, hi)
+    return z, L
+
+
+def union_parts(mine, header, me, peer, combine, peer_after):
     """The parts of the union rule for a link whose two ends both fused each other's message in the
     previous step, both fused another link too, and both sent their marginal after that step.
 
-    Returns ``(C, M_lo, M_hi)`` (each ``(zeta, Lambda)``): the common part :math:`C` of the
+    Called where :func:`common_information` found ``both_fused_elsewhere`` (so the incarnations
+    match). Returns ``(C, M_lo, M_hi)`` (each ``(zeta, Lambda)``): the common part :math:`C` of the
     exchange (as :func:`common_information` computes it, without the cleanliness condition) and
     the two ends' common marginals after the step, :math:`M = C + ` what the end's other links
     added, in the order of the robot names. ``None`` when any of it is unknown. HS-CF then fuses
@@ -189,16 +197,7 @@ def union_parts(mine, header, me, peer, my_incarnation, peer_incarnation, combin
     """
     if mine is None or peer_after is None or mine.after is None:
         return None
-    if mine.peer_incarnation != peer_incarnation or header.peer_incarnation != my_incarnation:
-        return None
     if not (mine.mode == header.prev_mode and mine.mode in (FUSED_CF, FUSED_CI)):
         return None
-    lo, hi = (mine.own, mine.peer) if me < peer else (mine.peer, mine.own)
-    if mine.mode == FUSED_CF:
-        c = mine.channel
-        common = ((lo[0] + hi[0]) - c[0], (lo[1] + hi[1]) - c[1])
-    else:
-        z, L, _ = combine(lo, hi)
-        common = (z, L)
     a_lo, a_hi = (mine.after, peer_after) if me < peer else (peer_after, mine.after)
-    return common, a_lo, a_hi
+    return _exchanged(mine, me, peer, combine), a_lo, a_hi

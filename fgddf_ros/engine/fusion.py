@@ -420,8 +420,8 @@ class HsCf(FusionRule):
             cz, cL = link.predict_common(common)
             return z_in - cz, L_in - cL, {"mode": "cf", "channel": (cz, cL)}
         if reason == "both_fused_elsewhere":   # both ends fused another link: the union rule, if known
-            parts = union_parts(link.previous, header, link.owner, link.neighbour, link.incarnation,
-                                header.incarnation, self.fallback.combine, link.peer_after)
+            parts = union_parts(link.previous, header, link.owner, link.neighbour, self.fallback.combine,
+                                link.peer_after)
             if parts is not None:
                 c, m_lo, m_hi = parts
                 u = ((m_lo[0] + m_hi[0]) - c[0], (m_lo[1] + m_hi[1]) - c[1])   # M^i + M^j - C
