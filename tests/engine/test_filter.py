@@ -133,22 +133,30 @@ def test_range_bearing_too_close_is_an_error_not_a_clamp():
         m.linearize([np.zeros(3)])
 
 
-def test_extended_information_filter_equals_covariance_ekf(rng):
-    """EIF prediction (bicycle) and update (range-bearing to a landmark and to a target)."""
-    dt = 0.1
+def _bicycle_and_target(dt=0.1):
+    """A robot pose (bicycle) and a controlled target: ``(bike, mu0, P0, Q, make, landmark
+    range-bearing, target range-bearing)``, ``make(mean, **options)`` the filter from that prior."""
     bike = Bicycle(dt, 0.6, np.diag([0.02, 0.02, 0.005]))
     tgt = controlled_position(np.eye(2) * 0.05)
-    dyn = {R: bike, P: tgt}
     mu0 = np.array([1.0, 2.0, 0.3, 10.0, -4.0])
     P0 = np.diag([1.0, 1.0, 0.1, 4.0, 4.0])
-    f = InformationFilter(product_of([InfoGaussian.from_moments([R], mu0[:3], P0[:3, :3]),
-                                      InfoGaussian.from_moments([P], mu0[3:], P0[3:, 3:])]), dyn)
-    mlm = RangeBearing(R, np.diag([0.5, 0.01]), landmark=[40.0, 35.0])
-    mtg = RangeBearing(R, np.diag([0.3, 0.02]), target=P)
-    x, Pk = mu0.copy(), P0.copy()
     Q = np.zeros((5, 5))
     Q[:3, :3] = bike.Q
     Q[3:, 3:] = tgt.Q
+
+    def make(m0, **options):
+        return InformationFilter(product_of([InfoGaussian.from_moments([R], m0[:3], P0[:3, :3]),
+                                             InfoGaussian.from_moments([P], m0[3:], P0[3:, 3:])]),
+                                 {R: bike, P: tgt}, **options)
+    return (bike, mu0, P0, Q, make, RangeBearing(R, np.diag([0.5, 0.01]), landmark=[40.0, 35.0]),
+            RangeBearing(R, np.diag([0.3, 0.02]), target=P))
+
+
+def test_extended_information_filter_equals_covariance_ekf(rng):
+    """EIF prediction (bicycle) and update (range-bearing to a landmark and to a target)."""
+    bike, mu0, P0, Q, make, mlm, mtg = _bicycle_and_target()
+    f = make(mu0)
+    x, Pk = mu0.copy(), P0.copy()
     for k in range(25):
         u = np.array([1.0, 0.2 * np.sin(k / 5.0)])
         ut = np.array([0.05, 0.02])
@@ -204,23 +212,8 @@ def test_filter_linearized_at_a_given_trajectory_equals_the_linearized_kalman_fi
     against a covariance-form linearized KF whose Jacobians are central differences at the point:
     x+ = f(p) + F_p (x - p), z - h(p) + H_p p = H_p x (Bar-Shalom et al. 2001, 10.3.1). Its
     information does not depend on its mean: two filters with other prior means agree."""
-    dt = 0.1
-    bike = Bicycle(dt, 0.6, np.diag([0.02, 0.02, 0.005]))
-    tgt = controlled_position(np.eye(2) * 0.05)
-    dyn = {R: bike, P: tgt}
-    mu0 = np.array([1.0, 2.0, 0.3, 10.0, -4.0])
-    P0 = np.diag([1.0, 1.0, 0.1, 4.0, 4.0])
-
-    def make(m0):
-        return InformationFilter(product_of([InfoGaussian.from_moments([R], m0[:3], P0[:3, :3]),
-                                             InfoGaussian.from_moments([P], m0[3:], P0[3:, 3:])]), dyn,
-                                 max_iterations=3)
-    f, g = make(mu0), make(mu0 + np.array([0.8, -0.5, 0.2, 1.5, 1.0]))
-    mlm = RangeBearing(R, np.diag([0.5, 0.01]), landmark=[40.0, 35.0])
-    mtg = RangeBearing(R, np.diag([0.3, 0.02]), target=P)
-    Q = np.zeros((5, 5))
-    Q[:3, :3] = bike.Q
-    Q[3:, 3:] = tgt.Q
+    bike, mu0, P0, Q, make, mlm, mtg = _bicycle_and_target()
+    f, g = (make(m, max_iterations=3) for m in (mu0, mu0 + np.array([0.8, -0.5, 0.2, 1.5, 1.0])))
     x, Pk = mu0.copy(), P0.copy()
     path = mu0 + rng.normal(0, 0.3, 5)          # the point: not the filter's mean
     for k in range(20):
