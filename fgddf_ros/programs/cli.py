@@ -369,6 +369,11 @@ def build_parser():
                     help="where nonlinear models are linearized: 'mean' (the robots' extended filters, default) "
                          "or 'truth' (every filter about the simulated truth, so that the worst direction "
                          "compares one linearized system; docs/conservative.md)")
+    ls.add_argument("--bound", action="store_true",
+                    help="also compare each robot with its information-set bound: the centralized filter "
+                         "run on the measurements that reached the robot through delivered messages "
+                         "(worst direction and RMSE; a stricter reference than the centralized filter "
+                         "under loss and on chains; slower)")
     ls.set_defaults(func=cmd_losssweep)
     x = sub.add_parser("experiment", help="run a scenario's whole team over ROS, then evaluate the bag")
     experiment.add_arguments(x)
@@ -379,12 +384,12 @@ def build_parser():
 
 
 def _ls_worker(args):
-    config, seed, rules, probs, acks, steps, conservative, missing, linearize = args
+    config, seed, rules, probs, acks, steps, conservative, missing, linearize, bound = args
     sc = _WORKER.get(config)
     if sc is None:
         sc = _WORKER[config] = load_scenario(config)
     return sweep_run(sc, seed, rules, probs, acks, steps=steps, conservative=conservative, missing=missing,
-                     linearize=linearize)
+                     linearize=linearize, bound=bound)
 
 
 def cmd_losssweep(a):
@@ -402,8 +407,8 @@ def cmd_losssweep(a):
     os.makedirs(a.out, exist_ok=True)
     if not 0.0 <= a.missing < 1.0:
         raise UsageError("--missing: a probability in [0, 1), got %g" % a.missing)
-    tasks = [(os.path.abspath(a.config), seed, rules, probs, acks, steps, a.conservative, a.missing, a.linearize)
-             for seed in range(a.seed, a.seed + a.runs)]
+    tasks = [(os.path.abspath(a.config), seed, rules, probs, acks, steps, a.conservative, a.missing, a.linearize,
+              a.bound) for seed in range(a.seed, a.seed + a.runs)]
     if jobs == 1:
         runs = [_ls_worker(t) for t in progress(tasks, len(tasks), "runs")]
     else:
@@ -412,12 +417,15 @@ def cmd_losssweep(a):
     summary = summarize(runs)
     doc = {"scenario": sc.name, "config": os.path.basename(a.config), "runs": a.runs, "first_seed": a.seed,
            "conservative": a.conservative or sc.conservative, "missing": a.missing, "linearize": a.linearize,
+           "bound": a.bound,
            "steps": steps, "results": [{"rule": k[0], "success_prob": k[1], "ack_loss": k[2], "robots": v}
                                        for k, v in summary.items()]}
     with open(os.path.join(a.out, "losssweep.json"), "w") as f:
         json.dump(doc, f, indent=1, sort_keys=True)
     header = ["rule", "p", "acks lost", "worst direction (max)", "median", "shared RMSE / cen",
               "shared RMSE / iso", "all RMSE / iso (worst)", "states worse than iso", "NEES/dim", "fused cf / ci"]
+    if a.bound:
+        header += ["worst direction / bound (max)", "shared RMSE / bound", "bound / cen (shared)"]
     rows, state_rows = [], []
     for (rule, p, ack), robots in summary.items():
         rs = robots.values()
@@ -430,6 +438,10 @@ def cmd_losssweep(a):
                                   sum(len(r["variables"]) for r in rs)),
                      fmt(max(r["nees_per_dim"] for r in rs), "%.2f"),
                      "%d / %d" % (sum(r["fused_cf"] for r in rs), sum(r["fused_ci"] for r in rs))])
+        if a.bound:
+            rows[-1] += ["%.6f" % max(r["worst_direction_bound_max"] for r in rs),
+                         fmt(max(r.get("rmse_shared_to_bound", float("nan")) for r in rs), "%.3f"),
+                         fmt(max(r.get("rmse_shared_bound_to_centralized", float("nan")) for r in rs), "%.3f")]
         for robot, r in robots.items():
             for name, v in r["variables"].items():
                 state_rows.append([rule, "%g" % p, "%.0f %%" % (100 * ack), robot, name, "%.3f" % v["rmse"],
@@ -440,6 +452,8 @@ def cmd_losssweep(a):
         ", %g %% of measurements missing" % (100 * a.missing) if a.missing else "")
     if a.linearize == "truth":
         title += "; every filter linearized at the truth"
+    if a.bound:
+        title += "; bound: the centralized filter on the data that reached the robot"
     state_header = ["rule", "p", "acks lost", "robot", "variable", "RMSE [m]", "/ centralized", "/ isolated",
                     "centralized / isolated"]
     with open(os.path.join(a.out, "table.md"), "w") as f:

@@ -29,6 +29,9 @@ class RunResult:
         Wall time of the robot's step (predict, update, messages, fusion) [s].
     diagnostics : dict robot -> dict
         The agents' final diagnostics.
+    delivery : dict (sender, recipient) -> ndarray of bool (steps,)
+        Whether the link's message of each step arrived (:func:`run_team`; the information
+        sets of :mod:`~fgddf_ros.sim.bound`).
     """
 
     def __init__(self, rule):
@@ -44,6 +47,7 @@ class RunResult:
         self.messages_sent = {}
         self.step_time = {}
         self.diagnostics = {}
+        self.delivery = {}
 
 
 def _alloc(res, name, scope, steps):
@@ -118,6 +122,10 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
         for msg in outbox:
             rcv_drops = drops.get(msg.recipient)
             delivered = p >= 1.0 or (rcv_drops is not None and bool(rcv_drops[msg.sender].random() < p))
+            link = (msg.sender, msg.recipient)
+            if link not in res.delivery:
+                res.delivery[link] = np.zeros(steps, dtype=bool)
+            res.delivery[link][k] = delivered
             sender = agents[msg.sender]
             t0 = clock()
             if not (ack_loss > 0.0 and ack_drops[msg.sender][msg.recipient].random() < ack_loss):

@@ -96,3 +96,25 @@ def test_linearized_at_the_truth_the_worst_direction_certifies_the_nonlinear_sce
     assert a == b
     with pytest.raises(ValueError, match="linearize"):
         sweep_run(hw, 4, ["hs_cf"], [0.5], [0.0], steps=3, linearize="median")
+
+
+def test_losssweep_bound_columns_are_stricter_than_the_centralized_ones(tmp_path):
+    """``--bound``: per robot, the worst direction and the RMSE against the information-set bound
+    (tests/sim/test_bound.py checks the bound itself). The bound never holds more than the
+    centralized filter, so the worst direction against it is never smaller; with two robots and
+    every message delivered each robot has all data of the step, and the two references agree."""
+    out = str(tmp_path / "b")
+    assert main(["losssweep", HW, "--rules", "hs_cf,hs_ci", "--runs", "2", "--steps", "40",
+                 "--success-prob", "0.3,1.0", "--bound", "--jobs", "1", "--out", out]) == 0
+    doc = json.load(open(os.path.join(out, "losssweep.json")))
+    assert doc["bound"] is True
+    for res in doc["results"]:
+        for r, f in res["robots"].items():
+            assert f["worst_direction_bound_max"] >= f["worst_direction_max"] - 1e-12, (res["rule"], r)
+            if res["success_prob"] == 1.0:
+                assert f["worst_direction_bound_max"] == pytest.approx(f["worst_direction_max"], abs=1e-9)
+                assert f["rmse_shared_bound_to_centralized"] == pytest.approx(1.0, abs=1e-9)
+            else:   # under loss the bound knows less than the centralized filter
+                assert f["rmse_shared_bound_to_centralized"] > 1.01, (res["rule"], r)
+    table = open(os.path.join(out, "table.md")).read()
+    assert "worst direction / bound (max)" in table and "bound: the centralized filter" in table

@@ -1,0 +1,139 @@
+"""The information-set bound (fgddf_ros.sim.bound): which data reached each robot, and the
+centralized filter on that data alone. Oracles: a pattern worked by hand, the isolated filter
+(nothing delivered), a centralized filter re-run from step 0 on the masked data, and HS-CF on a
+static homogeneous chain (the channel filter is exact there, so it reaches the bound)."""
+import os
+
+import numpy as np
+import pytest
+
+from fgddf_ros.analysis.metrics import worst_direction
+from fgddf_ros.scenario.loader import load_scenario
+from fgddf_ros.sim.bound import information_sets, run_bound
+from fgddf_ros.sim.montecarlo import CENTRAL
+from fgddf_ros.sim.recording import simulate
+from fgddf_ros.sim.team import run_centralized, run_team
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+CONFIG = os.path.join(ROOT, "config")
+
+STATIC_CHAIN = """
+scenario: {name: static3, dt: 0.1, steps: 12}
+models:
+  bias: {type: static, dim: 2}
+variables:
+  B: {kind: bias, dynamics: bias, prior: {mean: [0.0, 0.0], cov: 10.0}, truth: [1.0, -2.0]}
+robots:
+  robot1:
+    variables: [B]
+    sensors: [{type: bias, bias: B, R: [1.0, 4.0]}]
+  robot2:
+    variables: [B]
+    sensors: [{type: bias, bias: B, R: [2.0, 2.0]}]
+  robot3:
+    variables: [B]
+    sensors: [{type: bias, bias: B, R: [5.0, 1.0]}]
+network:
+  links: [[robot1, robot2], [robot2, robot3]]
+fusion: {rule: hs_cf}
+"""
+
+
+def _pattern(links, steps, lost=()):
+    d = {link: np.ones(steps, dtype=bool) for link in links}
+    for link, k in lost:
+        d[link][k] = False
+    return d
+
+
+def test_information_sets_on_a_chain_follow_the_delivered_messages():
+    """robot1 - robot2 - robot3, worked by hand: a message of step k carries what the sender held
+    after step k - 1 plus its own step-k measurements; a lost message delays, the next one catches up."""
+    chain = [("robot1", "robot2"), ("robot2", "robot1"), ("robot2", "robot3"), ("robot3", "robot2")]
+    robots = ["robot1", "robot2", "robot3"]
+    tau = information_sets(_pattern(chain, 6), robots, 6)
+    assert tau["robot1"][0].tolist() == [0, 0, -1]
+    for k in range(1, 6):
+        assert tau["robot1"][k].tolist() == [k, k, k - 1]
+        assert tau["robot2"][k].tolist() == [k, k, k]
+        assert tau["robot3"][k].tolist() == [k - 1, k, k]
+    # robot2's message to robot1 of step 3 is lost: robot1 misses robot2's step 3 and robot3's step 2
+    # until step 4's message, which carries both and more
+    tau = information_sets(_pattern(chain, 6, lost=[(("robot2", "robot1"), 3)]), robots, 6)
+    assert tau["robot1"][3].tolist() == [3, 2, 1]
+    assert tau["robot1"][4].tolist() == [4, 4, 3]
+    # nothing delivered: each robot its own data only
+    none = {link: np.zeros(6, dtype=bool) for link in chain}
+    tau = information_sets(none, robots, 6)
+    assert tau["robot2"][5].tolist() == [-1, 5, -1]
+
+
+def test_with_nothing_delivered_the_bound_is_the_isolated_filter():
+    """On its own data only, the centralized filter's marginal over a robot's variables is what the
+    robot's isolated filter holds (a linear scenario; isolated robots do no conservative filtering)."""
+    sc = load_scenario(os.path.join(CONFIG, "hardware_2r5t.yaml"))
+    rec = simulate(sc, 3, steps=40)
+    none = {(a, b): np.zeros(rec.steps, dtype=bool) for a, b in (("robot1", "robot2"), ("robot2", "robot1"))}
+    bnd = run_bound(sc, rec, none)
+    iso = run_team(sc, rec, rule="isolated")
+    g = bnd.scopes["robot1"]
+    for r in sc.robots:
+        idx = g.indices(iso.scopes[r])
+        np.testing.assert_allclose(bnd.joint_cov[r][:, idx][:, :, idx], iso.joint_cov[r], rtol=1e-8, atol=1e-12)
+        np.testing.assert_allclose(bnd.joint_mean[r][:, idx], iso.joint_mean[r], rtol=1e-8, atol=1e-9)
+
+
+def test_the_bound_equals_a_centralized_filter_run_from_step_0_on_the_masked_data():
+    """The restarts and one-step advances of run_bound against the plain computation: for a random
+    drop pattern, the centralized filter from its prior, fed robot r's step-t measurements only if
+    t <= tau_r."""
+    sc = load_scenario(os.path.join(CONFIG, "hardware_4r7t.yaml"))
+    rec = simulate(sc, 1, steps=30)
+    rng = np.random.default_rng(7)
+    links = [(a, b) for a in sc.robots for b in sc.neighbours(a)]
+    delivery = {link: rng.random(rec.steps) < 0.4 for link in links}
+    bnd = run_bound(sc, rec, delivery)
+    tau = information_sets(delivery, list(sc.robots), rec.steps)
+    order = list(sc.robots)
+    for robot, k in (("robot1", 29), ("robot4", 17), ("robot2", 5), ("robot3", 0)):
+        c = sc.make_centralized()
+        for t in range(k + 1):
+            c.predict(controls=rec.controls[t])
+            c.update([m for n, r in enumerate(order) if tau[robot][k][n] >= t for m in rec.measurements[r][t]])
+        mu, cov = c.moments()
+        np.testing.assert_allclose(bnd.joint_cov[robot][k], cov, rtol=1e-8, atol=1e-12)
+        np.testing.assert_allclose(bnd.joint_mean[robot][k], mu, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize("lost", [(), ((("robot2", "robot1"), 4), (("robot3", "robot2"), 7))])
+def test_hs_cf_on_a_static_homogeneous_chain_reaches_the_bound(tmp_path, lost):
+    """Three robots estimate one static variable on a chain. The channel filter is exact for static
+    common variables, every delivered message included, so each robot holds exactly the
+    information of the centralized filter on the data that reached it: the bound's message
+    semantics (what a step-k message carries) are the engine's."""
+    path = tmp_path / "static3.yaml"
+    path.write_text(STATIC_CHAIN)
+    sc = load_scenario(str(path))
+    rec = simulate(sc, 0)
+    agents = {r: sc.make_agent(r, rule="hs_cf") for r in sc.robots}
+    links = [(a, b) for a in sc.robots for b in sc.neighbours(a)]
+    delivery = _pattern(links, rec.steps, lost)
+    info = {r: [] for r in agents}
+    for k in range(rec.steps):
+        outbox = []
+        for r, a in agents.items():
+            a.predict(controls=rec.controls[k])
+            a.update(rec.measurements[r][k])
+            outbox += a.outgoing_all()
+        for msg in outbox:
+            if delivery[(msg.sender, msg.recipient)][k]:
+                agents[msg.recipient].receive(msg)
+        for r, a in agents.items():
+            info[r].append(a.moments()[1])
+    bnd = run_bound(sc, rec, delivery)
+    cen = run_centralized(sc, rec)
+    for r in agents:
+        for k in range(rec.steps):
+            np.testing.assert_allclose(info[r][k], bnd.joint_cov[r][k], rtol=1e-9, atol=1e-14)
+    # and the bound is below the centralized filter where data had not arrived yet (robot1, robot3)
+    assert worst_direction(cen.joint_cov[CENTRAL][5], bnd.joint_cov["robot1"][5]) > 1.01
