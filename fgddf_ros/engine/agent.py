@@ -100,7 +100,6 @@ class Link:
         self.label_rest = "%s: information of the variables not common with %s" % (owner, neighbour)
         self.incarnation = 0
         self.static = False       # every common variable is static (no process noise, identity model)
-        self.peer_fuses_others = True   # the peer has other links (it may use the union rule)
         self.prior = None         # (zeta, Lambda) of the common prior
         self.predictor = None     # filter over the common variables that predicts a common part
         self.controls = None      # controls of the agent's last prediction
@@ -211,15 +210,11 @@ class Agent:
         0 offline).
     start_step : int
         Step of the prior (the team's step grid; later robots start later).
-    peer_links : mapping str -> int, optional
-        For each neighbour, how many links it has (from the scenario). A neighbour with one link
-        fuses no other link, so it never uses the union rule, and messages to it carry no
-        ``prev_after`` (docs/conservative.md). Default: unknown, sent whenever the rule needs it.
     """
 
     def __init__(self, name, prior, dynamics, neighbours=None, rule="hs_cf",
                  conservative="conditional", holders=None, rule_options=None, filter_options=None, gates=None,
-                 incarnation=0, start_step=0, peer_links=None):
+                 incarnation=0, start_step=0):
         self.name = str(name)
         self.incarnation = int(incarnation)
         self.gates = gates or MessageGates()
@@ -255,8 +250,6 @@ class Agent:
             link = Link(self.name, nb, common, self.scope)
             link.incarnation = self.incarnation
             link.static = all(dynamics[v].static for v in common)
-            # a peer with one link is always clean: the union rule, and prev_after, are never needed
-            link.peer_fuses_others = peer_links is None or peer_links.get(nb, 2) > 1
             if self.rule.uses_channel_filter:
                 cp = prior.marginal(common)
                 link.prior = (cp.zeta.copy(), cp.Lambda.copy())
@@ -355,11 +348,9 @@ class Agent:
                 continue   # static common variables: still the common prior (measurements only add to it)
             clean = not (fused - {nb})
             # the common marginal after the step's fusions, for the next exchange's union rule: needed
-            # only when this end fused the peer and another link too, and the peer can fuse another
-            # link (channel.union_parts)
+            # only when this end fused the peer and another link too (channel.union_parts)
             after = None
-            if (not clean and link.peer_fuses_others and self.rule.uses_channel_filter and not link.static
-                    and link.mode in (FUSED_CF, FUSED_CI)):
+            if not clean and self.rule.uses_channel_filter and not link.static and link.mode in (FUSED_CF, FUSED_CI):
                 after = schur_marginal(self.filter.zeta, self.filter.Lambda, link.block, link.rest, link.label_rest)
             link.close_step(self.step, clean=clean, after=after)
         self._fused_now = set()

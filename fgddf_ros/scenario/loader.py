@@ -158,8 +158,7 @@ class Scenario:
                      holders=self.holders, rule_options=opts, filter_options=self.filter_options,
                      gates=MessageGates(self.integrity.information_max, self.integrity.mean_max,
                                         self.integrity.consistency if consistency is True else consistency),
-                     incarnation=incarnation, start_step=start_step,
-                     peer_links={nb: len(self.neighbours(nb)) for nb in self.neighbours(robot)})
+                     incarnation=incarnation, start_step=start_step)
 
     def make_centralized(self):
         """The centralized estimator over :attr:`global_variables`, fed every robot's data."""

@@ -311,37 +311,3 @@ def test_inner_links_of_a_chain_fuse_by_the_channel_filter_and_stay_within_centr
         for nb, d in team.diagnostics[r]["links"].items():
             assert d["fused_ci"] <= 1 and d["fused_cf"] >= 58, (r, nb, d["fused_cf"], d["fused_ci"])
     assert _worst_on(sc, rec, "hs_cf", 1.0, 0) <= 1.0 + 1e-9
-
-
-def test_prev_after_goes_only_to_peers_that_can_use_it_and_changes_no_estimate():
-    """On the chain, robot1 and robot4 have one link: they fuse no other link, never use the union
-    rule, and messages to them carry no ``prev_after``. A team whose robots send it to every peer
-    (the topology unknown) holds the same estimates, bit for bit."""
-    sc = load_scenario(os.path.join(CONFIG, "hardware_4r7t.yaml"))
-    rec = simulate(sc, 0, steps=30)
-    teams = []
-    for topology_known in (True, False):
-        agents = {r: sc.make_agent(r, rule="hs_cf") for r in sc.robots}
-        if not topology_known:
-            for a in agents.values():
-                for link in a.links.values():
-                    link.peer_fuses_others = True
-        teams.append(agents)
-    carried = {}
-    for k in range(rec.steps):
-        for agents in teams:
-            outbox = []
-            for r, a in agents.items():
-                a.predict(controls=rec.controls[k])
-                a.update(rec.measurements[r][k])
-                outbox += a.outgoing_all()
-            for msg in outbox:
-                agents[msg.recipient].receive(msg)
-                if agents is teams[0]:
-                    key = (msg.sender, msg.recipient)
-                    carried[key] = carried.get(key, 0) + (msg.header.prev_after is not None)
-        for r in sc.robots:
-            assert teams[0][r].information().allclose(teams[1][r].information(), atol=0, rtol=0), (r, k)
-    assert carried[("robot2", "robot1")] == 0 and carried[("robot3", "robot4")] == 0, carried
-    # the inner link carries it once both ends fuse another link (from the second exchange on)
-    assert carried[("robot2", "robot3")] >= rec.steps - 2 and carried[("robot3", "robot2")] >= rec.steps - 2, carried
