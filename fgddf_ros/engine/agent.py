@@ -84,6 +84,45 @@ class MessageGates:
 _MEASURE, _FUSION = "measure", "fusion"
 
 
+def _add_block(z, L, b, dz, dL):
+    """``z[b] += dz``, ``L[b, b] += dL`` in place (``b`` a slice or an index array)."""
+    if b.__class__ is slice:
+        L[b, b] += dL
+    else:
+        L[np.ix_(b, b)] += dL
+    z[b] += dz
+
+
+class StepRecord:
+    """What the agent did in the current step, so that it can do it again from a different
+    previous state (:meth:`Agent.receive`, docs/conservative.md, "Replaying the prediction").
+
+    Attributes
+    ----------
+    base : tuple (zeta, Lambda)
+        The joint after the previous step's fusions, before this step's prediction.
+    step, point, controls
+        The filter's step counter then, its linearization point and the controls predicted with.
+    measurements : tuple (dzeta, dLambda) or None
+        The information this step's measurement updates added.
+    factors : list of (block, dzeta, dLambda)
+        This step's fusion factors, in order.
+    pads : list of (block, zeta, Lambda)
+        Common information added to :attr:`base` by replays so far.
+    """
+
+    __slots__ = ("base", "step", "point", "controls", "measurements", "factors", "pads")
+
+    def __init__(self, base, step, point, controls):
+        self.base = base
+        self.step = step
+        self.point = point
+        self.controls = controls
+        self.measurements = None
+        self.factors = []
+        self.pads = []
+
+
 class Link:
     """State of one link: common scope, the account of the last step, outbox and counters."""
 
@@ -100,6 +139,7 @@ class Link:
         self.label_rest = "%s: information of the variables not common with %s" % (owner, neighbour)
         self.incarnation = 0
         self.static = False       # every common variable is static (no process noise, identity model)
+        self.can_replay = False   # the agent can replay its prediction with the peer's extra common information
         self.prior = None         # (zeta, Lambda) of the common prior
         self.predictor = None     # filter over the common variables that predicts a common part
         self.controls = None      # controls of the agent's last prediction
@@ -271,6 +311,13 @@ class Agent:
         self.layout = ConservativeLayout(self.scope, [l.common for l in self.links.values()],
                                          shared_dyn, multiplicity, link_mult)
         self._lam = 1.0
+        # hs_cf on a dynamic link: keep the step's record for replays (a scheme that deflates the
+        # channel filters would change their deflation with the replay: no replay then)
+        self._records = (self.rule.uses_channel_filter and not self.scheme.deflates_channel_filters
+                         and any(not l.static for l in self.links.values()))
+        for link in self.links.values():
+            link.can_replay = self._records and not link.static
+        self._record = None
         self.phase = _MEASURE
         self.rejected_unknown = dict.fromkeys(REJECT_REASONS, 0)
         self.gated = {}    # measurement model name -> measurements left out by gate_measurements
@@ -354,14 +401,10 @@ class Agent:
                 after = schur_marginal(self.filter.zeta, self.filter.Lambda, link.block, link.rest, link.label_rest)
             link.close_step(self.step, clean=clean, after=after)
         self._fused_now = set()
-        p = self.filter.propagate(controls)
-        res = self.scheme.apply(p, self.layout)
-        if res is None:
-            self.filter.commit(p)
-            lam = 1.0
-        else:
-            z, L, lam = res
-            self.filter.commit_information(z, L)
+        f = self.filter
+        self._record = (StepRecord((f.zeta, f.Lambda), f.step, f.linearization_point, controls)
+                        if self._records else None)   # (the filter replaces its arrays, never edits them)
+        lam = self._commit_prediction(controls)
         for link in self.links.values():
             link.controls = controls
             link.deflation = float(lam) if self.scheme.deflates_channel_filters else 1.0
@@ -370,6 +413,43 @@ class Agent:
             link.confirmed = False
         self._lam = lam
         self.phase = _MEASURE
+
+    def _commit_prediction(self, controls):
+        """Predict one step with the conservative scheme and commit it; returns lambda."""
+        p = self.filter.propagate(controls)
+        res = self.scheme.apply(p, self.layout)
+        if res is None:
+            self.filter.commit(p)
+            return 1.0
+        z, L, lam = res
+        self.filter.commit_information(z, L)
+        return lam
+
+    def _replayed(self, block, pad):
+        """The joint of the current step, before the factor being fused, had the previous step
+        ended with ``pad`` (zeta, Lambda) more information on ``block``: the previous prediction,
+        the step's measurements and its earlier fusion factors done again (docs/conservative.md,
+        "Replaying the prediction"). Returns ``(zeta, Lambda, lambda)``; the filter is left as it
+        was (the caller commits)."""
+        f, rec = self.filter, self._record
+        saved = (f.zeta, f.Lambda, f.step, f.linearization_point)
+        z, L = rec.base[0].copy(), rec.base[1].copy()
+        for b, pz, pL in rec.pads + [(block, pad[0], pad[1])]:
+            _add_block(z, L, b, pz, pL)
+        try:
+            f.rewind(z, L, rec.step)
+            f.linearization_point = rec.point
+            lam = self._commit_prediction(rec.controls)
+            z, L = f.zeta.copy(), f.Lambda.copy()
+        finally:
+            f.rewind(saved[0], saved[1], saved[2])
+            f.linearization_point = saved[3]
+        if rec.measurements is not None:
+            z += rec.measurements[0]
+            L += rec.measurements[1]
+        for b, dz, dL in rec.factors:
+            _add_block(z, L, b, dz, dL)
+        return z, L, lam
 
     def linearize_at(self, values):
         """Linearize this robot's nonlinear models at ``values`` (mapping Variable -> value, extra
@@ -398,7 +478,14 @@ class Agent:
         if self.phase == _FUSION:
             raise PhaseError("%s: measurements for step %d arrived after its fusion phase began"
                              % (self.name, self.step))
-        self.filter.update(measurements)
+        f = self.filter
+        z0, L0 = f.zeta, f.Lambda
+        f.update(measurements)
+        rec = self._record
+        if rec is not None and f.zeta is not z0:   # what the update added, for replays
+            dz, dL = f.zeta - z0, f.Lambda - L0
+            rec.measurements = (dz, dL) if rec.measurements is None else \
+                (rec.measurements[0] + dz, rec.measurements[1] + dL)
 
     # ------------------------------------------------------------------ fusion
     def _open_fusion(self, stamp=0.0):
@@ -625,13 +712,17 @@ class Agent:
             dz, dL, info = self.rule.fuse(link, mz, mL, z_in, L_in, msg)
         except InputError as e:
             self._reject(msg.sender, "not_positive_definite", str(e))
-        newL = Lam.copy()
-        newz = Z.copy()
-        if b.__class__ is slice:
-            newL[b, b] += dL
+        pad = info.pop("replay", None)
+        lam = None
+        if pad is not None:   # hs_cf: the previous step again, with the peer's extra common information
+            try:
+                newz, newL, lam = self._replayed(b, pad)
+            except NotPositiveDefiniteError as e:
+                self._reject(msg.sender, "not_positive_definite", "replay of the prediction: %s" % e)
         else:
-            newL[np.ix_(b, b)] += dL
-        newz[b] += dz
+            newL = Lam.copy()
+            newz = Z.copy()
+        _add_block(newz, newL, b, dz, dL)
         try:   # clean: cached as the filter's factor
             c = cholesky(newL, "joint information after fusion", clean=1)
         except NotPositiveDefiniteError:
@@ -642,6 +733,12 @@ class Agent:
             self._reject(msg.sender, "out_of_bounds", "fused mean up to %.3g, bound %.3g"
                          % (np.abs(mu).max(), self.gates.mean_max))
         f.set_information(newz, newL, chol=c)
+        rec = self._record
+        if rec is not None:
+            if pad is not None:
+                rec.pads.append((b, pad[0], pad[1]))
+                self._lam = lam
+            rec.factors.append((b, dz, dL))
         mode = info.pop("mode", None)
         if mode is not None:   # hs_cf: this end's account of the step (channel.LinkStep)
             link.peer, link.peer_incarnation = (z_in, L_in), msg.incarnation

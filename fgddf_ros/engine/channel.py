@@ -179,25 +179,29 @@ def _exchanged(mine, me, peer, combine):
 
 
 def union_parts(mine, header, me, peer, combine, peer_after):
-    """The parts of the union rule for a link whose two ends both fused each other's message in the
-    previous step, both fused another link too, and both sent their marginal after that step.
+    """The parts of the union rule for a link whose two ends fused each other's message in the
+    previous step by the same mode, when the peer fused another link too (it sent its marginal
+    after that step, ``header.prev_after``).
 
-    Called where :func:`common_information` found ``both_fused_elsewhere`` (so the incarnations
-    match). Returns ``(C, M_lo, M_hi)`` (each ``(zeta, Lambda)``): the common part :math:`C` of the
-    exchange (as :func:`common_information` computes it, without the cleanliness condition) and
-    the two ends' common marginals after the step, :math:`M = C + ` what the end's other links
-    added, in the order of the robot names. ``None`` when any of it is unknown. HS-CF then fuses
+    Returns ``(C, M_mine, M_peer)`` (each ``(zeta, Lambda)``), or ``None`` when any of it is
+    unknown: the common part :math:`C` of the exchange (as :func:`common_information` computes
+    it, without the cleanliness condition; call it where that found the common part or
+    ``both_fused_elsewhere``, so the incarnations match) and both ends' common marginals after the
+    step, :math:`M = C + ` what the end's other links added. ``M_mine`` is ``C`` itself (the same
+    object) when this end fused no other link (it keeps no marginal after). ``peer_after``: the
+    peer's ``header.prev_after``, checked and in this end's order.
 
-    .. math:: m^i + m^j - f(M^i) - f(M^j) + f(M^i + M^j - C)
+    The union of both ends' knowledge after the step is :math:`U = M^i + M^j - C`, and HS-CF fuses
 
-    the prediction :math:`f` of the union :math:`C + a + b` plus each end's new information
-    since (docs/conservative.md, "A channel filter on inner links"); with one end clean
-    (:math:`M = C`) this is :math:`m^i + m^j - f(C)`, the rule of :func:`common_information`.
-    ``peer_after``: the peer's ``header.prev_after``, checked and in this end's order.
+    .. math:: m^i + m^j - f(M^i) - f(M^j) + f(U)
+
+    the prediction :math:`f` of :math:`U` plus each end's new information since
+    (docs/conservative.md, "A channel filter on inner links"); with one end clean
+    (:math:`M = C`) this is :math:`m^i + m^j - f(C)`.
     """
-    if mine is None or peer_after is None or mine.after is None:
+    if mine is None or peer_after is None:
         return None
     if not (mine.mode == header.prev_mode and mine.mode in (FUSED_CF, FUSED_CI)):
         return None
-    a_lo, a_hi = (mine.after, peer_after) if me < peer else (peer_after, mine.after)
-    return _exchanged(mine, me, peer, combine), a_lo, a_hi
+    c = _exchanged(mine, me, peer, combine)
+    return c, (mine.after if mine.after is not None else c), peer_after

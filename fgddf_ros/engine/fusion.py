@@ -416,24 +416,56 @@ class HsCf(FusionRule):
         common, reason = common_information(link.previous, header, link.owner, link.neighbour,
                                             link.incarnation, header.incarnation, link.prior,
                                             self.fallback.combine, link.static)
+        if not link.static and link.peer_after is not None and (common is not None or reason == "both_fused_elsewhere"):
+            out = self._union(link, z_in, L_in, union_parts(link.previous, header, link.owner, link.neighbour,
+                                                              self.fallback.combine, link.peer_after))
+            if out is not None:
+                return out
         if common is not None:
             cz, cL = link.predict_common(common)
             return z_in - cz, L_in - cL, {"mode": "cf", "channel": (cz, cL)}
-        if reason == "both_fused_elsewhere":   # both ends fused another link: the union rule, if known
-            parts = union_parts(link.previous, header, link.owner, link.neighbour, self.fallback.combine,
-                                link.peer_after)
-            if parts is not None:
-                c, m_lo, m_hi = parts
-                u = ((m_lo[0] + m_hi[0]) - c[0], (m_lo[1] + m_hi[1]) - c[1])   # M^i + M^j - C
-                try:   # f of each (copies: the predictor's arrays are reused)
-                    f_lo, f_hi, f_u = (tuple(x.copy() for x in link.predict_common(g)) for g in (m_lo, m_hi, u))
-                except NotPositiveDefiniteError:
-                    f_u = None   # a union that is not positive definite: fall back, as when unknown
-                if f_u is not None:
-                    sz, sL = (f_lo[0] + f_hi[0]) - f_u[0], (f_lo[1] + f_hi[1]) - f_u[1]
-                    return z_in - sz, L_in - sL, {"mode": "cf", "channel": (sz, sL)}
         dz, dL, w = link.intersect(marg_z, marg_L, z_in, L_in, self.fallback)
         return dz, dL, {"mode": "ci", "omega": w, "reason": reason}
+
+
+    @staticmethod
+    def _union(link, z_in, L_in, parts):
+        """The factor of the union rule (:func:`.channel.union_parts`), or ``None`` to fuse as
+        without it (unknown parts, a union that is not positive definite, or a clean end that
+        cannot replay).
+
+        Where the agent can replay its previous prediction (``link.can_replay``) the factor is the
+        peer's new information, :math:`m^j - f(M^j)`, with ``info["replay"]`` the peer's extra
+        common information of the previous step, :math:`M^j - C`: the agent adds that to its joint
+        after the previous step and predicts again, so that its conditional of the local states
+        given the common ones is predicted from the union :math:`U`, not from its own :math:`M^i`
+        (docs/conservative.md, "Replaying the prediction"). Otherwise the factor is
+        :math:`m^j - f(M^i) - f(M^j) + f(U)` (inner links), or the clean end's plain channel filter.
+        ``info["channel"]`` is :math:`f(M^i) + f(M^j) - f(U)` either way (:math:`f(C)` at a clean
+        end, as the peer computes it), so both ends keep the same account.
+        """
+        if parts is None:
+            return None
+        c, m_mine, m_peer = parts
+        clean = m_mine is c
+        if clean and not link.can_replay:
+            return None
+        try:   # f of each (copies: the predictor's arrays are reused)
+            if clean:    # U = M^j
+                f_peer = tuple(x.copy() for x in link.predict_common(m_peer))
+                channel = tuple(x.copy() for x in link.predict_common(c))
+            else:
+                m_lo, m_hi = (m_mine, m_peer) if link.owner < link.neighbour else (m_peer, m_mine)
+                u = ((m_lo[0] + m_hi[0]) - c[0], (m_lo[1] + m_hi[1]) - c[1])   # M^i + M^j - C
+                f_lo, f_hi, f_u = (tuple(x.copy() for x in link.predict_common(g)) for g in (m_lo, m_hi, u))
+                channel = ((f_lo[0] + f_hi[0]) - f_u[0], (f_lo[1] + f_hi[1]) - f_u[1])
+                f_peer = f_hi if link.owner < link.neighbour else f_lo
+        except NotPositiveDefiniteError:
+            return None
+        if link.can_replay:
+            return (z_in - f_peer[0], L_in - f_peer[1],
+                    {"mode": "cf", "channel": channel, "replay": (m_peer[0] - c[0], m_peer[1] - c[1])})
+        return z_in - channel[0], L_in - channel[1], {"mode": "cf", "channel": channel}
 
 
 class HsCi(FusionRule):

@@ -203,6 +203,22 @@ class InformationFilter:
             parts.append(as_vector(values[v], v.dim, "%s: linearization point of %s" % (self.label, v.name)))
         self._point = np.concatenate(parts)
 
+    @property
+    def linearization_point(self):
+        """The fixed linearization point as one vector in scope order (None: the mean); set it
+        back with the value read (what :meth:`linearize_at` stored)."""
+        return self._point
+
+    @linearization_point.setter
+    def linearization_point(self, point):
+        self._point = None if point is None else np.array(point, dtype=float)
+
+    def rewind(self, zeta, Lam, step):
+        """Set the information and the step counter back to a state the filter held before
+        (the agent's replay of a prediction, :meth:`~fgddf_ros.engine.Agent.receive`)."""
+        self.set_information(zeta, Lam)
+        self.step = int(step)
+
     def _point_near(self, mu):
         """The fixed linearization point with its angles on the branch of ``mu``, or ``mu``."""
         if self._point is None:

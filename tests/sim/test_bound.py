@@ -137,3 +137,46 @@ def test_hs_cf_on_a_static_homogeneous_chain_reaches_the_bound(tmp_path, lost):
             np.testing.assert_allclose(info[r][k], bnd.joint_cov[r][k], rtol=1e-9, atol=1e-14)
     # and the bound is below the centralized filter where data had not arrived yet (robot1, robot3)
     assert worst_direction(cen.joint_cov[CENTRAL][5], bnd.joint_cov["robot1"][5]) > 1.01
+
+
+def test_hs_cf_on_the_nonlinear_chain_stays_within_the_bound_with_every_message_delivered():
+    """sim_5r6t linearized at the truth, p = 1: against the centralized filter every robot is within
+    it, but against the information-set bound robot3 (two links) and robot5 (one link, next to a
+    robot with two) used to claim more than their data can hold (1.00059 and 1.001369 at seed 0,
+    steps 180 and 187): each predicted its conditional of local states from its own common marginal,
+    not from the union of both ends' (docs/conservative.md, "Replaying the prediction")."""
+    sc = load_scenario(os.path.join(CONFIG, "sim_5r6t.yaml"))
+    rec = simulate(sc, 0)
+    res = run_team(sc, rec, rule="hs_cf", success_prob=1.0, seed=0, linearize="truth")
+    bnd = run_bound(sc, rec, res.delivery, linearize="truth")
+    g = bnd.scopes["robot1"]
+    replays = 0
+    for r in sc.robots:
+        gi = np.ix_(g.indices(res.scopes[r]), g.indices(res.scopes[r]))
+        worst = max(worst_direction(res.joint_cov[r][k], bnd.joint_cov[r][k][gi]) for k in range(rec.steps))
+        assert worst <= 1.0 + 1e-9, (r, worst)
+        replays += sum(d["fused_cf"] for d in res.diagnostics[r]["links"].values())
+    assert replays >= 0.99 * 8 * rec.steps   # every link fused by the channel filter (8 link ends)
+
+
+def test_a_replay_with_no_extra_information_gives_the_state_back():
+    """Agent._replayed with a zero pad does the step again from the same previous state: the same
+    prediction, measurements and fusion factors, so the same joint (to round-off)."""
+    sc = load_scenario(os.path.join(CONFIG, "hardware_4r7t.yaml"))
+    rec = simulate(sc, 2, steps=6)
+    agents = {r: sc.make_agent(r, rule="hs_cf") for r in sc.robots}
+    for k in range(rec.steps):
+        outbox = []
+        for r, a in agents.items():
+            a.predict(controls=rec.controls[k])
+            a.update(rec.measurements[r][k])
+            outbox += a.outgoing_all()
+        for msg in outbox:
+            agents[msg.recipient].receive(msg)
+    a = agents["robot2"]
+    link = a.links["robot3"]
+    n = link.common.dim
+    z, L, _ = a._replayed(link.block, (np.zeros(n), np.zeros((n, n))))
+    np.testing.assert_allclose(L, a.filter.Lambda, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(z, a.filter.zeta, rtol=1e-10, atol=1e-10)
+    assert len(a._record.factors) == 2 and a._record.measurements is not None
