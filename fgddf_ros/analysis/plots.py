@@ -1,4 +1,6 @@
 """Figures of a Monte Carlo study (PNG, matplotlib with the Agg backend; no display needed)."""
+import textwrap
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -120,7 +122,9 @@ def losssweep_figure(summary, rules, probs, acks, path, title):
         ax.set_xlabel("message success probability p")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
-    fig.suptitle(title, fontsize=9)
+    if axes[1].get_legend_handles_labels()[0]:
+        axes[1].legend(fontsize=7)
+    fig.suptitle("\n".join(textwrap.wrap(title, 140)), fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
