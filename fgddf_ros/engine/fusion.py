@@ -427,7 +427,6 @@ class HsCf(FusionRule):
         dz, dL, w = link.intersect(marg_z, marg_L, z_in, L_in, self.fallback)
         return dz, dL, {"mode": "ci", "omega": w, "reason": reason}
 
-
     @staticmethod
     def _union(link, z_in, L_in, parts):
         """The factor of the union rule (:func:`.channel.union_parts`), or ``None`` to fuse as

@@ -150,13 +150,13 @@ def test_hs_cf_on_the_nonlinear_chain_stays_within_the_bound_with_every_message_
     res = run_team(sc, rec, rule="hs_cf", success_prob=1.0, seed=0, linearize="truth")
     bnd = run_bound(sc, rec, res.delivery, linearize="truth")
     g = bnd.scopes["robot1"]
-    replays = 0
+    fused_cf = 0
     for r in sc.robots:
         gi = np.ix_(g.indices(res.scopes[r]), g.indices(res.scopes[r]))
         worst = max(worst_direction(res.joint_cov[r][k], bnd.joint_cov[r][k][gi]) for k in range(rec.steps))
         assert worst <= 1.0 + 1e-9, (r, worst)
-        replays += sum(d["fused_cf"] for d in res.diagnostics[r]["links"].values())
-    assert replays >= 0.99 * 8 * rec.steps   # every link fused by the channel filter (8 link ends)
+        fused_cf += sum(d["fused_cf"] for d in res.diagnostics[r]["links"].values())
+    assert fused_cf >= 0.99 * 8 * rec.steps   # every link end (8) fuses by the channel filter
 
 
 def test_a_replay_with_no_extra_information_gives_the_state_back():
