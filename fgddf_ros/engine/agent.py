@@ -109,9 +109,13 @@ class StepRecord:
         This step's fusion factors, in order.
     pads : list of (block, zeta, Lambda)
         Common information added to :attr:`base` by replays so far.
+    pending : list of (block, (zeta, Lambda), (dzeta, dLambda))
+        Pads of fusions whose replay is still to be done (:meth:`Agent.settle`), each with the
+        difference between the union rule's factor and the replayed one (used only if the replay
+        cannot be done: the fusion then stays the union rule's).
     """
 
-    __slots__ = ("base", "step", "point", "controls", "measurements", "factors", "pads")
+    __slots__ = ("base", "step", "point", "controls", "measurements", "factors", "pads", "pending")
 
     def __init__(self, base, step, point, controls):
         self.base = base
@@ -121,6 +125,7 @@ class StepRecord:
         self.measurements = None
         self.factors = []
         self.pads = []
+        self.pending = []
 
 
 class Link:
@@ -318,6 +323,7 @@ class Agent:
         for link in self.links.values():
             link.can_replay = self._records and not link.static
         self._record = None
+        self.replays_failed = 0   # replays not positive definite: the union rule's fusion kept
         self.phase = _MEASURE
         self.rejected_unknown = dict.fromkeys(REJECT_REASONS, 0)
         self.gated = {}    # measurement model name -> measurements left out by gate_measurements
@@ -327,6 +333,7 @@ class Agent:
     @property
     def lam(self):
         """Deflation constant of the last prediction (1 = nothing deflated)."""
+        self.settle()
         lam = self._lam
         if lam.__class__ is not float:
             lam = self._lam = float(lam)
@@ -388,6 +395,7 @@ class Agent:
             self._predict_once(controls)
 
     def _predict_once(self, controls):
+        self.settle()
         fused = self._fused_now
         for nb, link in self.links.items():   # close the step being left: each end's account
             prev = link.previous
@@ -425,16 +433,15 @@ class Agent:
         self.filter.commit_information(z, L)
         return lam
 
-    def _replayed(self, block, pad):
-        """The joint of the current step, before the factor being fused, had the previous step
-        ended with ``pad`` (zeta, Lambda) more information on ``block``: the previous prediction,
-        the step's measurements and its earlier fusion factors done again (docs/conservative.md,
-        "Replaying the prediction"). Returns ``(zeta, Lambda, lambda)``; the filter is left as it
-        was (the caller commits)."""
+    def _replayed(self, pads):
+        """The joint of the current step had the previous step ended with ``pads`` (a list of
+        ``(block, zeta, Lambda)``) more information: the previous prediction, the step's
+        measurements and its fusion factors done again (docs/conservative.md, "Replaying the
+        prediction"). Returns ``(zeta, Lambda, lambda)``; the filter is left as it was."""
         f, rec = self.filter, self._record
         saved = (f.zeta, f.Lambda, f.step, f.linearization_point)
         z, L = rec.base[0].copy(), rec.base[1].copy()
-        for b, pz, pL in rec.pads + [(block, pad[0], pad[1])]:
+        for b, pz, pL in pads:
             _add_block(z, L, b, pz, pL)
         try:
             f.rewind(z, L, rec.step)
@@ -450,6 +457,31 @@ class Agent:
         for b, dz, dL in rec.factors:
             _add_block(z, L, b, dz, dL)
         return z, L, lam
+
+    def settle(self):
+        """Do the replays that fusions of this step left pending, in one prediction: the state
+        is then as if each replay had been done at its fusion (the same pads, measurements and
+        factors; docs/conservative.md, "Replaying the prediction"). Called before anything reads
+        the joint. If the replayed joint is not positive definite, the fusions keep the union
+        rule's factors instead (counted in :attr:`replays_failed`)."""
+        rec = self._record
+        if rec is None or not rec.pending:
+            return
+        f = self.filter
+        pending, rec.pending = rec.pending, []
+        try:
+            z, L, lam = self._replayed(rec.pads + [(b, pad[0], pad[1]) for b, pad, _ in pending])
+            c = cholesky(L, "joint information after the replay", clean=1)
+        except NotPositiveDefiniteError:
+            self.replays_failed += 1
+            z, L = f.zeta.copy(), f.Lambda.copy()
+            for b, _, alt in pending:
+                _add_block(z, L, b, alt[0], alt[1])
+            f.set_information(z, L)
+            return
+        rec.pads += [(b, pad[0], pad[1]) for b, pad, _ in pending]
+        f.set_information(z, L, chol=c)
+        self._lam = lam
 
     def linearize_at(self, values):
         """Linearize this robot's nonlinear models at ``values`` (mapping Variable -> value, extra
@@ -706,22 +738,22 @@ class Agent:
                 mz, mL = schur_marginal(Z, Lam, b, link.rest, link.label_rest)
         else:
             mz = mL = None
-        if gate is not None:
+        if gate is not None:   # (before pending replays are done: a gross-error gate)
             self._check_consistency(msg.sender, link, mz, mL, z_in, L_in, gate)
         try:
             dz, dL, info = self.rule.fuse(link, mz, mL, z_in, L_in, msg)
+            if info.get("mode") == "ci" and self._record is not None and self._record.pending:
+                # an intersection with the own marginal: do the pending replays first
+                self.settle()
+                Z, Lam = f.zeta, f.Lambda
+                mz, mL = schur_marginal(Z, Lam, b, link.rest, link.label_rest)
+                dz, dL, info = self.rule.fuse(link, mz, mL, z_in, L_in, msg)
         except InputError as e:
             self._reject(msg.sender, "not_positive_definite", str(e))
-        pad = info.pop("replay", None)
-        lam = None
-        if pad is not None:   # hs_cf: the previous step again, with the peer's extra common information
-            try:
-                newz, newL, lam = self._replayed(b, pad)
-            except NotPositiveDefiniteError as e:
-                self._reject(msg.sender, "not_positive_definite", "replay of the prediction: %s" % e)
-        else:
-            newL = Lam.copy()
-            newz = Z.copy()
+        pad = info.pop("replay", None)        # hs_cf: replay the previous step with the peer's extra
+        alt = info.pop("union_factor", None)  # common information (pending until read), or keep this
+        newL = Lam.copy()
+        newz = Z.copy()
         _add_block(newz, newL, b, dz, dL)
         try:   # clean: cached as the filter's factor
             c = cholesky(newL, "joint information after fusion", clean=1)
@@ -736,8 +768,7 @@ class Agent:
         rec = self._record
         if rec is not None:
             if pad is not None:
-                rec.pads.append((b, pad[0], pad[1]))
-                self._lam = lam
+                rec.pending.append((b, pad, (alt[0] - dz, alt[1] - dL)))
             rec.factors.append((b, dz, dL))
         mode = info.pop("mode", None)
         if mode is not None:   # hs_cf: this end's account of the step (channel.LinkStep)
@@ -762,10 +793,12 @@ class Agent:
         """``(mean, cov)`` of one variable (a :class:`Variable` or its exact name)."""
         if not isinstance(v, Variable):
             v = self.variable(v)
+        self.settle()
         return self.filter.estimate(v)
 
     def estimates(self):
         """``{name: (mean, cov)}`` for every variable of the robot."""
+        self.settle()
         return {v.name: self.filter.estimate(v) for v in self.scope}
 
     def moments(self, copy=True):
@@ -773,11 +806,13 @@ class Agent:
 
         ``copy=False`` returns the filter's cached arrays, valid until the next change of
         the estimate; the caller must not modify them (for callers that copy anyway)."""
+        self.settle()
         mu, cov = self.filter.moments()
         return (mu.copy(), cov.copy()) if copy else (mu, cov)
 
     def information(self):
         """The robot's joint in information form (a copy)."""
+        self.settle()
         return self.filter.information()
 
     def diagnostics(self):

@@ -463,7 +463,8 @@ class HsCf(FusionRule):
             return None
         if link.can_replay:
             return (z_in - f_peer[0], L_in - f_peer[1],
-                    {"mode": "cf", "channel": channel, "replay": (m_peer[0] - c[0], m_peer[1] - c[1])})
+                    {"mode": "cf", "channel": channel, "replay": (m_peer[0] - c[0], m_peer[1] - c[1]),
+                     "union_factor": (z_in - channel[0], L_in - channel[1])})
         return z_in - channel[0], L_in - channel[1], {"mode": "cf", "channel": channel}
 
 

@@ -139,6 +139,9 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
                 if "omega" in info:
                     res.omega[msg.recipient][msg.sender][k] = info["omega"]
         for r, a in agents.items():
+            t0 = clock()
+            a.settle()   # the step's pending replays (hs_cf), part of the step's cost
+            res.step_time[r][k] += clock() - t0
             _store(res, r, a, k)
     for r, a in agents.items():
         res.diagnostics[r] = a.diagnostics()

@@ -176,7 +176,52 @@ def test_a_replay_with_no_extra_information_gives_the_state_back():
     a = agents["robot2"]
     link = a.links["robot3"]
     n = link.common.dim
-    z, L, _ = a._replayed(link.block, (np.zeros(n), np.zeros((n, n))))
+    assert a._record.pending   # replays wait until the joint is read
+    a.moments()
+    assert not a._record.pending and len(a._record.pads) == 1   # robot1 (clean) sends no after
+    z, L, _ = a._replayed(a._record.pads + [(link.block, np.zeros(n), np.zeros((n, n)))])
     np.testing.assert_allclose(L, a.filter.Lambda, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(z, a.filter.zeta, rtol=1e-10, atol=1e-10)
     assert len(a._record.factors) == 2 and a._record.measurements is not None
+
+
+def test_a_replay_that_cannot_be_done_keeps_the_union_rules_fusion(monkeypatch):
+    """If the replayed joint is not positive definite, the fusions stay what the union rule (or the
+    clean end's plain channel filter) gives: the same joint as a team that never replays, and the
+    failure is counted."""
+    from fgddf_ros.engine.agent import Agent
+    from fgddf_ros.engine.errors import NotPositiveDefiniteError
+    sc = load_scenario(os.path.join(CONFIG, "hardware_4r7t.yaml"))
+    rec = simulate(sc, 4, steps=12)
+
+    def fail(self, pads):
+        raise NotPositiveDefiniteError("test: replay")
+
+    def run(replays):
+        agents = {r: sc.make_agent(r, rule="hs_cf") for r in sc.robots}
+        if not replays:
+            for a in agents.values():
+                for link in a.links.values():
+                    link.can_replay = False
+        out = {r: [] for r in agents}
+        for k in range(rec.steps):
+            outbox = []
+            for r, a in agents.items():
+                a.predict(controls=rec.controls[k])
+                a.update(rec.measurements[r][k])
+                outbox += a.outgoing_all()
+            for msg in outbox:
+                agents[msg.recipient].receive(msg)
+            for r, a in agents.items():
+                out[r].append(a.information())
+        return out, agents
+
+    plain, _ = run(replays=False)
+    with monkeypatch.context() as m:
+        m.setattr(Agent, "_replayed", fail)
+        failed, agents = run(replays=True)
+    assert sum(a.replays_failed for a in agents.values()) >= 4 * (rec.steps - 2)
+    for r in sc.robots:
+        for k in range(rec.steps):
+            np.testing.assert_allclose(failed[r][k].Lambda, plain[r][k].Lambda, rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(failed[r][k].zeta, plain[r][k].zeta, rtol=1e-9, atol=1e-9)
