@@ -820,7 +820,8 @@ class Agent:
         return {"robot": self.name, "step": self.step, "rule": self.rule.name,
                 "conservative": self.scheme.name, "lambda": self.lam,
                 "links": {nb: l.snapshot() for nb, l in self.links.items()},
-                "rejected_unknown_sender": dict(self.rejected_unknown), "gated": dict(self.gated)}
+                "rejected_unknown_sender": dict(self.rejected_unknown), "gated": dict(self.gated),
+                "replays_failed": self.replays_failed}
 
 
 def centralized(prior, dynamics, name="centralized", filter_options=None):
