@@ -4,9 +4,10 @@ A robot's estimate after step :math:`k` can depend only on the data that reached
 measurements and, through every chain of delivered messages, other robots' measurements up to
 the step each chain started from. Call that set :math:`\\mathcal I_i(k)`. For a linear-Gaussian
 system the centralized filter run on :math:`\\mathcal I_i(k)` alone is the optimal estimate
-given it: no fusion rule, whatever it sends, can be more accurate on average, and no
-conservative one may claim more information (Anderson & Moore, *Optimal Filtering*, 1979, §2.4:
-the Kalman filter is the minimum-variance estimator given the data it uses).
+given it, under the scenario's models: no fusion rule, whatever it sends, can be more accurate
+on average when the truth follows the models, and no conservative one may claim more information
+(Anderson & Moore, *Optimal Filtering*, 1979, §2.4: the Kalman filter is the minimum-variance
+estimator given the data it uses).
 
 So the bound is a stricter reference than the centralized filter on all data: under loss, a
 robot that scores 1.0 against the centralized filter can still claim more than its data can
