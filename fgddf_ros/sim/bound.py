@@ -6,7 +6,7 @@ the step each chain started from. Call that set :math:`\\mathcal I_i(k)`. For a 
 system the centralized filter run on :math:`\\mathcal I_i(k)` alone is the optimal estimate
 given it, under the scenario's models: no fusion rule, whatever it sends, can be more accurate
 on average when the truth follows the models, and no conservative one may claim more information
-(Anderson & Moore, *Optimal Filtering*, 1979, §2.4: the Kalman filter is the minimum-variance
+(Anderson & Moore, *Optimal Filtering*, 1979: the Kalman filter is the minimum-variance
 estimator given the data it uses).
 
 So the bound is a stricter reference than the centralized filter on all data: under loss, a
