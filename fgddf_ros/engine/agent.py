@@ -103,8 +103,9 @@ class StepRecord:
         The joint after the previous step's fusions, before this step's prediction.
     step, point, controls
         The filter's step counter then, its linearization point and the controls predicted with.
-    measurements : tuple (dzeta, dLambda) or None
-        The information this step's measurement updates added.
+    predicted, measured : tuple (zeta, Lambda) or None
+        The joint after this step's prediction and at the start of its fusion phase: their
+        difference is what the step's measurement updates added.
     factors : list of (block, dzeta, dLambda)
         This step's fusion factors, in order.
     pads : list of (block, zeta, Lambda)
@@ -115,14 +116,14 @@ class StepRecord:
         cannot be done: the fusion then stays the union rule's).
     """
 
-    __slots__ = ("base", "step", "point", "controls", "measurements", "factors", "pads", "pending")
+    __slots__ = ("base", "step", "point", "controls", "predicted", "measured", "factors", "pads", "pending")
 
     def __init__(self, base, step, point, controls):
         self.base = base
         self.step = step
         self.point = point
         self.controls = controls
-        self.measurements = None
+        self.predicted = self.measured = None
         self.factors = []
         self.pads = []
         self.pending = []
@@ -413,6 +414,8 @@ class Agent:
         self._record = (StepRecord((f.zeta, f.Lambda), f.step, f.linearization_point, controls)
                         if self._records else None)   # (the filter replaces its arrays, never edits them)
         lam = self._commit_prediction(controls)
+        if self._record is not None:
+            self._record.predicted = (f.zeta, f.Lambda)
         for link in self.links.values():
             link.controls = controls
             link.deflation = float(lam) if self.scheme.deflates_channel_filters else 1.0
@@ -451,9 +454,9 @@ class Agent:
         finally:
             f.rewind(saved[0], saved[1], saved[2])
             f.linearization_point = saved[3]
-        if rec.measurements is not None:
-            z += rec.measurements[0]
-            L += rec.measurements[1]
+        if rec.measured is not None:   # what the step's measurement updates added
+            z += rec.measured[0] - rec.predicted[0]
+            L += rec.measured[1] - rec.predicted[1]
         for b, dz, dL in rec.factors:
             _add_block(z, L, b, dz, dL)
         return z, L, lam
@@ -510,14 +513,7 @@ class Agent:
         if self.phase == _FUSION:
             raise PhaseError("%s: measurements for step %d arrived after its fusion phase began"
                              % (self.name, self.step))
-        f = self.filter
-        z0, L0 = f.zeta, f.Lambda
-        f.update(measurements)
-        rec = self._record
-        if rec is not None and f.zeta is not z0:   # what the update added, for replays
-            dz, dL = f.zeta - z0, f.Lambda - L0
-            rec.measurements = (dz, dL) if rec.measurements is None else \
-                (rec.measurements[0] + dz, rec.measurements[1] + dL)
+        self.filter.update(measurements)
 
     # ------------------------------------------------------------------ fusion
     def _open_fusion(self, stamp=0.0):
@@ -525,6 +521,8 @@ class Agent:
             return
         f = self.filter
         z, L = f.zeta, f.Lambda
+        if self._record is not None:
+            self._record.measured = (z, L)
         for link in self.links.values():
             if link.trailing is not None:   # common block last: read the marginal off the Cholesky factor
                 mz, mL = trailing_marginal(z, f.cholesky(), link.trailing)

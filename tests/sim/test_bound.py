@@ -182,7 +182,7 @@ def test_a_replay_with_no_extra_information_gives_the_state_back():
     z, L, _ = a._replayed(a._record.pads + [(link.block, np.zeros(n), np.zeros((n, n)))])
     np.testing.assert_allclose(L, a.filter.Lambda, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(z, a.filter.zeta, rtol=1e-10, atol=1e-10)
-    assert len(a._record.factors) == 2 and a._record.measurements is not None
+    assert len(a._record.factors) == 2 and a._record.measured is not None
 
 
 def test_a_replay_that_cannot_be_done_keeps_the_union_rules_fusion(monkeypatch):
