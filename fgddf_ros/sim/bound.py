@@ -37,7 +37,7 @@ which only loosens the bound.
 """
 import numpy as np
 
-from .team import RunResult, _alloc, _linearization
+from .team import RunResult, _alloc, _linearization, predict_step
 
 
 def information_sets(delivery, robots, steps):
@@ -80,11 +80,7 @@ def run_bound(sc, rec, delivery, linearize="mean", robots=None):
     tau = information_sets(delivery, order, steps)
 
     def advance(c, k, keep):
-        if at_truth:
-            c.linearize_at(rec.truth_at(k))
-        c.predict(controls=rec.controls[k])
-        if at_truth:
-            c.linearize_at(rec.truth_at(k + 1))
+        predict_step(c, rec, k, at_truth)
         c.update([m for n, r in enumerate(order) if keep[n] for m in rec.measurements[r][k]])
 
     # the centralized filter on all data, its information after every step kept for restarts
@@ -108,9 +104,8 @@ def run_bound(sc, rec, delivery, linearize="mean", robots=None):
                 # otherwise a restart from the centralized filter after step t0
                 if b is None or not np.array_equal(np.minimum(t, k - 1), prev):
                     b = sc.make_centralized()
-                    if t0 >= 0:
-                        b.filter.set_information(saved[t0][0].copy(), saved[t0][1].copy())
-                        b.filter.step = t0 + 1     # the step after loop t0 (the team starts at 0)
+                    if t0 >= 0:   # (at the step after loop t0: the team starts at 0)
+                        b.filter.rewind(saved[t0][0].copy(), saved[t0][1].copy(), t0 + 1)
                     first = t0 + 1
                 else:
                     first = k

@@ -102,15 +102,10 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
     clock = time.perf_counter
     at_truth = _linearization(linearize)
     for k in range(steps):
-        u = rec.controls[k]
         outbox = []
         for r, a in agents.items():
             t0 = clock()
-            if at_truth:
-                a.linearize_at(rec.truth_at(k))
-            a.predict(controls=u)
-            if at_truth:
-                a.linearize_at(rec.truth_at(k + 1))
+            predict_step(a, rec, k, at_truth)
             ms = rec.measurements[r][k]
             a.update(a.gate_measurements(ms, nis) if nis else ms)
             if a.rule.communicates:
@@ -148,6 +143,17 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
     return res
 
 
+def predict_step(agent, rec, k, at_truth):
+    """Predict ``agent`` over step ``k`` of ``rec`` (its controls); with ``at_truth``, its nonlinear
+    models linearized at the recorded truth: the transition at step k, then the measurements (the
+    update that follows) at step k + 1."""
+    if at_truth:
+        agent.linearize_at(rec.truth_at(k))
+    agent.predict(controls=rec.controls[k])
+    if at_truth:
+        agent.linearize_at(rec.truth_at(k + 1))
+
+
 def _linearization(linearize):
     """True for ``"truth"``, False for ``"mean"``; raises naming the value otherwise."""
     if linearize not in ("mean", "truth"):
@@ -169,11 +175,7 @@ def run_centralized(sc, rec, linearize="mean"):
     at_truth = _linearization(linearize)
     for k in range(steps):
         t0 = clock()
-        if at_truth:
-            c.linearize_at(rec.truth_at(k))
-        c.predict(controls=rec.controls[k])
-        if at_truth:
-            c.linearize_at(rec.truth_at(k + 1))
+        predict_step(c, rec, k, at_truth)
         c.update([m for r in sc.robots for m in rec.measurements[r][k]])
         res.step_time["centralized"][k] = clock() - t0
         _store(res, "centralized", c, k)
