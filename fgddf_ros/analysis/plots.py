@@ -98,6 +98,7 @@ def losssweep_figure(summary, rules, probs, acks, path, title):
     information-set bound in ``summary`` (``fgddf losssweep --bound``): the worst direction against
     it (dotted) and the bound's own RMSE / centralized (black dotted: the best any rule can do)."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    bound = "worst_direction_bound_max" in next(iter(summary[(rules[0], probs[0], acks[0])].values()))
     for rule in rules:
         for ack in acks:
             pts = [summary[(rule, p, ack)] for p in probs]
@@ -107,14 +108,13 @@ def losssweep_figure(summary, rules, probs, acks, path, title):
             ls = "-" if not ack else "--"
             axes[0].plot(probs, wd, ls, marker="o", color=COLORS.get(rule), label=lab)
             axes[1].plot(probs, rm, ls, marker="o", color=COLORS.get(rule), label=lab)
-            if "worst_direction_bound_max" in next(iter(pts[0].values())):
+            if bound:
                 wb = [max(r["worst_direction_bound_max"] for r in s.values()) for s in pts]
                 axes[0].plot(probs, wb, ":", marker="x", color=COLORS.get(rule), label=lab + " / bound")
-        if "worst_direction_bound_max" in next(iter(summary[(rule, probs[0], acks[0])].values())):
-            bc = [max(r.get("rmse_shared_bound_to_centralized", float("nan"))
-                      for r in summary[(rule, p, acks[0])].values()) for p in probs]
-            if rule == rules[0]:   # the bound depends on the drop pattern only, not on the rule
-                axes[1].plot(probs, bc, ":", marker="x", color="k", label="information-set bound")
+    if bound:   # the bound depends on the drop pattern only, not on the rule
+        bc = [max(r.get("rmse_shared_bound_to_centralized", float("nan"))
+                  for r in summary[(rules[0], p, acks[0])].values()) for p in probs]
+        axes[1].plot(probs, bc, ":", marker="x", color="k", label="information-set bound")
     axes[0].axhline(1.0, color="k", lw=0.8)
     axes[0].set_ylabel("worst direction (max over runs, robots, steps)")
     axes[1].set_ylabel("shared-variable RMSE / centralized (worst robot)")

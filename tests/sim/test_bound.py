@@ -46,6 +46,19 @@ def _pattern(links, steps, lost=()):
     return d
 
 
+def _team_step(agents, rec, k, delivery=None):
+    """Step ``k`` of a team driven by hand: each robot predicts and updates, then every message
+    is received (with ``delivery``, only those marked delivered at step k)."""
+    outbox = []
+    for r, a in agents.items():
+        a.predict(controls=rec.controls[k])
+        a.update(rec.measurements[r][k])
+        outbox += a.outgoing_all()
+    for msg in outbox:
+        if delivery is None or delivery[(msg.sender, msg.recipient)][k]:
+            agents[msg.recipient].receive(msg)
+
+
 def test_information_sets_on_a_chain_follow_the_delivered_messages():
     """robot1 - robot2 - robot3, worked by hand: a message of step k carries what the sender held
     after step k - 1 plus its own step-k measurements; a lost message delays, the next one catches up."""
@@ -120,14 +133,7 @@ def test_hs_cf_on_a_static_homogeneous_chain_reaches_the_bound(tmp_path, lost):
     delivery = _pattern(links, rec.steps, lost)
     info = {r: [] for r in agents}
     for k in range(rec.steps):
-        outbox = []
-        for r, a in agents.items():
-            a.predict(controls=rec.controls[k])
-            a.update(rec.measurements[r][k])
-            outbox += a.outgoing_all()
-        for msg in outbox:
-            if delivery[(msg.sender, msg.recipient)][k]:
-                agents[msg.recipient].receive(msg)
+        _team_step(agents, rec, k, delivery)
         for r, a in agents.items():
             info[r].append(a.moments()[1])
     bnd = run_bound(sc, rec, delivery)
@@ -166,13 +172,7 @@ def test_a_replay_with_no_extra_information_gives_the_state_back():
     rec = simulate(sc, 2, steps=6)
     agents = {r: sc.make_agent(r, rule="hs_cf") for r in sc.robots}
     for k in range(rec.steps):
-        outbox = []
-        for r, a in agents.items():
-            a.predict(controls=rec.controls[k])
-            a.update(rec.measurements[r][k])
-            outbox += a.outgoing_all()
-        for msg in outbox:
-            agents[msg.recipient].receive(msg)
+        _team_step(agents, rec, k)
     a = agents["robot2"]
     link = a.links["robot3"]
     n = link.common.dim
@@ -205,13 +205,7 @@ def test_a_replay_that_cannot_be_done_keeps_the_union_rules_fusion(monkeypatch):
                     link.can_replay = False
         out = {r: [] for r in agents}
         for k in range(rec.steps):
-            outbox = []
-            for r, a in agents.items():
-                a.predict(controls=rec.controls[k])
-                a.update(rec.measurements[r][k])
-                outbox += a.outgoing_all()
-            for msg in outbox:
-                agents[msg.recipient].receive(msg)
+            _team_step(agents, rec, k)
             for r, a in agents.items():
                 out[r].append(a.information())
         return out, agents
