@@ -178,7 +178,7 @@ def _exchanged(mine, me, peer, combine):
     return z, L
 
 
-def union_parts(mine, header, me, peer, combine, peer_after):
+def union_parts(mine, header, me, peer, combine, peer_after, common=None):
     """The parts of the union rule for a link whose two ends fused each other's message in the
     previous step by the same mode, when the peer fused another link too (it sent its marginal
     after that step, ``header.prev_after``).
@@ -189,7 +189,9 @@ def union_parts(mine, header, me, peer, combine, peer_after):
     ``both_fused_elsewhere``, so the incarnations match) and both ends' common marginals after the
     step, :math:`M = C + ` what the end's other links added. ``M_mine`` is ``C`` itself (the same
     object) when this end fused no other link (it keeps no marginal after). ``peer_after``: the
-    peer's ``header.prev_after``, checked and in this end's order.
+    peer's ``header.prev_after``, checked and in this end's order. ``common``: the common part if
+    :func:`common_information` found it (not computed again; for two intersections that is an
+    optimization of the weight).
 
     The union of both ends' knowledge after the step is :math:`U = M^i + M^j - C`, and HS-CF fuses
 
@@ -203,5 +205,5 @@ def union_parts(mine, header, me, peer, combine, peer_after):
         return None
     if not (mine.mode == header.prev_mode and mine.mode in (FUSED_CF, FUSED_CI)):
         return None
-    c = _exchanged(mine, me, peer, combine)
+    c = common if common is not None else _exchanged(mine, me, peer, combine)
     return c, (mine.after if mine.after is not None else c), peer_after

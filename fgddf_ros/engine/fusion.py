@@ -418,7 +418,7 @@ class HsCf(FusionRule):
                                             self.fallback.combine, link.static)
         if not link.static and link.peer_after is not None and (common is not None or reason == "both_fused_elsewhere"):
             out = self._union(link, z_in, L_in, union_parts(link.previous, header, link.owner, link.neighbour,
-                                                              self.fallback.combine, link.peer_after))
+                                                              self.fallback.combine, link.peer_after, common))
             if out is not None:
                 return out
         if common is not None:
