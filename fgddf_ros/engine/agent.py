@@ -472,8 +472,9 @@ class Agent:
             return
         f = self.filter
         pending, rec.pending = rec.pending, []
+        pads = rec.pads + [(b, pad[0], pad[1]) for b, pad, _ in pending]
         try:
-            z, L, lam = self._replayed(rec.pads + [(b, pad[0], pad[1]) for b, pad, _ in pending])
+            z, L, lam = self._replayed(pads)
             c = cholesky(L, "joint information after the replay", clean=1)
         except NotPositiveDefiniteError:
             self.replays_failed += 1
@@ -482,7 +483,7 @@ class Agent:
                 _add_block(z, L, b, alt[0], alt[1])
             f.set_information(z, L)
             return
-        rec.pads += [(b, pad[0], pad[1]) for b, pad, _ in pending]
+        rec.pads = pads
         f.set_information(z, L, chol=c)
         self._lam = lam
 
