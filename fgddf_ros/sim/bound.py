@@ -37,7 +37,7 @@ which only loosens the bound.
 """
 import numpy as np
 
-from .team import RunResult, _alloc, _linearization, predict_step
+from .team import RunResult, linearizes_at_truth, predict_step
 
 
 def information_sets(delivery, robots, steps):
@@ -75,7 +75,7 @@ def run_bound(sc, rec, delivery, linearize="mean", robots=None):
     :func:`~.team.run_centralized`."""
     names = list(robots or sc.robots)
     order = list(sc.robots)
-    at_truth = _linearization(linearize)
+    at_truth = linearizes_at_truth(linearize)
     steps = rec.steps
     tau = information_sets(delivery, order, steps)
 
@@ -92,7 +92,7 @@ def run_bound(sc, rec, delivery, linearize="mean", robots=None):
         saved.append((c.filter.zeta.copy(), c.filter.Lambda.copy(), c.moments(copy=True)))
     res = RunResult("bound")
     for i in names:
-        _alloc(res, i, c.scope, steps)
+        res.allocate(i, c.scope, steps)
         b, prev = None, None
         for k in range(steps):
             t = tau[i][k]

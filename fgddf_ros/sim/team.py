@@ -49,17 +49,18 @@ class RunResult:
         self.diagnostics = {}
         self.delivery = {}
 
+    def allocate(self, name, scope, steps):
+        """Arrays for ``steps`` steps of filter ``name`` over ``scope`` (filled by the runners)."""
+        self.scopes[name] = scope
+        M = self.joint_mean[name] = np.zeros((steps, scope.dim))
+        C = self.joint_cov[name] = np.zeros((steps, scope.dim, scope.dim))
+        self.means[name] = {v: M[:, scope.slice(v)] for v in scope}
+        self.covs[name] = {v: C[:, scope.slice(v), scope.slice(v)] for v in scope}
+        self.lam[name] = np.ones(steps)
+        self.step_time[name] = np.zeros(steps)
+        self.floats_sent[name] = 0
+        self.messages_sent[name] = 0
 
-def _alloc(res, name, scope, steps):
-    res.scopes[name] = scope
-    M = res.joint_mean[name] = np.zeros((steps, scope.dim))
-    C = res.joint_cov[name] = np.zeros((steps, scope.dim, scope.dim))
-    res.means[name] = {v: M[:, scope.slice(v)] for v in scope}
-    res.covs[name] = {v: C[:, scope.slice(v), scope.slice(v)] for v in scope}
-    res.lam[name] = np.ones(steps)
-    res.step_time[name] = np.zeros(steps)
-    res.floats_sent[name] = 0
-    res.messages_sent[name] = 0
 
 
 def _store(res, name, agent, k):
@@ -97,10 +98,10 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
     steps = rec.steps
     res = RunResult(rule)
     for r, a in agents.items():
-        _alloc(res, r, a.scope, steps)
+        res.allocate(r, a.scope, steps)
         res.omega[r] = {nb: np.full(steps, np.nan) for nb in a.links}
     clock = time.perf_counter
-    at_truth = _linearization(linearize)
+    at_truth = linearizes_at_truth(linearize)
     for k in range(steps):
         outbox = []
         for r, a in agents.items():
@@ -154,7 +155,7 @@ def predict_step(agent, rec, k, at_truth):
         agent.linearize_at(rec.truth_at(k + 1))
 
 
-def _linearization(linearize):
+def linearizes_at_truth(linearize):
     """True for ``"truth"``, False for ``"mean"``; raises naming the value otherwise."""
     if linearize not in ("mean", "truth"):
         raise ValueError("linearize: %r is neither 'mean' nor 'truth'" % (linearize,))
@@ -170,9 +171,9 @@ def run_centralized(sc, rec, linearize="mean"):
     c = sc.make_centralized()
     steps = rec.steps
     res = RunResult("centralized")
-    _alloc(res, "centralized", c.scope, steps)
+    res.allocate("centralized", c.scope, steps)
     clock = time.perf_counter
-    at_truth = _linearization(linearize)
+    at_truth = linearizes_at_truth(linearize)
     for k in range(steps):
         t0 = clock()
         predict_step(c, rec, k, at_truth)
