@@ -165,6 +165,27 @@ def test_hs_cf_on_the_nonlinear_chain_stays_within_the_bound_with_every_message_
     assert fused_cf >= 0.99 * 8 * rec.steps   # every link end (8) fuses by the channel filter
 
 
+@pytest.mark.xfail(strict=True, reason="open defect (docs/conservative.md, 'What is left', part 1): after a "
+                   "fusion by intersection the robot predicts its conditional of local states from that "
+                   "intersection, which holds less than the union of both ends' data")
+def test_hs_cf_after_a_first_exchange_by_intersection_stays_within_the_bound():
+    """hardware_4r7t, seed 8, p = 0.5: robot1 and robot2 exchange at step 0 (the first exchange of a
+    dynamic link is by ICI), and at step 1 robot2 fuses robot1's message by the channel filter with
+    that intersection as common part. Its common marginal is then the union of both ends', but its
+    conditional of S2 and its private targets was predicted from the intersection: 1.000442 against
+    the bound at step 1 (the worst case of the 20-run sweep at p = 0.5), 1.000000 against the
+    centralized filter, which holds robot3's and robot4's data too. Strict xfail: when this passes,
+    the defect is fixed."""
+    sc = load_scenario(os.path.join(CONFIG, "hardware_4r7t.yaml"))
+    rec = simulate(sc, 8, steps=3)
+    res = run_team(sc, rec, rule="hs_cf", success_prob=0.5, seed=8)
+    assert res.diagnostics["robot2"]["links"]["robot1"]["fused_cf"] == 1   # the channel filter at step 1
+    bnd = run_bound(sc, rec, res.delivery)
+    g = bnd.scopes["robot2"]
+    gi = np.ix_(g.indices(res.scopes["robot2"]), g.indices(res.scopes["robot2"]))
+    assert worst_direction(res.joint_cov["robot2"][1], bnd.joint_cov["robot2"][1][gi]) <= 1.0 + 1e-9
+
+
 def test_a_replay_with_no_extra_information_gives_the_state_back():
     """Agent._replayed with a zero pad does the step again from the same previous state: the same
     prediction, measurements and fusion factors, so the same joint (to round-off)."""
