@@ -58,6 +58,11 @@ def xwd_to_rgb(data):
     return px[:, :, [2, 1, 0]] if byte_order == 0 else px[:, :, [1, 2, 3]]
 
 
+def _colours(shot):
+    """Number of distinct colours of an xwd screenshot (1 for a blank screen)."""
+    return len(np.unique(xwd_to_rgb(shot).reshape(-1, 3), axis=0))
+
+
 @pytest.fixture(scope="module")
 def view(ros_master, rospy_node, tmp_path_factory):
     from visualization_msgs.msg import MarkerArray
@@ -76,10 +81,16 @@ def view(ros_master, rospy_node, tmp_path_factory):
                                      {"bag": BAG, "rviz": "true", "config": HW, "delay": 4}, venv,
                                      os.path.join(out, "replay.log"))
         wait_until(lambda: all(any(m.markers for m in v) for v in got.values()), 60, "the team view's markers")
-        time.sleep(3.0)      # rviz draws a few frames of them
-        assert launch.alive(), launch.output()[-3000:]
-        shot = subprocess.run(["xwd", "-root", "-silent", "-display", ":%d" % n], capture_output=True,
-                              timeout=20).stdout
+        # rviz draws a few frames of them: screenshots until the scene is drawn (a loaded machine can take
+        # more than a few seconds for the first frame), at most 30 s; the test asserts on the last one
+        deadline = time.monotonic() + 30.0
+        while True:
+            time.sleep(1.0)
+            assert launch.alive(), launch.output()[-3000:]
+            shot = subprocess.run(["xwd", "-root", "-silent", "-display", ":%d" % n], capture_output=True,
+                                  timeout=20).stdout
+            if _colours(shot) > 50 or time.monotonic() > deadline:
+                break
         rviz_alive = "rviz" in subprocess.run(["rosnode", "list"], env=venv, capture_output=True, text=True,
                                               timeout=20).stdout
     finally:
@@ -107,7 +118,7 @@ def test_rviz_loads_the_team_view_and_runs_without_errors(view):
     assert "rviz version" in text
     img = xwd_to_rgb(shot)
     assert img.shape[0] >= 700 and img.shape[1] >= 1000
-    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 50        # a rendered scene, not a blank screen
+    assert _colours(shot) > 50        # a rendered scene, not a blank screen
     from matplotlib import pyplot as plt
     plt.imsave(os.path.join(out, "team_view.png"), img[:720, :1000])
 
