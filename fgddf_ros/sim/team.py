@@ -62,7 +62,6 @@ class RunResult:
         self.messages_sent[name] = 0
 
 
-
 def _store(res, name, agent, k):
     mu, cov = agent.moments(copy=False)   # copied into the result arrays below
     res.joint_mean[name][k] = mu
