@@ -63,6 +63,11 @@ def _colours(shot):
     return len(np.unique(xwd_to_rgb(shot).reshape(-1, 3), axis=0))
 
 
+def _rviz_died(launch):
+    """roslaunch reported rviz's process dead (a crashed node stays in ``rosnode list``)."""
+    return any("[rviz-" in line and "has died" in line for line in launch.output().splitlines())
+
+
 @pytest.fixture(scope="module")
 def view(ros_master, rospy_node, tmp_path_factory):
     from visualization_msgs.msg import MarkerArray
@@ -76,7 +81,9 @@ def view(ros_master, rospy_node, tmp_path_factory):
     launch = None
     try:
         wait_until(lambda: os.path.exists("/tmp/.X11-unix/X%d" % n), 20, "Xvfb")
-        venv = dict(env, DISPLAY=":%d" % n)
+        # Mesa's softpipe, not llvmpipe: llvmpipe's JIT segfaulted rviz intermittently on the CI machine
+        # (dmesg: "rviz ... segfault ... in libLLVM-15.so.1" at OpenGL start-up)
+        venv = dict(env, DISPLAY=":%d" % n, LIBGL_ALWAYS_SOFTWARE="1", GALLIUM_DRIVER="softpipe")
         launch = processes.roslaunch(os.path.join(ROOT, "launch", "replay.launch"),
                                      {"bag": BAG, "rviz": "true", "config": HW, "delay": 4}, venv,
                                      os.path.join(out, "replay.log"))
@@ -89,10 +96,10 @@ def view(ros_master, rospy_node, tmp_path_factory):
             assert launch.alive(), launch.output()[-3000:]
             shot = subprocess.run(["xwd", "-root", "-silent", "-display", ":%d" % n], capture_output=True,
                                   timeout=20).stdout
-            if _colours(shot) > 50 or time.monotonic() > deadline:
+            if _colours(shot) > 50 or _rviz_died(launch) or time.monotonic() > deadline:
                 break
         rviz_alive = "rviz" in subprocess.run(["rosnode", "list"], env=venv, capture_output=True, text=True,
-                                              timeout=20).stdout
+                                              timeout=20).stdout and not _rviz_died(launch)
     finally:
         for s in subs:
             s.unregister()
