@@ -88,6 +88,8 @@ def view(ros_master, rospy_node, tmp_path_factory):
                                      {"bag": BAG, "rviz": "true", "config": HW, "delay": 4}, venv,
                                      os.path.join(out, "replay.log"))
         wait_until(lambda: all(any(m.markers for m in v) for v in got.values()), 60, "the team view's markers")
+        time.sleep(3.0)
+        seen = {k: list(v) for k, v in got.items()}   # the view's markers 3 s into the played bag
         # rviz draws a few frames of them: screenshots until the scene is drawn (a loaded machine can take
         # more than a few seconds for the first frame), at most 30 s; the test asserts on the last one
         deadline = time.monotonic() + 30.0
@@ -111,7 +113,7 @@ def view(ros_master, rospy_node, tmp_path_factory):
     logs = []
     for root, _, files in os.walk(env["ROS_LOG_DIR"]):
         logs += [os.path.join(root, f) for f in files if f.startswith("rviz") and f.endswith(".log")]
-    return got, shot, rviz_alive, logs, out
+    return seen, shot, rviz_alive, logs, out
 
 
 def test_rviz_loads_the_team_view_and_runs_without_errors(view):
