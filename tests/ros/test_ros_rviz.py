@@ -87,7 +87,12 @@ def view(ros_master, rospy_node, tmp_path_factory):
         launch = processes.roslaunch(os.path.join(ROOT, "launch", "replay.launch"),
                                      {"bag": BAG, "rviz": "true", "config": HW, "delay": 4}, venv,
                                      os.path.join(out, "replay.log"))
-        wait_until(lambda: all(any(m.markers for m in v) for v in got.values()), 60, "the team view's markers")
+        robots = set(load_scenario(HW).robots)
+
+        def every_robot_drawn():   # (on a loaded machine one robot's estimates can reach the view later)
+            return (all(any(m.markers for m in v) for v in got.values())
+                    and {m.ns.split("/")[0] for m in got["estimates"][-1].markers} == robots)
+        wait_until(every_robot_drawn, 60, "the team view's markers, with every robot's estimates")
         time.sleep(3.0)
         seen = {k: list(v) for k, v in got.items()}   # the view's markers 3 s into the played bag
         # rviz draws a few frames of them: screenshots until the scene is drawn (a loaded machine can take
