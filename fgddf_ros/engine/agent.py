@@ -110,10 +110,11 @@ class StepRecord:
         This step's fusion factors, in order.
     pads : list of (block, zeta, Lambda)
         Common information added to :attr:`base` by replays so far.
-    pending : list of (block, (zeta, Lambda), (dzeta, dLambda))
-        Pads of fusions whose replay is still to be done (:meth:`Agent.settle`), each with the
-        difference between the union rule's factor and the replayed one (used only if the replay
-        cannot be done: the fusion then stays the union rule's).
+    pending : list of (link, block, (zeta, Lambda), (dzeta, dLambda), (dzeta, dLambda))
+        Pads of fusions whose replay is still to be done (:meth:`Agent.settle`), each with its
+        link, the difference between the union rule's factor and the replayed one (used only if
+        the replay cannot be done: the fusion then stays the union rule's) and the factor the
+        fusion added (undone if the union rule's joint is not valid either).
     """
 
     __slots__ = ("base", "step", "point", "controls", "predicted", "measured", "factors", "pads", "pending")
@@ -180,6 +181,16 @@ class Link:
         self.peer = None
         self.peer_incarnation = 0
         self.channel_used = None
+
+    def undo_fusion(self):
+        """Forget this step's fusion of the peer's message (:meth:`Agent.settle` took its factor
+        out): the account says not fused, and the counts no longer hold it."""
+        if self.mode == FUSED_CF:
+            self.fused_cf -= 1
+        elif self.mode == FUSED_CI:
+            self.fused_ci -= 1
+        self.received -= 1
+        self._open_step()
 
     def close_step(self, step, clean, after=None):
         """Record this end's account of ``step`` (:class:`.channel.LinkStep`) and start the next."""
@@ -466,26 +477,51 @@ class Agent:
         is then as if each replay had been done at its fusion (the same pads, measurements and
         factors; docs/conservative.md, "Replaying the prediction"). Called before anything reads
         the joint. If the replayed joint is not positive definite, the fusions keep the union
-        rule's factors instead (counted in :attr:`replays_failed`)."""
+        rule's factors instead (counted in :attr:`replays_failed`); if that joint is not
+        positive definite either, or its mean is out of bounds, the pending fusions are undone
+        (:meth:`_undo`)."""
         rec = self._record
         if rec is None or not rec.pending:
             return
         f = self.filter
         pending, rec.pending = rec.pending, []
-        pads = rec.pads + [(b, pad[0], pad[1]) for b, pad, _ in pending]
+        pads = rec.pads + [(b, pad[0], pad[1]) for _, b, pad, _, _ in pending]
         try:
             z, L, lam = self._replayed(pads)
             c = cholesky(L, "joint information after the replay", clean=1)
         except NotPositiveDefiniteError:
             self.replays_failed += 1
             z, L = f.zeta.copy(), f.Lambda.copy()
-            for b, _, alt in pending:
+            for _, b, _, alt, _ in pending:
                 _add_block(z, L, b, alt[0], alt[1])
-            f.set_information(z, L)
+            try:
+                c = cholesky(L, "joint information with the union rule's fusion", clean=1)
+            except NotPositiveDefiniteError:
+                return self._undo(pending, "not_positive_definite")
+            if not (np.abs(chol_solve(c, z)).max() <= self.gates.mean_max):
+                return self._undo(pending, "out_of_bounds")
+            f.set_information(z, L, chol=c)
             return
         rec.pads = pads
         f.set_information(z, L, chol=c)
         self._lam = lam
+
+    def _undo(self, pending, reason):
+        """Take the pending fusions' factors out of the joint, as if their messages had been
+        rejected: counted under ``reason`` per sender, and each link's account of the step
+        says not fused, so the next exchange reconciles as after a lost message
+        (:func:`.channel.reconcile`). The joint before them was positive definite."""
+        f, rec = self.filter, self._record
+        z, L = f.zeta.copy(), f.Lambda.copy()
+        undone = set()
+        for link, b, _, _, d in pending:
+            _add_block(z, L, b, -d[0], -d[1])
+            undone.add(id(d[1]))
+            link.undo_fusion()
+            self._fused_now.discard(link.neighbour)
+            self.reject(link.neighbour, reason)
+        rec.factors = [fac for fac in rec.factors if id(fac[2]) not in undone]
+        f.set_information(z, L, chol=cholesky(L, "joint information with the pending fusions undone", clean=1))
 
     def linearize_at(self, values):
         """Linearize this robot's nonlinear models at ``values`` (mapping Variable -> value, extra
@@ -767,7 +803,7 @@ class Agent:
         rec = self._record
         if rec is not None:
             if pad is not None:
-                rec.pending.append((b, pad, (alt[0] - dz, alt[1] - dL)))
+                rec.pending.append((link, b, pad, (alt[0] - dz, alt[1] - dL), (dz, dL)))
             rec.factors.append((b, dz, dL))
         mode = info.pop("mode", None)
         if mode is not None:   # hs_cf: this end's account of the step (channel.LinkStep)

@@ -99,6 +99,9 @@ from .throttle import ReasonThrottle
 
 #: queue of the neighbours' fusion and ack topics (see the subscribers in FusionNode.__init__)
 FUSION_QUEUE = 1000
+#: after a stall, no measurement for this long (wall s) ends the wait for the queued ones
+#: (FusionNode._drain): a sensor that is silent, not a producer still being scheduled
+DRAIN_QUIET = 0.3
 
 NODE = "fgddf_fusion"
 
@@ -488,14 +491,16 @@ class FusionNode:
 
         All threads resume together, so the node first yields 0.2 s (wall) to the subscriber
         threads, then waits until the newest measurement received is within 2 dt of the
-        (re-read) clock, or no measurement came for 0.1 s (a silent sensor); 1 s at most."""
+        (re-read) clock, or no measurement came for :data:`DRAIN_QUIET` (a silent sensor); 1 s at
+        most. The socket's backlog comes first, then the producer's queue: on a loaded machine the
+        producer (the Vicon node) may take a tenth of a second to be scheduled between the two."""
         t0 = time.monotonic()
         self.stop.wait(0.2)
         while self._running() and time.monotonic() - t0 < 1.0:
             now = self.now()
             if self.newest_intake is not None and self.newest_intake >= now - 2.0 * self.rt.dt:
                 return
-            if time.monotonic() - max(self.last_intake, t0 + 0.2) > 0.1:
+            if time.monotonic() - max(self.last_intake, t0 + 0.2) > DRAIN_QUIET:
                 return
             self.stop.wait(0.01)
 

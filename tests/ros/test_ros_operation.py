@@ -261,13 +261,16 @@ def test_a_stalled_node_uses_the_measurements_queued_meanwhile(ros_master, rospy
     col = run_on_mocap_bag(env, d, rospy_node, "stall", duration=12.0, stall=(3.0, 5.0))
     steps = by_step(col.est["robot1"])
     c = final_counts(col, "robot1")
-    print("stall: steps_without_fusion %s, catchups %s, measurements/stale %s, accepted %s" % (
-        c["steps_without_fusion"], c["catchups"], c.get("measurements/stale"), c["measurements/accepted"]))
+    print("stall: steps_without_fusion %s, catchups %s, measurements/stale %s, accepted %s of %d published" % (
+        c["steps_without_fusion"], c["catchups"], c.get("measurements/stale"), c["measurements/accepted"],
+        len(col.meas["robot1"])))
     assert int(c["steps_without_fusion"]) >= 30, c        # the stall really skipped fusion phases
     at_t0 = sum(1 for m in col.meas["robot1"] if m.header.stamp.to_sec() <= T0 + 1e-4)
     assert int(c.get("measurements/stale", "0")) == at_t0, c   # ... but no measurement was thrown away
     missing = [k for k in range(1, max(steps) + 1) if k in steps and not steps[k].measurement_seqs]
-    assert not missing, missing
+    # on failure, every measurement counter and the count published: lost on the way, or read late?
+    assert not missing, (missing, {key: v for key, v in c.items() if key.startswith("measurements")},
+                         len(col.meas["robot1"]))
     assert all(k in steps for k in range(1, max(steps) + 1))
 
 

@@ -206,6 +206,60 @@ def test_a_replay_with_no_extra_information_gives_the_state_back():
     assert len(a._record.factors) == 2 and a._record.measured is not None
 
 
+def test_a_fusion_whose_replay_and_union_rule_both_fail_is_undone_as_a_rejected_message():
+    """If neither the replayed joint nor the union rule's is positive definite, the pending
+    fusion is taken out again and counted as a rejection: the robot is then where it would be
+    had the message been lost (the oracle: the same team with that message dropped), at that
+    step and at the next steps, where both ends reconcile as after a lost message."""
+    from fgddf_ros.engine.errors import NotPositiveDefiniteError
+    sc = load_scenario(os.path.join(CONFIG, "hardware_4r7t.yaml"))
+    rec = simulate(sc, 6, steps=8)
+    k_bad, robot, sender = 4, "robot1", "robot2"
+
+    def fail(pads):
+        raise NotPositiveDefiniteError("test: replay")
+
+    def run(undo):
+        agents = {r: sc.make_agent(r, rule="hs_cf") for r in sc.robots}
+        out = {r: [] for r in agents}
+        for k in range(rec.steps):
+            outbox = []
+            for r, a in agents.items():
+                a.predict(controls=rec.controls[k])
+                a.update(rec.measurements[r][k])
+                outbox += a.outgoing_all()
+            for msg in outbox:
+                bad = k == k_bad and (msg.sender, msg.recipient) == (sender, robot)
+                if bad and not undo:
+                    continue   # the oracle: the message is lost
+                a = agents[msg.recipient]
+                a.receive(msg)
+                if bad:
+                    pend = a._record.pending
+                    assert [p[0].neighbour for p in pend] == [sender]   # the case under test: a pending replay
+                    a._replayed = fail
+                    link, b, pad, alt, d = pend[0]
+                    n = alt[1].shape[0]
+                    pend[0] = (link, b, pad, (alt[0], alt[1] - 1e6 * np.eye(n)), d)   # the union rule fails too
+            if k == k_bad and undo:
+                r1 = agents[robot]
+                r1.information()   # a read settles
+                assert r1.replays_failed == 1
+                assert r1.links[sender].rejected["not_positive_definite"] == 1
+                del r1._replayed
+            for r, a in agents.items():
+                out[r].append(a.information())
+        return out
+
+    undone, lost = run(True), run(False)
+    for r in sc.robots:
+        for k in range(rec.steps):
+            np.testing.assert_allclose(undone[r][k].Lambda, lost[r][k].Lambda, rtol=1e-9, atol=1e-9,
+                                       err_msg="%s step %d" % (r, k))
+            np.testing.assert_allclose(undone[r][k].zeta, lost[r][k].zeta, rtol=1e-9, atol=1e-9,
+                                       err_msg="%s step %d" % (r, k))
+
+
 def test_a_replay_that_cannot_be_done_keeps_the_union_rules_fusion(monkeypatch):
     """If the replayed joint is not positive definite, the fusions stay what the union rule (or the
     clean end's plain channel filter) gives: the same joint as a team that never replays, and the
