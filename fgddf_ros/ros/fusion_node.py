@@ -101,7 +101,7 @@ from .throttle import ReasonThrottle
 FUSION_QUEUE = 1000
 #: after a stall, no measurement for this long (wall s) ends the wait for the queued ones
 #: (FusionNode._drain): a sensor that is silent, not a producer still being scheduled
-DRAIN_QUIET = 0.3
+DRAIN_QUIET = 0.5
 
 NODE = "fgddf_fusion"
 
@@ -141,7 +141,6 @@ class FusionNode:
         self.stop = threading.Event()
         self.wake = threading.Event()   # set by the callbacks: an input came (the step may be ready)
         self.last_intake = time.monotonic()
-        self.newest_intake = None   # stamp of the newest measurement received (any status)
         self.catchups = 0           # times the loop caught up several steps (stall, late start)
         self.overslept = False      # a wait chunk took far longer than asked (stopped, swapped out)
         self.clock_offset = params.number("clock_offset", 0.0, -10.0, 10.0)
@@ -301,8 +300,6 @@ class FusionNode:
     def on_measurement(self, m):
         self.last_intake = time.monotonic()
         t = m.header.stamp.to_sec()
-        if self.newest_intake is None or t > self.newest_intake:
-            self.newest_intake = t
         now = self.now()
         with self.lock:
             status = self.rt.on_measurement(t, m.source, m.seq, m.sensor, list(m.variables), m.landmark,
@@ -490,16 +487,18 @@ class FusionNode:
         that the skipped steps are processed with them instead of counting them stale.
 
         All threads resume together, so the node first yields 0.2 s (wall) to the subscriber
-        threads, then waits until the newest measurement received is within 2 dt of the
-        (re-read) clock, or no measurement came for :data:`DRAIN_QUIET` (a silent sensor); 1 s at
-        most. The socket's backlog comes first, then the producer's queue: on a loaded machine the
-        producer (the Vicon node) may take a tenth of a second to be scheduled between the two."""
+        threads, then waits until every sensor heard before the stall has delivered measurements
+        up to the step due at the (re-read) clock (:meth:`RobotRuntime.caught_up`), or no
+        measurement came for :data:`DRAIN_QUIET` (a sensor fell silent); 1 s at most. The
+        socket's backlog comes first, then the producer's queue, body by body: on a loaded
+        machine the producer (the Vicon node) may take tenths of a second to be scheduled."""
         t0 = time.monotonic()
         self.stop.wait(0.2)
         while self._running() and time.monotonic() - t0 < 1.0:
             now = self.now()
-            if self.newest_intake is not None and self.newest_intake >= now - 2.0 * self.rt.dt:
-                return
+            with self.lock:
+                if self.rt.caught_up(now):
+                    return
             if time.monotonic() - max(self.last_intake, t0 + 0.2) > DRAIN_QUIET:
                 return
             self.stop.wait(0.01)

@@ -61,6 +61,7 @@ class MeasurementIntake:
         # complete(): (k, window, sensor keys with a measurement in the window, sensor keys expected)
         self._complete = None
         self.last_step = {}    # sensor key -> last step that took a measurement of it
+        self.newest = {}       # sensor key -> newest stamp queued (caught_up)
         self.start_step = 0    # the robot's start step (sensors count as heard then)
 
     @staticmethod
@@ -157,6 +158,8 @@ class MeasurementIntake:
         """Queue an already built engine measurement (replay feeds recorded ones this way);
         ``key``: its sensor model's key (sensor, variables, landmark), for :meth:`complete`."""
         self.pending.append((float(stamp), source, int(seq), m, key))
+        if key is not None and float(stamp) > self.newest.get(key, -np.inf):
+            self.newest[key] = float(stamp)
         c = self._complete
         if c is not None and key is not None and self._in_window(float(stamp), c[0], c[1]):
             c[2].add(key)
@@ -178,6 +181,19 @@ class MeasurementIntake:
             c = self._complete = (k, window, {p[4] for p in self.pending
                                               if p[4] is not None and self._in_window(p[0], k, window)}, expected)
         return c[3] <= c[2]
+
+    def caught_up(self, k, window, since):
+        """After a stall: whether every sensor model heard in the :data:`SILENT_STEPS` steps up
+        to step ``since`` (the last one processed) has queued a measurement stamped after
+        :math:`t_k - \text{window}`, so that its measurements of steps ``since + 1 .. k`` are in
+        (a producer delivers each sensor's measurements in stamp order). A sensor that fell
+        silent during the stall is not detected here: the caller bounds its wait."""
+        t = self.clock.step_time(k) - window + 2.0 * TIME_EPS
+        for key in self.models:
+            if self.last_step.get(key, self.start_step) >= since - SILENT_STEPS and \
+                    not self.newest.get(key, -np.inf) > t:
+                return False
+        return True
 
     def _in_window(self, stamp, k, window):
         # 2 TIME_EPS inside: a step holds stamps up to t_k + TIME_EPS, and a measurement stamped exactly

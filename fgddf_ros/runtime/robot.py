@@ -221,6 +221,12 @@ class RobotRuntime:
             return False
         return self.intake.complete(k, self.early_window)
 
+    def caught_up(self, now):
+        """After a stall: whether the measurements of every step due at ``now`` are in, by
+        :meth:`~.intake.MeasurementIntake.caught_up` with the early window (dt when it is 0)."""
+        window = self.early_window if self.early_window > 0.0 else self.clock.dt
+        return self.intake.caught_up(self.clock.due_step(now), window, self.agent.step)
+
     def tick(self, now):
         """Process every step that is due at ``now``, or the next one if it is :meth:`ready`.
 

@@ -111,7 +111,9 @@ def subscribed(master, topic, node):
 def run_on_mocap_bag(env, d, rospy, name, duration=8.0, seed=5, stall=None, during=None, launch_args=None):
     """README procedure: robots (use_sim_time) first, then ``rosbag play --clock`` of a mocap bag.
 
-    ``stall=(after, seconds)`` SIGSTOPs robot1's fusion node ``after`` s into the playback;
+    ``stall=(after, seconds[, lag])`` SIGSTOPs robot1's fusion node ``after`` s into the playback
+    (and, with ``lag``, its Vicon node for ``lag`` s from the fusion node's SIGCONT: a producer
+    scheduled late on a loaded machine);
     ``during(col)`` runs while the bag plays (e.g. a flood of garbage); ``launch_args`` are
     added to each robot.launch.
     Returns the Collector (after SIGINT to the robots, so the last estimates are in)."""
@@ -139,14 +141,20 @@ def run_on_mocap_bag(env, d, rospy, name, duration=8.0, seed=5, stall=None, duri
         play = processes.Managed(["rosbag", "play", "--clock", "-q", "--wait-for-subscribers", bag, "--topics"]
                                  + wanted, env, os.path.join(d, name + "_play.log"))
         if stall:
-            after, seconds = stall
+            after, seconds, lag = (tuple(stall) + (0.0,))[:3]
             wait_until(lambda: any(e.step >= int(after / DT) for e in col.est["robot1"]), 30, "the stall point")
             pid = node_pid(env["ROS_MASTER_URI"], "/robot1/fusion")
+            producer = node_pid(env["ROS_MASTER_URI"], "/robot1/vicon") if lag else None
             os.kill(pid, signal.SIGSTOP)
             try:
                 time.sleep(seconds)
             finally:
+                if producer:
+                    os.kill(producer, signal.SIGSTOP)
                 os.kill(pid, signal.SIGCONT)
+                if producer:
+                    time.sleep(lag)
+                    os.kill(producer, signal.SIGCONT)
         if during:
             during(col)
         wait_until(lambda: play.proc.poll() is not None, duration + 40, "rosbag play to finish")
@@ -256,9 +264,13 @@ def test_last_estimate_and_diagnostics_survive_sigint(two_runs):
         assert after and after[-1]["step"] == "79", (r, after[-1:] and after[-1]["step"])
 
 
-def test_a_stalled_node_uses_the_measurements_queued_meanwhile(ros_master, rospy_node):
+@pytest.mark.parametrize("lag", [0.0, 0.3], ids=["producer_running", "producer_late"])
+def test_a_stalled_node_uses_the_measurements_queued_meanwhile(ros_master, rospy_node, lag):
+    """After a 5 s SIGSTOP the node catches up with the measurements queued meanwhile: those in its
+    socket, and those still in the producer's queue, also when the producer is scheduled ``lag``
+    s after the node (a CI failure: steps caught up before the producer's queue came)."""
     env, d = ros_master
-    col = run_on_mocap_bag(env, d, rospy_node, "stall", duration=12.0, stall=(3.0, 5.0))
+    col = run_on_mocap_bag(env, d, rospy_node, "stall%d" % (lag > 0), duration=12.0, stall=(3.0, 5.0, lag))
     steps = by_step(col.est["robot1"])
     c = final_counts(col, "robot1")
     print("stall: steps_without_fusion %s, catchups %s, measurements/stale %s, accepted %s of %d published" % (

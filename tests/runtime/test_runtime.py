@@ -517,3 +517,36 @@ def test_the_fused_estimate_is_finished_once_every_message_and_ack_of_the_step_i
     np.testing.assert_array_equal(e.mean, o.mean)
     np.testing.assert_array_equal(e.cov, o.cov)
     assert e.fused == o.fused == [("robot2", 2)] and e.confirmed == o.confirmed and e.sent == o.sent
+
+
+def test_after_a_stall_the_catch_up_waits_for_every_sensor_heard_before_it():
+    """A stall of 6 steps after step 2: the steps due are caught up only once every sensor heard
+    before the stall has delivered up to the last of them, whatever order the producer's bodies
+    come in; a sensor that was silent before the stall is not waited for."""
+    from fgddf_ros.runtime.intake import SILENT_STEPS
+    sc = load_scenario(HW)
+    rec = simulate(sc, 11, steps=SILENT_STEPS + 12)
+    a = RobotRuntime(sc, "robot1", start_time=T0, seed=5, early_window=0.5 * sc.dt)
+    silent = rec.measurements["robot1"][0][0].model      # heard at step 1 only
+    k0 = SILENT_STEPS + 3
+    for k in range(1, k0 + 1):
+        for i, m in enumerate(rec.measurements["robot1"][k - 1]):
+            if m.model is not silent or k == 1:
+                assert offer(a, sc, "robot1", m, a.step_time(k), 100 * k + i) == "queued"
+        a.tick(a.step_time(k) + a.latency)
+    assert a.agent.step == k0
+    due = k0 + 6
+    now = a.step_time(due) + a.latency
+    others = [m for m in rec.measurements["robot1"][0] if m.model is not silent]
+    assert len(others) >= 2
+    assert not a.caught_up(now)
+    # the producer's backlog, body by body: each sensor's stamps in order, the bodies one after the other
+    for j, m in enumerate(others):
+        for k in range(k0 + 1, due + 1):
+            assert not a.caught_up(now)
+            mk = next(x for x in rec.measurements["robot1"][k - 1] if x.model is m.model)
+            assert offer(a, sc, "robot1", mk, a.step_time(k), 1000 * k + j) == "queued"
+    assert a.caught_up(now)                   # the silent sensor is not waited for
+    a.tick(now)
+    assert a.agent.step == due and a.counters.steps_without_fusion == 5
+    assert len(a.record.measurements) == len(others)
