@@ -110,11 +110,11 @@ class StepRecord:
         This step's fusion factors, in order.
     pads : list of (block, zeta, Lambda)
         Common information added to :attr:`base` by replays so far.
-    pending : list of (link, block, (zeta, Lambda), (dzeta, dLambda), (dzeta, dLambda))
+    pending : list of (link, (zeta, Lambda), (dzeta, dLambda), factor)
         Pads of fusions whose replay is still to be done (:meth:`Agent.settle`), each with its
         link, the difference between the union rule's factor and the replayed one (used only if
-        the replay cannot be done: the fusion then stays the union rule's) and the factor the
-        fusion added (undone if the union rule's joint is not valid either).
+        the replay cannot be done: the fusion then stays the union rule's) and its entry of
+        :attr:`factors` (taken out if the union rule's joint is not valid either).
     """
 
     __slots__ = ("base", "step", "point", "controls", "predicted", "measured", "factors", "pads", "pending")
@@ -335,7 +335,8 @@ class Agent:
         for link in self.links.values():
             link.can_replay = self._records and not link.static
         self._record = None
-        self.replays_failed = 0   # replays not positive definite: the union rule's fusion kept
+        self.replays_failed = 0   # replays not positive definite: the union rule's fusion kept (or undone)
+        self.undone = []          # (neighbour, step) of fusions undone by settle (take_undone)
         self.phase = _MEASURE
         self.rejected_unknown = dict.fromkeys(REJECT_REASONS, 0)
         self.gated = {}    # measurement model name -> measurements left out by gate_measurements
@@ -485,43 +486,70 @@ class Agent:
             return
         f = self.filter
         pending, rec.pending = rec.pending, []
-        pads = rec.pads + [(b, pad[0], pad[1]) for _, b, pad, _, _ in pending]
+        pads = rec.pads + [(fac[0], pad[0], pad[1]) for _, pad, _, fac in pending]
         try:
             z, L, lam = self._replayed(pads)
             c = cholesky(L, "joint information after the replay", clean=1)
         except NotPositiveDefiniteError:
             self.replays_failed += 1
             z, L = f.zeta.copy(), f.Lambda.copy()
-            for _, b, _, alt, _ in pending:
-                _add_block(z, L, b, alt[0], alt[1])
-            try:
-                c = cholesky(L, "joint information with the union rule's fusion", clean=1)
-            except NotPositiveDefiniteError:
-                return self._undo(pending, "not_positive_definite")
-            if not (np.abs(chol_solve(c, z)).max() <= self.gates.mean_max):
-                return self._undo(pending, "out_of_bounds")
+            for _, _, alt, fac in pending:
+                _add_block(z, L, fac[0], alt[0], alt[1])
+            c, reason = self._checked(z, L, "joint information with the union rule's fusion")
+            if c is None:
+                return self._undo(pending, reason)
+            for _, _, alt, fac in pending:   # the step's record holds the union rule's factors now
+                k = next(i for i, x in enumerate(rec.factors) if x is fac)
+                rec.factors[k] = (fac[0], fac[1] + alt[0], fac[2] + alt[1])
             f.set_information(z, L, chol=c)
             return
         rec.pads = pads
         f.set_information(z, L, chol=c)
         self._lam = lam
 
+    def _checked(self, z, L, what):
+        """``(cholesky factor, None)`` of a joint that is positive definite with its mean in
+        bounds, or ``(None, reason)`` (a rejection reason)."""
+        try:
+            c = cholesky(L, what, clean=1)
+        except NotPositiveDefiniteError:
+            return None, "not_positive_definite"
+        if not (np.abs(chol_solve(c, z)).max() <= self.gates.mean_max):
+            return None, "out_of_bounds"
+        return c, None
+
     def _undo(self, pending, reason):
-        """Take the pending fusions' factors out of the joint, as if their messages had been
-        rejected: counted under ``reason`` per sender, and each link's account of the step
-        says not fused, so the next exchange reconciles as after a lost message
-        (:func:`.channel.reconcile`). The joint before them was positive definite."""
+        """Take the pending fusions out of the joint, as if their messages had been rejected:
+        counted under ``reason`` per sender (and in :attr:`undone`), and each link's account of
+        the step says not fused, so the next exchange reconciles as after a lost message
+        (:func:`.channel.reconcile`). If the joint without them is not valid either (a later
+        fusion of the step needed them), every fusion of the step is taken out: the joint is
+        then the one after the step's measurements, which was valid."""
         f, rec = self.filter, self._record
         z, L = f.zeta.copy(), f.Lambda.copy()
-        undone = set()
-        for link, b, _, _, d in pending:
-            _add_block(z, L, b, -d[0], -d[1])
-            undone.add(id(d[1]))
+        for _, _, _, fac in pending:
+            _add_block(z, L, fac[0], -fac[1], -fac[2])
+        c, _ = self._checked(z, L, "joint information with the pending fusions undone")
+        if c is None:
+            links = [link for link in self.links.values() if link.neighbour in self._fused_now]
+            z, L = rec.measured[0].copy(), rec.measured[1].copy()
+            c = cholesky(L, "joint information after the step's measurements", clean=1)
+            rec.factors, rec.pads = [], []
+        else:
+            links = [p[0] for p in pending]
+            gone = [p[3] for p in pending]
+            rec.factors = [x for x in rec.factors if not any(x is g for g in gone)]
+        for link in links:
             link.undo_fusion()
             self._fused_now.discard(link.neighbour)
             self.reject(link.neighbour, reason)
-        rec.factors = [fac for fac in rec.factors if id(fac[2]) not in undone]
-        f.set_information(z, L, chol=cholesky(L, "joint information with the pending fusions undone", clean=1))
+            self.undone.append((link.neighbour, self.step))
+        f.set_information(z, L, chol=c)
+
+    def take_undone(self):
+        """The fusions undone since the last call, as ``(neighbour, step)``; clears the list."""
+        out, self.undone = self.undone, []
+        return out
 
     def linearize_at(self, values):
         """Linearize this robot's nonlinear models at ``values`` (mapping Variable -> value, extra
@@ -802,9 +830,10 @@ class Agent:
         f.set_information(newz, newL, chol=c)
         rec = self._record
         if rec is not None:
+            fac = (b, dz, dL)
             if pad is not None:
-                rec.pending.append((link, b, pad, (alt[0] - dz, alt[1] - dL), (dz, dL)))
-            rec.factors.append((b, dz, dL))
+                rec.pending.append((link, pad, (alt[0] - dz, alt[1] - dL), fac))
+            rec.factors.append(fac)
         mode = info.pop("mode", None)
         if mode is not None:   # hs_cf: this end's account of the step (channel.LinkStep)
             link.peer, link.peer_incarnation = (z_in, L_in), msg.incarnation

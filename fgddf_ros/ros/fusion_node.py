@@ -99,8 +99,8 @@ from .throttle import ReasonThrottle
 
 #: queue of the neighbours' fusion and ack topics (see the subscribers in FusionNode.__init__)
 FUSION_QUEUE = 1000
-#: after a stall, no measurement for this long (wall s) ends the wait for the queued ones
-#: (FusionNode._drain): a sensor that is silent, not a producer still being scheduled
+#: after a stall, a sensor that sent nothing for this long (wall s) is no longer waited for
+#: (FusionNode._drain): it fell silent, rather than its producer is still being scheduled
 DRAIN_QUIET = 0.5
 
 NODE = "fgddf_fusion"
@@ -140,8 +140,8 @@ class FusionNode:
         self.start_param = start
         self.stop = threading.Event()
         self.wake = threading.Event()   # set by the callbacks: an input came (the step may be ready)
-        self.last_intake = time.monotonic()
         self.catchups = 0           # times the loop caught up several steps (stall, late start)
+        self.drain_ends = dict.fromkeys(("caught_up", "silent_sensor", "timeout"), 0)   # _drain
         self.overslept = False      # a wait chunk took far longer than asked (stopped, swapped out)
         self.clock_offset = params.number("clock_offset", 0.0, -10.0, 10.0)
         connect_wait = params.number("connect_wait", 2.0, 0.0)
@@ -298,7 +298,6 @@ class FusionNode:
 
     # -- callbacks ---------------------------------------------------------------------------
     def on_measurement(self, m):
-        self.last_intake = time.monotonic()
         t = m.header.stamp.to_sec()
         now = self.now()
         with self.lock:
@@ -415,6 +414,7 @@ class FusionNode:
               ("lambda", "%.6f" % d["lambda"]), ("unknown_sender", d["unknown_sender"]),
               ("steps_without_fusion", d["steps_without_fusion"]), ("catchups", self.catchups),
               ("early_steps", d["early_steps"])]
+        kv += [("catchup_ends/%s" % k, v) for k, v in self.drain_ends.items()]
         kv += [("measurements/%s" % k, v) for k, v in sorted(d["measurements"].items())]
         problems, error = self._problems(d), False
         for nb, c in d["links_runtime"].items():
@@ -488,20 +488,26 @@ class FusionNode:
 
         All threads resume together, so the node first yields 0.2 s (wall) to the subscriber
         threads, then waits until every sensor heard before the stall has delivered measurements
-        up to the step due at the (re-read) clock (:meth:`RobotRuntime.caught_up`), or no
-        measurement came for :data:`DRAIN_QUIET` (a sensor fell silent); 1 s at most. The
-        socket's backlog comes first, then the producer's queue, body by body: on a loaded
-        machine the producer (the Vicon node) may take tenths of a second to be scheduled."""
+        up to the step due at the (re-read) clock (:meth:`RobotRuntime.caught_up`); after
+        :data:`DRAIN_QUIET` of that wait, a sensor that sent nothing for :data:`DRAIN_QUIET` is no
+        longer waited for (it fell silent); 1 s at most. The socket's backlog comes first, then
+        the producer's queue, body by body: on a loaded machine the producer (the Vicon node) may
+        take tenths of a second to be scheduled. How each wait ended is counted
+        (:attr:`drain_ends`, in the diagnostics as ``catchup_ends/<how>``)."""
         t0 = time.monotonic()
         self.stop.wait(0.2)
         while self._running() and time.monotonic() - t0 < 1.0:
-            now = self.now()
+            now, wall = self.now(), time.monotonic()
+            idle = wall - DRAIN_QUIET if wall - t0 - 0.2 > DRAIN_QUIET else None
             with self.lock:
                 if self.rt.caught_up(now):
+                    self.drain_ends["caught_up"] += 1
                     return
-            if time.monotonic() - max(self.last_intake, t0 + 0.2) > DRAIN_QUIET:
-                return
+                if idle is not None and self.rt.caught_up(now, idle):
+                    self.drain_ends["silent_sensor"] += 1
+                    return
             self.stop.wait(0.01)
+        self.drain_ends["timeout"] += 1
 
     def _tick(self, now):
         """The runtime's tick at ``now`` and what it finished (the caller holds :attr:`lock`)."""

@@ -10,7 +10,7 @@ from collections import defaultdict
 #: per-link counters of the message protocol (timing and delivery; see runtime.protocol)
 LINK_COUNTERS = ("sent", "acked_fused", "acked_not_fused", "received", "fused", "dropped", "stale",
                  "late", "future_buffered", "future_overflow", "duplicate", "late_ack", "late_ack_fused",
-                 "ack_unauthenticated", "missing", "peer_restarts")
+                 "ack_unauthenticated", "missing", "peer_restarts", "undone")
 
 #: engine rejection reasons that are timing outcomes, counted above under their own key
 TIMING_REASONS = ("duplicate", "stale", "future")

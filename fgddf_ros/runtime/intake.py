@@ -10,6 +10,7 @@ more than ``stamp_future`` ahead of the clock ``future_stamp``, and a full queue
 ``queue_full``. Each measurement is counted once, under one reason. Models for a non-default R
 are cached per (sensor, R), at most :data:`MODEL_CACHE` of them (least recently used first out).
 """
+import time
 from collections import OrderedDict
 
 import numpy as np
@@ -62,6 +63,7 @@ class MeasurementIntake:
         self._complete = None
         self.last_step = {}    # sensor key -> last step that took a measurement of it
         self.newest = {}       # sensor key -> newest stamp queued (caught_up)
+        self.arrived = {}      # sensor key -> wall time (monotonic) of its last measurement queued
         self.start_step = 0    # the robot's start step (sensors count as heard then)
 
     @staticmethod
@@ -158,8 +160,10 @@ class MeasurementIntake:
         """Queue an already built engine measurement (replay feeds recorded ones this way);
         ``key``: its sensor model's key (sensor, variables, landmark), for :meth:`complete`."""
         self.pending.append((float(stamp), source, int(seq), m, key))
-        if key is not None and float(stamp) > self.newest.get(key, -np.inf):
-            self.newest[key] = float(stamp)
+        if key is not None:
+            self.arrived[key] = time.monotonic()
+            if float(stamp) > self.newest.get(key, -np.inf):
+                self.newest[key] = float(stamp)
         c = self._complete
         if c is not None and key is not None and self._in_window(float(stamp), c[0], c[1]):
             c[2].add(key)
@@ -182,16 +186,20 @@ class MeasurementIntake:
                                               if p[4] is not None and self._in_window(p[0], k, window)}, expected)
         return c[3] <= c[2]
 
-    def caught_up(self, k, window, since):
+    def caught_up(self, k, window, since, idle_before=None):
         """After a stall: whether every sensor model heard in the :data:`SILENT_STEPS` steps up
         to step ``since`` (the last one processed) has queued a measurement stamped after
-        :math:`t_k - \text{window}`, so that its measurements of steps ``since + 1 .. k`` are in
-        (a producer delivers each sensor's measurements in stamp order). A sensor that fell
-        silent during the stall is not detected here: the caller bounds its wait."""
+        :math:`t_k - \\text{window}`, so that its measurements of steps ``since + 1 .. k`` are in
+        (a producer delivers each sensor's measurements in stamp order). ``idle_before``
+        (monotonic wall time): a sensor whose last measurement came before it is not waited for
+        (it fell silent during the stall)."""
         t = self.clock.step_time(k) - window + 2.0 * TIME_EPS
         for key in self.models:
-            if self.last_step.get(key, self.start_step) >= since - SILENT_STEPS and \
-                    not self.newest.get(key, -np.inf) > t:
+            if self.last_step.get(key, self.start_step) < since - SILENT_STEPS:
+                continue
+            if idle_before is not None and self.arrived.get(key, -np.inf) < idle_before:
+                continue
+            if not self.newest.get(key, -np.inf) > t:
                 return False
         return True
 

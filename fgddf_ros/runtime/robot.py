@@ -150,6 +150,21 @@ class RobotRuntime:
         """Copy the current estimate into the current step's record (when the step is finished)."""
         self.record.mean, self.record.cov = self.agent.moments()
         self.record.deflation = self.agent.lam
+        self._apply_undone()
+
+    def _apply_undone(self):
+        """Fusions the engine undid when it settled the step (:meth:`Agent.settle`: neither the
+        replay nor the union rule gave a valid joint) no longer count as fused: counted
+        ``undone`` (and as a rejection, in the engine's store) and left out of the step's record
+        if it is not published yet."""
+        for nb, step in self.agent.take_undone():
+            self.counters.link(nb, "fused", -1)
+            self.counters.link(nb, "undone")
+            rec = self.record
+            if rec.step == step and nb in [s for s, _ in rec.fused]:
+                keep = [i for i, (s, _) in enumerate(rec.fused) if s != nb]
+                rec.fused = [rec.fused[i] for i in keep]
+                rec.fused_omegas = [rec.fused_omegas[i] for i in keep]
 
     def _finish(self, rec):
         self._fill_record()
@@ -221,11 +236,12 @@ class RobotRuntime:
             return False
         return self.intake.complete(k, self.early_window)
 
-    def caught_up(self, now):
+    def caught_up(self, now, idle_before=None):
         """After a stall: whether the measurements of every step due at ``now`` are in, by
-        :meth:`~.intake.MeasurementIntake.caught_up` with the early window (dt when it is 0)."""
+        :meth:`~.intake.MeasurementIntake.caught_up` with the early window (dt when it is 0);
+        sensors silent since the wall time ``idle_before`` are not waited for."""
         window = self.early_window if self.early_window > 0.0 else self.clock.dt
-        return self.intake.caught_up(self.clock.due_step(now), window, self.agent.step)
+        return self.intake.caught_up(self.clock.due_step(now), window, self.agent.step, idle_before)
 
     def tick(self, now):
         """Process every step that is due at ``now``, or the next one if it is :meth:`ready`.
@@ -276,6 +292,7 @@ class RobotRuntime:
                 self.record.sent.append((nb, msg.seq))
                 self.counters.link(nb, "sent")
         acks = self.protocol.buffered_due(due, now)
+        self._apply_undone()
         self.close_window()   # a robot without neighbours: nothing to wait for
         return outgoing, acks
 
@@ -299,6 +316,7 @@ class RobotRuntime:
 
         ``authenticated``: the caller's verdict on the sender (team-key HMAC, publisher id)."""
         ack = self.protocol.received(msg, now, authenticated)
+        self._apply_undone()
         self.close_window()
         return ack
 

@@ -277,6 +277,9 @@ def test_a_stalled_node_uses_the_measurements_queued_meanwhile(ros_master, rospy
         c["steps_without_fusion"], c["catchups"], c.get("measurements/stale"), c["measurements/accepted"],
         len(col.meas["robot1"])))
     assert int(c["steps_without_fusion"]) >= 30, c        # the stall really skipped fusion phases
+    # the wait ended because every sensor had delivered, not by a silence or the 1 s bound
+    assert int(c["catchup_ends/caught_up"]) >= 1 and int(c["catchup_ends/timeout"]) == 0, c
+    assert int(c["catchup_ends/silent_sensor"]) == 0, c
     at_t0 = sum(1 for m in col.meas["robot1"] if m.header.stamp.to_sec() <= T0 + 1e-4)
     assert int(c.get("measurements/stale", "0")) == at_t0, c   # ... but no measurement was thrown away
     missing = [k for k in range(1, max(steps) + 1) if k in steps and not steps[k].measurement_seqs]

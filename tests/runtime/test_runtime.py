@@ -520,12 +520,14 @@ def test_the_fused_estimate_is_finished_once_every_message_and_ack_of_the_step_i
 
 
 def test_after_a_stall_the_catch_up_waits_for_every_sensor_heard_before_it():
-    """A stall of 6 steps after step 2: the steps due are caught up only once every sensor heard
-    before the stall has delivered up to the last of them, whatever order the producer's bodies
-    come in; a sensor that was silent before the stall is not waited for."""
+    """A stall of 6 steps: the steps due are caught up only once every sensor heard before the
+    stall has delivered up to the last of them, the producer's bodies one after the other; a
+    sensor silent for SILENT_STEPS before the stall is not waited for, one that fell silent
+    during a second stall only once it counts as idle (``idle_before``)."""
+    import time
     from fgddf_ros.runtime.intake import SILENT_STEPS
     sc = load_scenario(HW)
-    rec = simulate(sc, 11, steps=SILENT_STEPS + 12)
+    rec = simulate(sc, 11, steps=SILENT_STEPS + 20)
     a = RobotRuntime(sc, "robot1", start_time=T0, seed=5, early_window=0.5 * sc.dt)
     silent = rec.measurements["robot1"][0][0].model      # heard at step 1 only
     k0 = SILENT_STEPS + 3
@@ -535,18 +537,73 @@ def test_after_a_stall_the_catch_up_waits_for_every_sensor_heard_before_it():
                 assert offer(a, sc, "robot1", m, a.step_time(k), 100 * k + i) == "queued"
         a.tick(a.step_time(k) + a.latency)
     assert a.agent.step == k0
+    others = [m.model for m in rec.measurements["robot1"][0] if m.model is not silent]
+    assert len(others) >= 2
+
+    def backlog(models, k_from, k_to, seq0):
+        """The producer's queue, body by body: each sensor's stamps in order."""
+        for j, model in enumerate(models):
+            for k in range(k_from, k_to + 1):
+                yield j, k, next(x for x in rec.measurements["robot1"][k - 1] if x.model is model), seq0 + 100 * k + j
+
     due = k0 + 6
     now = a.step_time(due) + a.latency
-    others = [m for m in rec.measurements["robot1"][0] if m.model is not silent]
-    assert len(others) >= 2
-    assert not a.caught_up(now)
-    # the producer's backlog, body by body: each sensor's stamps in order, the bodies one after the other
-    for j, m in enumerate(others):
-        for k in range(k0 + 1, due + 1):
-            assert not a.caught_up(now)
-            mk = next(x for x in rec.measurements["robot1"][k - 1] if x.model is m.model)
-            assert offer(a, sc, "robot1", mk, a.step_time(k), 1000 * k + j) == "queued"
-    assert a.caught_up(now)                   # the silent sensor is not waited for
+    for j, k, m, seq in backlog(others, k0 + 1, due, 10000):
+        assert not a.caught_up(now)
+        assert offer(a, sc, "robot1", m, a.step_time(k), seq) == "queued"
+    assert a.caught_up(now)                   # the sensor silent before the stall is not waited for
     a.tick(now)
     assert a.agent.step == due and a.counters.steps_without_fusion == 5
     assert len(a.record.measurements) == len(others)
+    # a second stall, in which one more sensor falls silent: waited for until it counts as idle
+    k1, due = due, due + 4
+    now = a.step_time(due) + a.latency
+    t_before = time.monotonic()
+    for j, k, m, seq in backlog(others[1:], k1 + 1, due, 20000):
+        assert offer(a, sc, "robot1", m, a.step_time(k), seq) == "queued"
+    assert not a.caught_up(now) and not a.caught_up(now, idle_before=t_before - 1.0)
+    assert a.caught_up(now, idle_before=t_before)   # its last measurement came before the second stall
+    a.tick(now)
+    assert a.agent.step == due and a.counters.steps_without_fusion == 5 + 3
+    assert len(a.record.measurements) == len(others) - 1
+
+
+def test_a_fusion_the_engine_undoes_is_no_longer_counted_or_recorded_as_fused():
+    """hardware_4r7t, robot1 <- robot2 at step 3: the engine undoes the fusion when it settles
+    (replay and union rule both invalid, forced); the runtime then counts it ``undone`` instead
+    of ``fused``, the engine's store as a rejection, and the step's record does not list it."""
+    from fgddf_ros.engine.errors import NotPositiveDefiniteError
+    sc = load_scenario(os.path.join(CONFIG, "hardware_4r7t.yaml"))
+    rec = simulate(sc, 3, steps=5)
+    rts = {r: RobotRuntime(sc, r, start_time=T0, seed=5) for r in sc.robots}
+    k_bad, finished = 3, []
+
+    def fail(pads):
+        raise NotPositiveDefiniteError("test: replay")
+
+    for k in range(1, 5):
+        now = rts["robot1"].step_time(k) + rts["robot1"].latency
+        out = []
+        for r, rt in rts.items():
+            feed(rt, sc, rec, r, k)
+            msgs, _ = rt.tick(now)
+            out += msgs
+        for msg in out:
+            rt = rts[msg.recipient]
+            ack = rt.on_fusion_message(msg, now)
+            assert ack is not None and ack.fused
+            if k == k_bad and (msg.sender, msg.recipient) == ("robot2", "robot1"):
+                a = rt.agent
+                (link, pad, alt, fac), = a._record.pending
+                a._record.pending[0] = (link, pad, (alt[0], alt[1] - 1e6 * np.eye(alt[1].shape[0])), fac)
+                a._replayed = fail
+        finished += rts["robot1"].take_finished()
+    r1 = rts["robot1"]
+    r1.flush()
+    finished += r1.take_finished()
+    c = r1.counters.links["robot2"]
+    assert c["undone"] == 1 and c["fused"] == 4 - 1, c
+    assert r1.agent.links["robot2"].rejected["not_positive_definite"] == 1
+    by_step = {e.step: e for e in finished}
+    assert [s for s, _ in by_step[k_bad].fused] == []
+    assert [s for s, _ in by_step[k_bad + 1].fused] == ["robot2"]

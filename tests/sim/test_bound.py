@@ -206,17 +206,21 @@ def test_a_replay_with_no_extra_information_gives_the_state_back():
     assert len(a._record.factors) == 2 and a._record.measured is not None
 
 
-def test_a_fusion_whose_replay_and_union_rule_both_fail_is_undone_as_a_rejected_message():
-    """If neither the replayed joint nor the union rule's is positive definite, the pending
-    fusion is taken out again and counted as a rejection: the robot is then where it would be
-    had the message been lost (the oracle: the same team with that message dropped), at that
-    step and at the next steps, where both ends reconcile as after a lost message."""
+@pytest.mark.parametrize("robot, sender", [("robot1", "robot2"), ("robot2", "robot3"), ("robot3", "robot2")])
+@pytest.mark.parametrize("fail", ["not_positive_definite", "out_of_bounds", "everything"])
+def test_a_fusion_whose_replay_and_union_rule_both_fail_is_undone_as_a_rejected_message(robot, sender, fail):
+    """If neither the replayed joint nor the union rule's is valid (positive definite, mean in
+    bounds), the pending fusion is taken out again and counted as a rejection: the robot is then
+    where it would be had the message been lost (the oracle: the same team with that message
+    dropped), at that step and at the next steps, where both ends reconcile as after a lost
+    message. ``everything``: the joint without it is not valid either (forced), so every fusion
+    of the step is taken out (the oracle: all the robot's messages of the step lost)."""
     from fgddf_ros.engine.errors import NotPositiveDefiniteError
     sc = load_scenario(os.path.join(CONFIG, "hardware_4r7t.yaml"))
     rec = simulate(sc, 6, steps=8)
-    k_bad, robot, sender = 4, "robot1", "robot2"
+    k_bad = 4
 
-    def fail(pads):
+    def fail_replay(pads):
         raise NotPositiveDefiniteError("test: replay")
 
     def run(undo):
@@ -229,24 +233,42 @@ def test_a_fusion_whose_replay_and_union_rule_both_fail_is_undone_as_a_rejected_
                 a.update(rec.measurements[r][k])
                 outbox += a.outgoing_all()
             for msg in outbox:
-                bad = k == k_bad and (msg.sender, msg.recipient) == (sender, robot)
+                bad = k == k_bad and msg.recipient == robot and (fail == "everything" or msg.sender == sender)
                 if bad and not undo:
                     continue   # the oracle: the message is lost
                 a = agents[msg.recipient]
                 a.receive(msg)
-                if bad:
+                if bad and msg.sender == sender:
                     pend = a._record.pending
                     assert [p[0].neighbour for p in pend] == [sender]   # the case under test: a pending replay
-                    a._replayed = fail
-                    link, b, pad, alt, d = pend[0]
+                    a._replayed = fail_replay
+                    link, pad, alt, fac = pend[0]
                     n = alt[1].shape[0]
-                    pend[0] = (link, b, pad, (alt[0], alt[1] - 1e6 * np.eye(n)), d)   # the union rule fails too
+                    if fail == "out_of_bounds":   # positive definite, but a mean far out
+                        alt = (alt[0] + 1e9 * (alt[1] + fac[2]).dot(np.ones(n)), alt[1])
+                    else:
+                        alt = (alt[0], alt[1] - 1e6 * np.eye(n))
+                    pend[0] = (link, pad, alt, fac)
+                    if fail == "everything":
+                        real = a._checked
+                        calls = []
+
+                        def checked(z, L, what):
+                            calls.append(what)
+                            return (None, "not_positive_definite") if len(calls) <= 2 else real(z, L, what)
+                        a._checked = checked
             if k == k_bad and undo:
-                r1 = agents[robot]
-                r1.information()   # a read settles
-                assert r1.replays_failed == 1
-                assert r1.links[sender].rejected["not_positive_definite"] == 1
-                del r1._replayed
+                a = agents[robot]
+                fused = sorted(a._fused_now)
+                a.information()   # a read settles
+                assert a.replays_failed == 1
+                reason = "out_of_bounds" if fail == "out_of_bounds" else "not_positive_definite"
+                gone = fused if fail == "everything" else [sender]
+                assert sorted(nb for nb, _ in a.take_undone()) == gone
+                for nb in a.links:
+                    assert a.links[nb].rejected[reason] == (nb in gone), nb
+                del a._replayed
+                a.__dict__.pop("_checked", None)
             for r, a in agents.items():
                 out[r].append(a.information())
         return out
