@@ -60,7 +60,8 @@ the first ``/clock`` message before it looks at the time, so robots may be start
 ``rosbag play --clock``.
 
 Topics (relative to the robot namespace ``/<robot>``): subscribes ``measurements``
-(fgddf_ros/Measurement), ``/<peer>/fusion/to_<robot>`` and ``/<peer>/fusion/ack_to_<robot>``;
+(fgddf_ros/Measurement), ``/<peer>/fusion/to_<robot>``, ``/<peer>/fusion/ack_to_<robot>`` and
+``/<peer>/settings`` (compared with this robot's: :mod:`fgddf_ros.runtime.settings`);
 publishes ``fusion/to_<peer>``, ``fusion/ack_to_<peer>``, ``estimate_local`` (fgddf_ros/Estimate of
 phase ``local``: the step's prediction and measurements, as soon as they are in and at the latest at
 ``t_k + latency``, before any fusion),
@@ -92,6 +93,7 @@ from ..msg import FusionMessage as FusionMsg
 from ..msg import Measurement as MeasurementMsg
 from ..runtime.clock import StepClock
 from ..runtime.robot import RobotRuntime
+from ..runtime.settings import settings_mismatch
 from ..runtime import auth
 from . import connections, convert, params
 from .team_view import robot_color
@@ -200,7 +202,13 @@ class FusionNode:
                          "neighbours": list(self.rt.agent.links),
                          "check_publisher": self.check_publisher, "publisher_pattern": self.publisher_pattern,
                          "team_key": self.key is not None,
+                         "fusion_message_md5": FusionMsg._md5sum, "fusion_ack_md5": AckMsg._md5sum,
                          "scenario_yaml": yaml.safe_dump(sc.raw, sort_keys=False)}
+        # a neighbour whose team-wide settings differ cannot fuse with this robot: say which, by name
+        self.peer_mismatch = {nb: [] for nb in self.rt.agent.links}   # -> ["key: theirs, here ours", ...]
+        for nb in self.rt.agent.links:
+            self.subs.append(rospy.Subscriber("/%s/settings" % nb, String, self.on_peer_settings, callback_args=nb,
+                                              queue_size=5))
         for sub in probes:
             sub.unregister()
         self.pub_settings = rospy.Publisher("settings", String, queue_size=1, latch=True)
@@ -315,6 +323,30 @@ class FusionNode:
         caller = getattr(m, "_connection_header", {}).get("callerid")
         return caller == self.publisher_pattern.format(robot=sender)
 
+    def on_peer_settings(self, m, nb):
+        """A neighbour's latched settings: compare what the whole team must share
+        (:data:`TEAM_SETTINGS`); a difference is logged once, by key and both values, and shown
+        in the diagnostics (``<peer>/settings_mismatch``, and the status message) until settings
+        that agree come."""
+        if not self._publisher_ok(m, nb):
+            self.throttle.log("foreign settings", "%s: settings for %s from %s ignored (not %s)" % (
+                self.robot, nb, getattr(m, "_connection_header", {}).get("callerid"),
+                self.publisher_pattern.format(robot=nb)))
+            return
+        try:
+            theirs = yaml.safe_load(m.data)
+        except yaml.YAMLError:
+            theirs = None
+        if not isinstance(theirs, dict):
+            self.throttle.log("undecodable settings", "%s: the settings of %s are not a YAML mapping" % (self.robot, nb))
+            return
+        diff = settings_mismatch(self.settings, theirs, nb)
+        if diff and diff != self.peer_mismatch.get(nb):
+            rospy.logerr("%s: %s cannot fuse with this robot, its settings differ: %s" % (self.robot, nb, "; ".join(diff)))
+        elif not diff and self.peer_mismatch.get(nb):
+            rospy.loginfo("%s: the settings of %s agree again" % (self.robot, nb))
+        self.peer_mismatch[nb] = diff
+
     def on_fusion(self, m):
         now = self.now()
         if not (self._publisher_ok(m, m.sender) and
@@ -427,6 +459,8 @@ class FusionNode:
                     kv.append(("%s/%s" % (nb, k), v))
             om = d["links"][nb]["omega"]
             kv.append(("%s/omega" % nb, "none" if om is None else "%.6f" % om))
+            kv.append(("%s/settings_mismatch" % nb, ", ".join(x.split(":")[0] for x in self.peer_mismatch.get(nb, []))
+                       or "none"))
         with self.lock:
             mu, cov = self.rt.agent.moments(copy=False)
             finite = bool(np.isfinite(mu).all() and np.isfinite(cov).all())
@@ -475,6 +509,9 @@ class FusionNode:
             n = increase((nb, "desync"), c["late_ack_fused"])
             if n > 0:
                 out.append("%d positive acks from %s arrived after their step" % (n, nb))
+        for nb, diff in sorted(self.peer_mismatch.items()):
+            if diff:
+                out.append("settings of %s differ: %s" % (nb, "; ".join(diff)))
         n = increase("measurements_missing", d["measurements"].get("missing", 0))
         if n > 0:
             out.append("%d measurements missing (lost, or dropped by a full subscriber queue)" % n)

@@ -310,6 +310,47 @@ def test_sigint_ends_a_waiting_node_within_one_second(ros_master):
         node.stop()
 
 
+def test_a_neighbour_whose_team_settings_differ_is_named_in_the_log_and_the_diagnostics(ros_master, rospy_node):
+    """A neighbour running another message definition and another dt cannot fuse with this robot
+    (rospy drops the connection; every step would be stale): the node names both keys with both
+    values, once, and the diagnostics show them until agreeing settings come."""
+    import yaml
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import String
+    from fgddf_ros.msg import FusionMessage as FusionMsg
+    env, d = ros_master
+    diags = []
+
+    def on_diag(m):
+        diags.extend(s for s in m.status if s.name == "fgddf/robot1")
+    sub = rospy_node.Subscriber("/diagnostics", DiagnosticArray, on_diag)
+    pub = rospy_node.Publisher("/robot2/settings", String, queue_size=1, latch=True)
+    node = _fusion_node(env, d, "settings_node", check_publisher="false")
+    try:
+        own = yaml.safe_load(rospy_node.wait_for_message("/settings", String, timeout=30).data)
+        assert own["fusion_message_md5"] == FusionMsg._md5sum
+        theirs = dict(own, robot="robot2", neighbours=["robot1"], dt=0.2, fusion_message_md5="0" * 32)
+        pub.publish(String(yaml.safe_dump(theirs)))
+        wait_until(lambda: "robot2 cannot fuse with this robot" in node.output(), 30, "the node's error")
+        line = next(x for x in node.output().splitlines() if "robot2 cannot fuse" in x)
+        assert "fusion_message_md5: %s, here %s" % ("0" * 32, FusionMsg._md5sum) in line, line
+        assert "dt: 0.2, here 0.1" in line, line
+
+        def mismatch():
+            st = diags[-1] if diags else None
+            return st and {kv.key: kv.value for kv in st.values}.get("robot2/settings_mismatch")
+        wait_until(lambda: mismatch() == "fusion_message_md5, dt", 30, "the diagnostics to show it")
+        assert "settings of robot2 differ" in diags[-1].message and diags[-1].level >= 1
+        pub.publish(String(yaml.safe_dump(dict(own, robot="robot2", neighbours=["robot1"]))))
+        wait_until(lambda: mismatch() == "none", 30, "agreeing settings to clear it")
+        assert "settings of robot2 agree again" in node.output()
+        assert node.output().count("robot2 cannot fuse with this robot") == 1
+    finally:
+        node.stop()
+        sub.unregister()
+        pub.unregister()
+
+
 @pytest.mark.parametrize("offset, words", [(1e6, "in the future")])   # a past one joins the grid
 def test_unreachable_start_time_is_a_clear_error(ros_master, offset, words):
     env, d = ros_master
