@@ -105,9 +105,9 @@ def losssweep_figure(summary, rules, probs, acks, path, title):
             wd = [max(r["worst_direction_max"] for r in s.values()) for s in pts]
             rm = [max(r.get("rmse_shared_to_centralized", float("nan")) for r in s.values()) for s in pts]
             lab = rule if not ack else "%s, %.0f %% acks lost" % (rule, 100 * ack)
-            ls = "-" if not ack else "--"
-            axes[0].plot(probs, wd, ls, marker="o", color=COLORS.get(rule), label=lab)
-            axes[1].plot(probs, rm, ls, marker="o", color=COLORS.get(rule), label=lab)
+            ls, mk = ("-", "o") if not ack else ("--", "s")
+            axes[0].plot(probs, wd, ls, marker=mk, color=COLORS.get(rule), label=lab)
+            axes[1].plot(probs, rm, ls, marker=mk, color=COLORS.get(rule), label=lab)
             if bound:
                 wb = [max(r["worst_direction_bound_max"] for r in s.values()) for s in pts]
                 axes[0].plot(probs, wb, ":", marker="x", color=COLORS.get(rule), label=lab + " / bound")
@@ -121,6 +121,7 @@ def losssweep_figure(summary, rules, probs, acks, path, title):
     for ax in axes:
         ax.set_xlabel("message success probability p")
         ax.grid(alpha=0.3)
+        ax.ticklabel_format(axis="y", useOffset=False)   # values near 1: no "1e-12 + 1" offset label
     axes[0].legend(fontsize=7)
     if axes[1].get_legend_handles_labels()[0]:
         axes[1].legend(fontsize=7)

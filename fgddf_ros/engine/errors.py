@@ -6,14 +6,30 @@ No error is ever repaired silently: the engine validates before it changes state
 """
 
 
+def _rebuilt(cls, args, state):
+    """An error of class ``cls`` with its message ``args`` and attributes ``state``, without
+    calling its ``__init__`` (whose arguments differ per class)."""
+    e = cls.__new__(cls)
+    e.args = args
+    e.__dict__.update(state)
+    return e
+
+
 class FgddfError(Exception):
     """Base class of every error raised by :mod:`fgddf_ros`.
 
     :attr:`reason` is the short key under which a rejection caused by this error is
     counted (diagnostics, acks); each subclass names its own.
+
+    Errors pickle whatever their constructor's arguments (a worker process of ``fgddf
+    montecarlo`` / ``losssweep`` hands them back to the parent; an exception that cannot be
+    unpickled there hangs ``multiprocessing.Pool``).
     """
 
     reason = "error"
+
+    def __reduce__(self):
+        return _rebuilt, (type(self), self.args, dict(self.__dict__))
 
 
 class InputError(FgddfError, ValueError):

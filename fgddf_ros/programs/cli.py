@@ -29,7 +29,7 @@ from ..analysis.runkey import RunKey  # noqa: E402
 from ..sim.montecarlo import CENTRAL, aggregate, run_once  # noqa: E402
 from ..sim.losssweep import summarize, sweep_run  # noqa: E402
 from ..analysis.report import fmt, markdown_table, progress, text_table  # noqa: E402
-from ..scenario.loader import load_scenario  # noqa: E402
+from ..scenario.loader import check_topology, load_scenario  # noqa: E402
 
 #: the paper's Table III (5 robots, mean RMSE +- spread [m]), for side-by-side reports
 PAPER_TABLE_III = {
@@ -58,7 +58,9 @@ def _floats(text, name, low=0.0, high=1.0):
     return vals
 
 
-def _rules(text):
+def _rules(text, sc=None):
+    """The rules of ``--rules``; with the scenario ``sc``, each checked against its network here,
+    before any worker starts (hs_cf on a loop)."""
     rules = [r.strip() for r in text.split(",") if r.strip()]
     known = set(RULES) | {CENTRAL}
     for r in rules:
@@ -66,6 +68,10 @@ def _rules(text):
             raise UsageError("--rules: unknown rule %r (known: %s)" % (r, ", ".join(sorted(known))))
     if not rules:
         raise UsageError("--rules: no rule given")
+    if sc is not None:
+        for r in rules:
+            if r != CENTRAL:
+                check_topology(sc.robots, sc.links, r)
     return rules
 
 
@@ -148,7 +154,7 @@ def table3(sc, summary, probs, rules):
 
 def cmd_montecarlo(a):
     sc = load_scenario(a.config)
-    rules = _rules(a.rules)
+    rules = _rules(a.rules, sc)
     probs = _floats(a.success_prob, "success-prob")
     if a.runs < 1:
         raise UsageError("--runs: must be at least 1, got %d" % a.runs)
@@ -303,7 +309,8 @@ def cmd_replay(a):
             summary["centralized"] = compare_to_centralized(bag, sc, from_bag_data(bag), estimates)
         except NoCentralizedReference as e:
             summary["centralized"] = {"unavailable": str(e)}
-    write_outputs([(summary, series, sc)], a.out)
+    written = write_outputs([(summary, series, sc)], a.out)
+    print("\nwrote %s/{%s}" % (a.out, ", ".join(written)))
     return 0 if ok else 1
 
 
@@ -359,7 +366,7 @@ def build_parser():
     ls.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     ls.add_argument("--steps", type=int, default=None, help="steps per run (default: the scenario's)")
     ls.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
-    ls.add_argument("--out", default="losssweep", help="output directory (default ./losssweep)")
+    ls.add_argument("--out", default="out/losssweep", help="output directory (default %(default)s)")
     ls.add_argument("--conservative", default=None, choices=["none", "uniform", "conditional"],
                     help="conservative filtering (default: the scenario's)")
     ls.add_argument("--missing", type=float, default=0.0, metavar="Q",
@@ -395,7 +402,7 @@ def _ls_worker(args):
 def cmd_losssweep(a):
     from ..analysis.plots import losssweep_figure
     sc = load_scenario(a.config)
-    rules = _rules(a.rules)
+    rules = _rules(a.rules, sc)
     if CENTRAL in rules or "isolated" in rules:
         raise UsageError("--rules: give fusing rules only (centralized and isolated are the references)")
     probs = _floats(a.success_prob, "success-prob")

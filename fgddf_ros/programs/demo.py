@@ -57,6 +57,13 @@ def main(argv=None):
     args = p.parse_args(argv)
     if args.success_prob is not None and not 0.0 <= args.success_prob <= 1.0:
         p.error("--success-prob must be in [0, 1]")
+    if args.offline:   # the ROS demo's options would be ignored: say so instead
+        ros_only = [opt for opt in ("rule", "duration", "warmup", "bag", "clock_offsets", "rviz", "launch_only", "out")
+                    if getattr(args, opt) != p.get_default(opt)]
+        if ros_only:
+            p.error("--offline runs centralized, isolated, hs_ci and hs_cf through the engine and writes no files; "
+                    "%s appl%s to the ROS demo only" % (", ".join("--" + o.replace("_", "-") for o in ros_only),
+                                                          "ies" if len(ros_only) == 1 else "y"))
     try:
         return offline(args) if args.offline else experiment.run_and_evaluate(args)
     except FgddfError as e:

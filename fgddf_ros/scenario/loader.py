@@ -295,6 +295,26 @@ def _sensor(specs, robot, node):
     return Sensor(kind, models, node.path)
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """YAML's safe loader, except that a key given twice in one mapping is an error (plain YAML
+    keeps the last one: a second ``fusion:`` section would silently replace the first)."""
+
+    def construct_mapping(self, node, deep=False):
+        first = {}
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            try:
+                earlier = first.get(key)
+            except TypeError:   # an unhashable key: the base class reports it
+                continue
+            if earlier is not None:
+                raise yaml.constructor.ConstructorError(
+                    "while reading a mapping", node.start_mark,
+                    "key %r given twice (first on line %d)" % (key, earlier), key_node.start_mark)
+            first[key] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep=deep)
+
+
 def _read(source):
     """``(mapping, absolute path or None)`` of a scenario file or an already parsed mapping."""
     if isinstance(source, dict):
@@ -303,7 +323,7 @@ def _read(source):
         raise ScenarioError("", "scenario file %r does not exist" % (source,))
     with open(source) as f:
         try:
-            data = yaml.safe_load(f)
+            data = yaml.load(f, Loader=_UniqueKeyLoader)
         except yaml.YAMLError as e:
             raise ScenarioError("", "%s is not valid YAML: %s" % (source, e))
     return data, os.path.abspath(source)
@@ -568,4 +588,4 @@ def check_topology(robots, links, rule):
         loop = find_loop(robots, links)
         if loop is not None:
             raise ScenarioError("network.links", "hs_cf (channel filters) needs a tree network, but the "
-                                "links form a loop %s; use hs_ci on graphs with loops" % "-".join(loop))
+                                "links form a loop %s; use hs_ci or hs_ici on graphs with loops" % "-".join(loop))

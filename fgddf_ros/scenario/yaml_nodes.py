@@ -1,4 +1,6 @@
 """Tiny helpers to validate nested YAML data with errors that name the key path."""
+import difflib
+
 import numpy as np
 
 from ..engine.errors import FgddfError
@@ -44,7 +46,10 @@ class Node:
         self.seen.add(key)
         if key not in self.data:
             if required:
-                raise ScenarioError(join(self.path, key), "required key is missing")
+                unread = sorted(k for k in set(self.data) - self.seen if isinstance(k, str))
+                close = difflib.get_close_matches(key, unread, n=1, cutoff=0.6)
+                raise ScenarioError(join(self.path, key), "required key is missing" +
+                                    (" (is %r a misspelling of it?)" % close[0] if close else ""))
             return default
         return self.data[key]
 

@@ -110,6 +110,23 @@ def test_missing_required_key(raw):
     expect(raw, "scenario.dt", ["required"])
 
 
+def test_a_misspelled_required_key_is_named_with_the_missing_one(raw):
+    raw["models"]["target_ncv"]["typ"] = raw["models"]["target_ncv"].pop("type")
+    expect(raw, "models.target_ncv.type", ["required key is missing", "'typ'"])
+
+
+def test_a_key_given_twice_in_a_file_is_an_error_naming_both_lines(tmp_path):
+    with open(HW) as f:
+        text = f.read()
+    p = tmp_path / "twice.yaml"
+    p.write_text(text + "\nfusion:\n  rule: hs_ci\n")
+    first = 1 + next(i for i, line in enumerate(text.splitlines()) if line.startswith("fusion:"))
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(str(p))
+    assert "key 'fusion' given twice (first on line %d)" % first in str(e.value), str(e.value)
+    assert "line %d" % (len(text.splitlines()) + 2) in str(e.value), str(e.value)
+
+
 def test_link_to_unknown_robot(raw):
     raw["network"]["links"] = [["robot1", "robot3"]]
     expect(raw, "network.links[0]", ["unknown robot", "robot3"])

@@ -118,3 +118,37 @@ def test_losssweep_bound_columns_are_stricter_than_the_centralized_ones(tmp_path
                 assert f["rmse_shared_bound_to_centralized"] > 1.01, (res["rule"], r)
     table = open(os.path.join(out, "table.md")).read()
     assert "worst direction / bound (max)" in table and "bound: the centralized filter" in table
+
+
+def test_an_error_in_a_worker_process_ends_the_sweep_with_its_message(tmp_path, capsys):
+    """A worker that raises (here a scenario error from inside the run) must not hang the
+    process pool: the error pickles back to the parent, which prints it and exits 2. And a rule
+    that the network refuses (hs_cf on a loop) is refused before any worker starts."""
+    import subprocess
+    import sys
+    code = ("import fgddf_ros.programs.cli as cli\n"
+            "from fgddf_ros.scenario.yaml_nodes import ScenarioError\n"
+            "def boom(*a, **k):\n"
+            "    raise ScenarioError('robots.robot2.sensors[0]', 'raised in a worker')\n"
+            "cli.sweep_run = boom\n"
+            "raise SystemExit(cli.main(['losssweep', %r, '--rules', 'hs_cf', '--runs', '2', '--jobs', '2',"
+            " '--out', %r]))\n" % (os.path.join(CONFIG, "hardware_2r5t.yaml"), str(tmp_path / "a")))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stdout[-2000:] + out.stderr[-2000:]
+    assert "robots.robot2.sensors[0]: raised in a worker" in out.stderr, out.stderr[-2000:]
+    for cmd in ("losssweep", "montecarlo"):
+        assert main([cmd, os.path.join(CONFIG, "hardware_4r8t_ring.yaml"), "--rules", "hs_cf", "--runs", "2",
+                     "--out", str(tmp_path / cmd)]) == 2
+        err = capsys.readouterr().err
+        assert "network.links: hs_cf (channel filters) needs a tree network" in err and "hs_ici" in err, err
+        assert not os.path.exists(str(tmp_path / cmd))   # refused before anything ran
+
+
+def test_the_offline_demo_refuses_the_options_it_would_ignore(capsys):
+    """``make demo DEMO_ARGS="--offline ..."``: options of the ROS demo are named, not ignored."""
+    from fgddf_ros.programs import demo
+    with pytest.raises(SystemExit) as e:
+        demo.main(["--offline", "--rule", "hs_ici", "--out", "/nonexistent/out"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--rule, --out apply to the ROS demo only" in err, err
