@@ -62,7 +62,7 @@ def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05, truth=None):
     summary = {"bag": os.path.basename(bag.path), "scenario": sc.name, "robots": {}, "links": {},
                "truth": truth.source, "no_truth": [], "truth_out_of_time": []}
     series = {}
-    for robot, ests in estimates.items():
+    for robot, ests in sorted(estimates.items()):
         st = settings.get(robot, {})
         stamps = np.array([e.stamp for e in ests])
         names = ests[0].variables
@@ -272,7 +272,8 @@ def lambda_omega_plot(results, path):
             if np.isfinite(ser[robot]["omega"]).any():
                 axes[1].plot(t, ser[robot]["omega"], ".", ms=2, label=lab)
     axes[0].set_title(r"deflation constant $\lambda$", fontsize=10)
-    axes[1].set_title(r"HS-CI weight $\omega$ of the own estimate", fontsize=10)
+    axes[1].set_title(r"intersection weight $\omega$ of the own estimate (CI, ICI; HS-CF: its fallbacks)",
+                      fontsize=10)
     for ax in axes:
         ax.set_xlabel("time [s]")
         ax.grid(alpha=0.3)
