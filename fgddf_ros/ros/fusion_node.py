@@ -325,9 +325,9 @@ class FusionNode:
 
     def on_peer_settings(self, m, nb):
         """A neighbour's latched settings: compare what the whole team must share
-        (:data:`TEAM_SETTINGS`); a difference is logged once, by key and both values, and shown
-        in the diagnostics (``<peer>/settings_mismatch``, and the status message) until settings
-        that agree come."""
+        (:data:`fgddf_ros.runtime.settings.TEAM_SETTINGS`); a difference is logged once, by key
+        and both values, and shown in the diagnostics (``<peer>/settings_mismatch``, and the
+        status message) until settings that agree come."""
         if not self._publisher_ok(m, nb):
             self.throttle.log("foreign settings", "%s: settings for %s from %s ignored (not %s)" % (
                 self.robot, nb, getattr(m, "_connection_header", {}).get("callerid"),
@@ -338,11 +338,13 @@ class FusionNode:
         except yaml.YAMLError:
             theirs = None
         if not isinstance(theirs, dict):
-            self.throttle.log("undecodable settings", "%s: the settings of %s are not a YAML mapping" % (self.robot, nb))
+            self.throttle.log("undecodable settings",
+                              "%s: the settings of %s are not a YAML mapping" % (self.robot, nb))
             return
         diff = settings_mismatch(self.settings, theirs, nb)
         if diff and diff != self.peer_mismatch.get(nb):
-            rospy.logerr("%s: %s cannot fuse with this robot, its settings differ: %s" % (self.robot, nb, "; ".join(diff)))
+            rospy.logerr("%s: %s cannot fuse with this robot, its settings differ: %s"
+                         % (self.robot, nb, "; ".join(diff)))
         elif not diff and self.peer_mismatch.get(nb):
             rospy.loginfo("%s: the settings of %s agree again" % (self.robot, nb))
         self.peer_mismatch[nb] = diff
