@@ -46,17 +46,23 @@ def _pattern(links, steps, lost=()):
     return d
 
 
-def _team_step(agents, rec, k, delivery=None):
+def _team_step(agents, rec, k, delivery=None, keep=None, after=None):
     """Step ``k`` of a team driven by hand: each robot predicts and updates, then every message
-    is received (with ``delivery``, only those marked delivered at step k)."""
+    is received (with ``delivery``, only those marked delivered at step k; with ``keep``, only
+    those for which ``keep(msg)`` is true); ``after(agent, msg)`` runs after each receive."""
     outbox = []
     for r, a in agents.items():
         a.predict(controls=rec.controls[k])
         a.update(rec.measurements[r][k])
         outbox += a.outgoing_all()
     for msg in outbox:
-        if delivery is None or delivery[(msg.sender, msg.recipient)][k]:
-            agents[msg.recipient].receive(msg)
+        if delivery is not None and not delivery[(msg.sender, msg.recipient)][k]:
+            continue
+        if keep is not None and not keep(msg):
+            continue
+        agents[msg.recipient].receive(msg)
+        if after is not None:
+            after(agents[msg.recipient], msg)
 
 
 def test_information_sets_on_a_chain_follow_the_delivered_messages():
@@ -226,37 +232,35 @@ def test_a_fusion_whose_replay_and_union_rule_both_fail_is_undone_as_a_rejected_
     def run(undo):
         agents = {r: sc.make_agent(r, rule="hs_cf") for r in sc.robots}
         out = {r: [] for r in agents}
-        for k in range(rec.steps):
-            outbox = []
-            for r, a in agents.items():
-                a.predict(controls=rec.controls[k])
-                a.update(rec.measurements[r][k])
-                outbox += a.outgoing_all()
-            for msg in outbox:
-                bad = k == k_bad and msg.recipient == robot and (fail == "everything" or msg.sender == sender)
-                if bad and not undo:
-                    continue   # the oracle: the message is lost
-                a = agents[msg.recipient]
-                a.receive(msg)
-                if bad and msg.sender == sender:
-                    pend = a._record.pending
-                    assert [p[0].neighbour for p in pend] == [sender]   # the case under test: a pending replay
-                    a._replayed = fail_replay
-                    link, pad, alt, fac = pend[0]
-                    n = alt[1].shape[0]
-                    if fail == "out_of_bounds":   # positive definite, but a mean far out
-                        alt = (alt[0] + 1e9 * (alt[1] + fac[2]).dot(np.ones(n)), alt[1])
-                    else:
-                        alt = (alt[0], alt[1] - 1e6 * np.eye(n))
-                    pend[0] = (link, pad, alt, fac)
-                    if fail == "everything":
-                        real = a._checked
-                        calls = []
+        def bad(msg, k):
+            return k == k_bad and msg.recipient == robot and (fail == "everything" or msg.sender == sender)
 
-                        def checked(z, L, what):
-                            calls.append(what)
-                            return (None, "not_positive_definite") if len(calls) <= 2 else real(z, L, what)
-                        a._checked = checked
+        def sabotage(a, msg, k):   # after the receive of the message under test: both fallbacks fail
+            if not (bad(msg, k) and msg.sender == sender):
+                return
+            pend = a._record.pending
+            assert [p[0].neighbour for p in pend] == [sender]   # the case under test: a pending replay
+            a._replayed = fail_replay
+            link, pad, alt, fac = pend[0]
+            n = alt[1].shape[0]
+            if fail == "out_of_bounds":   # positive definite, but a mean far out
+                alt = (alt[0] + 1e9 * (alt[1] + fac[2]).dot(np.ones(n)), alt[1])
+            else:
+                alt = (alt[0], alt[1] - 1e6 * np.eye(n))
+            pend[0] = (link, pad, alt, fac)
+            if fail == "everything":
+                real = a._checked
+                calls = []
+
+                def checked(z, L, what):
+                    calls.append(what)
+                    return (None, "not_positive_definite") if len(calls) <= 2 else real(z, L, what)
+                a._checked = checked
+
+        for k in range(rec.steps):
+            # the oracle loses the messages under test; the other run receives and sabotages them
+            _team_step(agents, rec, k, keep=lambda msg: undo or not bad(msg, k),
+                       after=lambda a, msg: sabotage(a, msg, k))
             if k == k_bad and undo:
                 a = agents[robot]
                 fused = sorted(a._fused_now)
