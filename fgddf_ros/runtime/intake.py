@@ -181,7 +181,7 @@ class MeasurementIntake:
         count: the next one may be stamped :math:`t_k`."""
         c = self._complete
         if c is None or c[0] != k or c[1] != window:   # once per step; queue() keeps it up to date
-            expected = {key for key in self.models if self.last_step.get(key, self.start_step) >= k - SILENT_STEPS}
+            expected = self._heard(k)
             c = self._complete = (k, window, {p[4] for p in self.pending
                                               if p[4] is not None and self._in_window(p[0], k, window)}, expected)
         return c[3] <= c[2]
@@ -194,14 +194,17 @@ class MeasurementIntake:
         (monotonic wall time): a sensor whose last measurement came before it is not waited for
         (it fell silent during the stall)."""
         t = self.clock.step_time(k) - window + 2.0 * TIME_EPS
-        for key in self.models:
-            if self.last_step.get(key, self.start_step) < since - SILENT_STEPS:
-                continue
+        for key in self._heard(since):
             if idle_before is not None and self.arrived.get(key, -np.inf) < idle_before:
                 continue
             if not self.newest.get(key, -np.inf) > t:
                 return False
         return True
+
+    def _heard(self, k):
+        """The sensor models not silent at step ``k``: one of their measurements was taken in the
+        last :data:`SILENT_STEPS` steps (a model never heard counts as heard at the start step)."""
+        return {key for key in self.models if self.last_step.get(key, self.start_step) >= k - SILENT_STEPS}
 
     def _in_window(self, stamp, k, window):
         # 2 TIME_EPS inside: a step holds stamps up to t_k + TIME_EPS, and a measurement stamped exactly
