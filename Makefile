@@ -41,6 +41,7 @@ test-noetic:
 demo: build
 	@$(ROSENV) $(PY) -m fgddf_ros.programs.demo $(DEMO_ARGS)
 
+# `make bench BENCH_ARGS="--against REV"`: this tree against revision REV in one run (ratios)
 bench: build
 	@$(PY) -m fgddf_ros.programs.bench $(BENCH_ARGS)
 

@@ -8,6 +8,14 @@ per robot step on this kind of machine; the goal is <= 0.17 ms.
 
 ``ros``: a chain of 10 robots over a real ROS master at 10 Hz for 60 s on this machine: late
 steps, CPU per fusion node, fusion latency (:mod:`fgddf_ros.programs.rosbench`).
+
+``--against REV``: this tree against revision ``REV`` in one run. ``REV`` is checked out into a
+temporary git worktree; the step figures (:mod:`fgddf_ros.programs.benchprobe`) and the Monte
+Carlo study (each tree's own ``fgddf montecarlo``) run for both trees, alternating (ABBA over
+``--rounds``), each in a subprocess whose ``PYTHONPATH`` is its tree, so the two revisions never
+share an interpreter. Printed: the ratios this tree / REV of the Monte Carlo CPU time (user +
+system of the study's whole process tree, from ``resource.getrusage(RUSAGE_CHILDREN)``), of the
+HS-CF robot step, and of the step against the centralized step.
 """
 import os
 
@@ -16,8 +24,11 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # tiny matrices: threads onl
 import argparse  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
+import resource  # noqa: E402
+import shutil  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -27,6 +38,7 @@ from ..analysis.report import text_table  # noqa: E402
 from ..sim.team import run_centralized, run_team  # noqa: E402
 from ..scenario.loader import load_scenario  # noqa: E402
 from ..sim.recording import simulate  # noqa: E402
+from . import benchprobe  # noqa: E402
 
 REFERENCE_MS = 17.0
 
@@ -56,7 +68,15 @@ def main(argv=None):
     p.add_argument("--steps", type=int, default=400, help="steps per run (default %(default)s)")
     p.add_argument("--conservative", default=None)
     p.add_argument("--json", default=None, help="also write the figures to this JSON file")
+    p.add_argument("--against", default=None, metavar="REV",
+                   help="compare this tree with git revision REV in one run (step and montecarlo only)")
+    p.add_argument("--rounds", type=int, default=2,
+                   help="--against: rounds of alternating runs, ABBA order (default %(default)s)")
+    p.add_argument("--mc-runs", type=int, default=50,
+                   help="--against: Monte Carlo runs per study (default %(default)s, as the plain bench)")
     a = p.parse_args(argv)
+    if a.against is not None:
+        return against(a)
     if a.what in ("step", "all"):
         step_bench(a)
     if a.what in ("montecarlo", "all"):
@@ -75,6 +95,126 @@ def main(argv=None):
         if a.json:
             with open(os.path.splitext(a.json)[0] + "_ros.json", "w") as f:
                 json.dump(res, f, indent=2, sort_keys=True)
+    return 0
+
+
+def _git(*args, cwd=None):
+    return subprocess.run(["git"] + list(args), cwd=cwd, check=True, stdout=subprocess.PIPE,
+                          stderr=subprocess.PIPE, universal_newlines=True).stdout.strip()
+
+
+def _tree_env(tree):
+    """The environment of a subprocess that must import ``fgddf_ros`` from ``tree`` only."""
+    return dict(os.environ, PYTHONPATH=tree, OPENBLAS_NUM_THREADS="1")
+
+
+def _children_cpu():
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def _timed(cmd, tree):
+    """Run ``cmd`` in ``tree`` (its ``PYTHONPATH``); returns (wall s, CPU s of its whole process tree).
+
+    The CPU time is the growth of this process's ``RUSAGE_CHILDREN``: the subprocess and every
+    descendant it waited for (the study's pool workers), user + system."""
+    c0, t0 = _children_cpu(), time.time()
+    subprocess.run(cmd, cwd=tree, env=_tree_env(tree), check=True, stdout=subprocess.DEVNULL)
+    return time.time() - t0, _children_cpu() - c0
+
+
+def _step_round(tree, a, scratch):
+    out = os.path.join(scratch, "step.json")
+    src = open(benchprobe.__file__).read()
+    cfg = os.path.join(tree, "config", os.path.basename(a.config))
+    _timed([sys.executable, "-c", src, "step", "--config", cfg, "--runs", str(a.runs), "--steps", str(a.steps),
+            "--json", out], tree)
+    with open(out) as f:
+        return json.load(f)
+
+
+def _mc_round(tree, a, scratch):
+    cfg = os.path.join(tree, "config", "sim_10r12t.yaml")
+    return _timed([sys.executable, "-m", benchprobe.cli_module(tree), "montecarlo", cfg, "--runs", str(a.mc_runs),
+                   "--rules", "centralized,hs_cf,hs_ci", "--success-prob", "1.0",
+                   "--out", os.path.join(scratch, "montecarlo")], tree)
+
+
+def against(a):
+    """``--against REV``: the figures of this tree and of ``REV``, alternating; prints the ratios."""
+    if a.rounds < 1:
+        raise SystemExit("fgddf-bench: --rounds: must be at least 1, got %d" % a.rounds)
+    if a.mc_runs < 1:
+        raise SystemExit("fgddf-bench: --mc-runs: must be at least 1, got %d" % a.mc_runs)
+    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    try:
+        sha = _git("rev-parse", "--verify", "--short", a.against + "^{commit}", cwd=here)
+    except subprocess.CalledProcessError as e:
+        raise SystemExit("fgddf-bench: --against: %r is no revision of %s (%s)" % (a.against, here, e.stderr.strip()))
+    head = _git("rev-parse", "--short", "HEAD", cwd=here)
+    dirty = bool(_git("status", "--porcelain", "--untracked-files=no", cwd=here))
+    me = "this tree (%s%s)" % (head, ", uncommitted changes" if dirty else "")
+    tmp = tempfile.mkdtemp(prefix="fgddf-bench-")
+    wt = os.path.join(tmp, "rev-" + sha)
+    what = {"step", "montecarlo"} if a.what == "all" else {a.what}
+    if not what <= {"step", "montecarlo"}:
+        raise SystemExit("fgddf-bench: --against: compares 'step' and 'montecarlo' only, not %r" % a.what)
+    print("fgddf_ros bench: %s against %s, %d rounds alternating (ABBA), %s" % (
+        me, sha, a.rounds, " + ".join(sorted(what))))
+    print("machine: %s, %d cores, Python %s" % (platform.processor() or platform.machine(), os.cpu_count(),
+                                                platform.python_version()))
+    figs = {"this": {"step": [], "mc": []}, "rev": {"step": [], "mc": []}}
+    try:
+        _git("worktree", "add", "--detach", wt, sha, cwd=here)
+        trees = {"this": here, "rev": wt}
+        for r in range(a.rounds):
+            order = ("this", "rev") if r % 2 == 0 else ("rev", "this")
+            for who in order:
+                scratch = tempfile.mkdtemp(dir=tmp)
+                if "step" in what:
+                    s = _step_round(trees[who], a, scratch)
+                    figs[who]["step"].append(s)
+                    print("  round %d %-4s step: hs_cf %.4f ms, centralized %.4f ms" % (
+                        r + 1, who, s["hs_cf"]["median_ms"], s["centralized"]["median_ms"]), flush=True)
+                if "montecarlo" in what:
+                    wall, cpu = _mc_round(trees[who], a, scratch)
+                    figs[who]["mc"].append((wall, cpu))
+                    print("  round %d %-4s Monte Carlo (%d runs): %.1f s wall, %.1f s CPU" % (
+                        r + 1, who, a.mc_runs, wall, cpu), flush=True)
+                shutil.rmtree(scratch, ignore_errors=True)
+    finally:
+        try:
+            _git("worktree", "remove", "--force", wt, cwd=here)
+        except subprocess.CalledProcessError:
+            pass
+        shutil.rmtree(tmp, ignore_errors=True)
+    rows, res = [], {"against": sha, "head": head, "dirty": dirty, "rounds": a.rounds}
+    if "montecarlo" in what:
+        cpu = {w: sum(c for _, c in figs[w]["mc"]) for w in figs}
+        wall = {w: sum(t for t, _ in figs[w]["mc"]) for w in figs}
+        rows.append(["Monte Carlo CPU [s] (%d runs, sum of %d)" % (a.mc_runs, a.rounds),
+                     "%.1f" % cpu["this"], "%.1f" % cpu["rev"], "%.2fx" % (cpu["this"] / cpu["rev"])])
+        rows.append(["Monte Carlo wall [s] (sum of %d)" % a.rounds,
+                     "%.1f" % wall["this"], "%.1f" % wall["rev"], "%.2fx" % (wall["this"] / wall["rev"])])
+        res["montecarlo"] = {"cpu_s": cpu, "wall_s": wall, "cpu_ratio": cpu["this"] / cpu["rev"]}
+    if "step" in what:
+        def med(w, k):
+            return float(np.median([s[k]["median_ms"] for s in figs[w]["step"]]))
+        st = {w: {k: med(w, k) for k in ("hs_cf", "hs_ci", "centralized")} for w in figs}
+        rel = {w: st[w]["hs_cf"] / st[w]["centralized"] for w in figs}
+        for k in ("hs_cf", "hs_ci", "centralized"):
+            rows.append(["%s step median [ms]" % k, "%.4f" % st["this"][k], "%.4f" % st["rev"][k],
+                         "%.2fx" % (st["this"][k] / st["rev"][k])])
+        rows.append(["hs_cf step / centralized step", "%.2fx" % rel["this"], "%.2fx" % rel["rev"],
+                     "%.2fx" % (rel["this"] / rel["rev"])])
+        res["step"] = {"median_ms": st, "hs_cf_to_centralized": rel}
+    print(text_table(["figure", "this tree", sha, "this / %s" % sha], rows))
+    print("(step: %s, %d runs x %d steps, median over rounds of each round's median; Monte Carlo: sim_10r12t, "
+          "centralized,hs_cf,hs_ci; CPU = user + system of the study's process tree)"
+          % (os.path.basename(a.config), a.runs, a.steps))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(res, f, indent=2, sort_keys=True)
     return 0
 
 
