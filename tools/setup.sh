@@ -16,10 +16,11 @@ ROS_DEBS=(ros-core-dev python3-rospy python3-roslaunch python3-rosbag catkin pyt
           ros-std-msgs ros-geometry-msgs ros-visualization-msgs ros-diagnostic-msgs
           python3-std-msgs python3-geometry-msgs python3-visualization-msgs
           python3-diagnostic-msgs python3-genpy python3-genmsg rosbash)
-# Optional, for the multi-host test (network namespaces with packet loss) and the live-view test
-# (rviz under Xvfb, screenshots with xwd); those tests skip without them. Installed when this runs
-# as root or with sudo, otherwise only named.
-TEST_DEBS=(nftables iproute2 rviz xvfb x11-apps)
+# Optional, for the multi-host test (network namespaces with packet loss), the live-view test
+# (rviz under Xvfb, screenshots with xwd) and the Dask cluster test and `--scheduler` of
+# `fgddf montecarlo`/`losssweep` (python3-distributed); those tests skip without them. Installed
+# when this runs as root or with sudo, otherwise only named.
+TEST_DEBS=(nftables iproute2 rviz xvfb x11-apps python3-distributed)
 # On a Jackal (ROS Noetic from packages.ros.org) these ROS packages provide the same:
 NOETIC_PKGS=(ros_comm rospy roslaunch rosbag rostest message_generation message_runtime
              std_msgs geometry_msgs visualization_msgs diagnostic_msgs)

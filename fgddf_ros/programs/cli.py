@@ -16,7 +16,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one BLAS thread per worker
 
 import argparse  # noqa: E402
 import json  # noqa: E402
-import multiprocessing  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
@@ -24,6 +23,7 @@ import numpy as np  # noqa: E402
 
 from ..engine.errors import FgddfError  # noqa: E402
 from . import experiment  # noqa: E402
+from .cluster import cluster_workers, run_tasks, scenario_file, scenario_source  # noqa: E402
 from ..engine.fusion import RULES, message_floats  # noqa: E402
 from ..analysis.runkey import RunKey  # noqa: E402
 from ..sim.montecarlo import CENTRAL, aggregate, run_once  # noqa: E402
@@ -81,11 +81,18 @@ def _rules(text, sc=None):
 _WORKER = {}
 
 
-def _mc_worker(args):
-    config, seed, rules, probs, conservative, ci, steps = args
+def _scenario(config):
+    """The scenario of a task (loaded once per worker process): ``config`` is
+    :func:`~.cluster.scenario_source`'s (path, text), found or written on this machine."""
     sc = _WORKER.get(config)
     if sc is None:
-        sc = _WORKER[config] = load_scenario(config)
+        sc = _WORKER[config] = load_scenario(scenario_file(config))
+    return sc
+
+
+def _mc_worker(args):
+    config, seed, rules, probs, conservative, ci, steps = args
+    sc = _scenario(config)
     return run_once(sc, seed, rules, conservative=conservative, ci_criterion=ci, steps=steps,
                     success_probs=probs)
 
@@ -161,16 +168,14 @@ def cmd_montecarlo(a):
     jobs = a.jobs or os.cpu_count() or 1
     steps = a.steps or sc.steps
     os.makedirs(a.out, exist_ok=True)
-    tasks = [(os.path.abspath(a.config), seed, rules, probs, a.conservative, a.ci_criterion, steps)
+    config = scenario_source(a.config)
+    tasks = [(config, seed, rules, probs, a.conservative, a.ci_criterion, steps)
              for seed in range(a.seed, a.seed + a.runs)]
     t0 = time.time()
-    if jobs == 1:
-        runs = [_mc_worker(t) for t in progress(tasks, len(tasks), "runs")]
-    else:
-        ctx = multiprocessing.get_context("fork")
-        with ctx.Pool(jobs) as pool:
-            runs = list(progress(pool.imap(_mc_worker, tasks), len(tasks), "runs"))
+    runs = run_tasks(_mc_worker, tasks, jobs=jobs, scheduler=a.scheduler)
     wall = time.time() - t0
+    if a.scheduler:
+        jobs = cluster_workers(a.scheduler)
     summary = aggregate(sc, runs)
     meta = {"scenario": sc.name, "config": os.path.basename(a.config), "runs": a.runs,
             "first_seed": a.seed, "steps": steps, "rules": rules, "success_probs": probs,
@@ -181,6 +186,7 @@ def cmd_montecarlo(a):
     timing = timing_json(sc, summary, runs, steps)
     timing["wall_time_s"] = wall
     timing["jobs"] = jobs
+    timing["scheduler"] = a.scheduler
     with open(os.path.join(a.out, "timing.json"), "w") as f:
         json.dump(timing, f, indent=1, sort_keys=True)
     md = ["# %s: %d runs x %d steps (seeds %d-%d)\n" % (sc.name, a.runs, steps, a.seed, a.seed + a.runs - 1),
@@ -219,7 +225,8 @@ def cmd_montecarlo(a):
                  os.path.join(a.out, "errors_%s.png" % robot), sc.dt)
     lambda_figure(sc, summary, robot, fused, os.path.join(a.out, "lambda_%s.png" % robot), sc.dt)
     print("\nwrote %s/{summary.json, timing.json, table.md, errors_%s.png, lambda_%s.png} "
-          "(%d runs in %.1f s on %d processes)" % (a.out, robot, robot, a.runs, wall, jobs))
+          "(%d runs in %.1f s on %d %s)" % (a.out, robot, robot, a.runs, wall, jobs,
+                                            "cluster threads at %s" % a.scheduler if a.scheduler else "processes"))
     return 0
 
 
@@ -314,6 +321,10 @@ def cmd_replay(a):
     return 0 if ok else 1
 
 
+SCHEDULER_HELP = ("run the seeds on the Dask distributed cluster whose scheduler is at ADDRESS "
+                  "(tcp://host:8786); --jobs is then ignored (default: a local process pool)")
+
+
 def build_parser():
     p = argparse.ArgumentParser(prog="fgddf", description="fgddf_ros offline tools")
     sub = p.add_subparsers(dest="command")
@@ -327,6 +338,7 @@ def build_parser():
     m.add_argument("--seed", type=int, default=0, help="seed of the first run; run i uses seed+i")
     m.add_argument("--out", default="out/montecarlo", help="output directory (default %(default)s)")
     m.add_argument("--jobs", type=int, default=0, help="worker processes (default: all cores)")
+    m.add_argument("--scheduler", default=None, metavar="ADDRESS", help=SCHEDULER_HELP)
     m.add_argument("--steps", type=int, default=0, help="steps per run (default: the scenario's)")
     m.add_argument("--conservative", default=None, choices=["none", "uniform", "conditional"],
                    help="conservative filtering (default: the scenario's)")
@@ -366,6 +378,7 @@ def build_parser():
     ls.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     ls.add_argument("--steps", type=int, default=None, help="steps per run (default: the scenario's)")
     ls.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    ls.add_argument("--scheduler", default=None, metavar="ADDRESS", help=SCHEDULER_HELP)
     ls.add_argument("--out", default="out/losssweep", help="output directory (default %(default)s)")
     ls.add_argument("--conservative", default=None, choices=["none", "uniform", "conditional"],
                     help="conservative filtering (default: the scenario's)")
@@ -392,9 +405,7 @@ def build_parser():
 
 def _ls_worker(args):
     config, seed, rules, probs, acks, steps, conservative, missing, linearize, bound = args
-    sc = _WORKER.get(config)
-    if sc is None:
-        sc = _WORKER[config] = load_scenario(config)
+    sc = _scenario(config)
     return sweep_run(sc, seed, rules, probs, acks, steps=steps, conservative=conservative, missing=missing,
                      linearize=linearize, bound=bound)
 
@@ -414,13 +425,10 @@ def cmd_losssweep(a):
     os.makedirs(a.out, exist_ok=True)
     if not 0.0 <= a.missing < 1.0:
         raise UsageError("--missing: a probability in [0, 1), got %g" % a.missing)
-    tasks = [(os.path.abspath(a.config), seed, rules, probs, acks, steps, a.conservative, a.missing, a.linearize,
+    config = scenario_source(a.config)
+    tasks = [(config, seed, rules, probs, acks, steps, a.conservative, a.missing, a.linearize,
               a.bound) for seed in range(a.seed, a.seed + a.runs)]
-    if jobs == 1:
-        runs = [_ls_worker(t) for t in progress(tasks, len(tasks), "runs")]
-    else:
-        with multiprocessing.get_context("fork").Pool(jobs) as pool:
-            runs = list(progress(pool.imap(_ls_worker, tasks), len(tasks), "runs"))
+    runs = run_tasks(_ls_worker, tasks, jobs=jobs, scheduler=a.scheduler)
     summary = summarize(runs)
     doc = {"scenario": sc.name, "config": os.path.basename(a.config), "runs": a.runs, "first_seed": a.seed,
            "conservative": a.conservative or sc.conservative, "missing": a.missing, "linearize": a.linearize,
