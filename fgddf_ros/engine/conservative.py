@@ -105,6 +105,18 @@ class ConservativeLayout:
         self.groups = blocks
 
 
+_gesv = lapack.dgesv
+
+
+def _solve(A, B):
+    """:math:`A^{-1}B` by LAPACK ``dgesv``: the routine ``np.linalg.solve`` calls (same pivoting, same
+    result), without its ~25 us of Python overhead per call on these small blocks."""
+    _, _, x, info = _gesv(A, B)
+    if info:
+        raise np.linalg.LinAlgError("Singular matrix")
+    return x
+
+
 class ConservativeScheme:
     """Interface: turn an exact :class:`~.graph.Prediction` into a conservative one."""
 
@@ -228,9 +240,9 @@ class ConditionalInflation(ConservativeScheme):
         definite matrices (the filtered and the predicted covariance), so they are too."""
         _, _, m_l, ll, lo, oo = term
         S_ll = S0[ll]
-        Kt = np.linalg.solve(S_ll, S0[lo])           # Sigma_ll^-1 Sigma_lO = K_l^T
+        Kt = _solve(S_ll, S0[lo])                   # Sigma_ll^-1 Sigma_lO = K_l^T
         X = F[ll].dot(S_ll)
-        Pm = (m_l - 1) * (S_ll - X.T.dot(np.linalg.solve(P_pred[ll], X)))   # (m_l - 1) P_e,l
+        Pm = (m_l - 1) * (S_ll - X.T.dot(_solve(P_pred[ll], X)))   # (m_l - 1) P_e,l
         Wo = F[oo].dot(Kt.T)                         # F_O K_l
         return Wo.dot(Pm).dot(Wo.T)
 
