@@ -26,6 +26,7 @@ import json  # noqa: E402
 import platform  # noqa: E402
 import resource  # noqa: E402
 import shutil  # noqa: E402
+import signal  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -119,8 +120,20 @@ def _timed(cmd, tree):
     The CPU time is the growth of this process's ``RUSAGE_CHILDREN``: the subprocess and every
     descendant it waited for (the study's pool workers), user + system."""
     c0, t0 = _children_cpu(), time.time()
-    subprocess.run(cmd, cwd=tree, env=_tree_env(tree), check=True, stdout=subprocess.DEVNULL)
+    p = subprocess.Popen(cmd, cwd=tree, env=_tree_env(tree), stdout=subprocess.DEVNULL, start_new_session=True)
+    try:
+        rc = p.wait()
+    finally:
+        if p.poll() is None:   # interrupted: stop the figure's whole process group (pool workers too)
+            os.killpg(p.pid, signal.SIGTERM)
+            p.wait()
+    if rc:
+        raise subprocess.CalledProcessError(rc, cmd)
     return time.time() - t0, _children_cpu() - c0
+
+
+def _terminate(signum, frame):
+    raise SystemExit("fgddf-bench: stopped by signal %d" % signum)
 
 
 def _step_round(tree, a, scratch):
@@ -164,6 +177,7 @@ def against(a):
     print("machine: %s, %d cores, Python %s" % (platform.processor() or platform.machine(), os.cpu_count(),
                                                 platform.python_version()))
     figs = {"this": {"step": [], "mc": []}, "rev": {"step": [], "mc": []}}
+    signal.signal(signal.SIGTERM, _terminate)   # a stopped bench still removes its worktree
     try:
         _git("worktree", "add", "--detach", wt, sha, cwd=here)
         trees = {"this": here, "rev": wt}
