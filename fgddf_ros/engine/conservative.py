@@ -260,10 +260,10 @@ class ConditionalInflation(ConservativeScheme):
         :math:`T = U^T\\Sigma^{-1}U`, and the generalized eigenvalues of
         :math:`(\\Lambda_{cons}, \\Lambda)` below 1 are :math:`1/(1+t) = 1 - t/(1+t)`.
         """
-        M = W.T @ Lam_cons @ W
+        M = W.T.dot(Lam_cons).dot(W)     # (ndarray.dot: the same dgemm as @, less call overhead)
         try:            # P_e > 0: symmetric form Le^T M Le, LAPACK dsyev
             Le = cholesky(Pm, "backward residual covariance", clean=1)
-            w, _, _ = lapack.dsyev(Le.T @ M @ Le, compute_v=0)
+            w, _, _ = lapack.dsyev(Le.T.dot(M).dot(Le), compute_v=0)
             s = w[-1]
         except NotPositiveDefiniteError:   # P_e only semi-definite: eigenvalues of the (similar) product
             s = np.linalg.eigvals(Pm @ M).real.max()

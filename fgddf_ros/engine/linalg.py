@@ -18,6 +18,10 @@ SYMMETRY_RTOL = 1e-9
 #: Relative tolerance of the positive-semi-definiteness check, scaled by the largest eigenvalue.
 PSD_RTOL = 1e-12
 
+try:   # scipy's work-size query helper (smallest_generalized_eigenvalue)
+    from scipy.linalg.lapack import _compute_lwork
+except ImportError:  # pragma: no cover - a scipy without it: eigh is called
+    _compute_lwork = None
 #: whether ``scipy.linalg.eigh`` takes ``subset_by_index`` (scipy >= 1.5)
 _EIGH_SUBSET = "subset_by_index" in inspect.signature(scipy.linalg.eigh).parameters
 
@@ -43,13 +47,34 @@ def generalized_eigh(A, B, vectors=False):
     return w, (Z if vectors else None), info
 
 
+_SYGVX_LWORK = {}
+
+
+def _sygvx_lwork(n):
+    """The work size ``scipy.linalg.eigh`` queries for ``dsygvx`` of order ``n`` (cached per ``n``)."""
+    lw = _SYGVX_LWORK.get(n)
+    if lw is None:
+        query, = lapack.get_lapack_funcs(("sygvx_lwork",), (np.zeros((1, 1)),))   # as eigh gets it
+        lw = _SYGVX_LWORK[n] = _compute_lwork(query, n, uplo="L")
+    return lw
+
+
 def smallest_generalized_eigenvalue(A, B):
     """:math:`\\mu_{\\min}` of :math:`A z = \\mu B z` (``B`` positive definite).
 
     ``scipy.linalg.eigh`` selects a subset with ``subset_by_index`` from scipy 1.5 and with
     ``eigvals`` before (scipy 1.3 on ROS Noetic); both call LAPACK ``dsygvx`` for one value.
+    From scipy 1.5 on, ``dsygvx`` is called here directly with the arguments ``eigh`` passes
+    (lower triangle, ``range='I'``, ``il = iu = 1``, its queried work size), so the value is
+    the same to the bit, without ``eigh``'s argument handling (~60 us per call).
     """
-    if _EIGH_SUBSET:
+    if _EIGH_SUBSET and _compute_lwork is not None:
+        w, _, _, _, info = lapack.dsygvx(A, B, itype=1, jobz="N", range="I", uplo="L", il=1, iu=1,
+                                         lwork=_sygvx_lwork(A.shape[0]))
+        if info:
+            raise np.linalg.LinAlgError("dsygvx failed (info %d): B not positive definite or no convergence" % info)
+        return float(w[0])
+    if _EIGH_SUBSET:  # pragma: no cover - no _compute_lwork
         w = scipy.linalg.eigh(A, B, eigvals_only=True, check_finite=False, subset_by_index=[0, 0])
     else:  # pragma: no cover - scipy < 1.5
         w = scipy.linalg.eigh(A, B, eigvals_only=True, check_finite=False, eigvals=(0, 0))
