@@ -124,3 +124,13 @@ def test_montecarlo_on_the_cluster_equals_the_local_run_when_a_worker_dies(clust
         _stop(study)
     assert len(client.scheduler_info()["workers"]) == 1
     assert (killed / "summary.json").read_bytes() == ref_summary
+
+
+def test_an_unreachable_scheduler_is_an_error_naming_the_option(capsys, monkeypatch):
+    from fgddf_ros.programs import cluster
+    from fgddf_ros.programs.cli import main
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT", 2)
+    port = free_port()   # closed again: nothing listens there
+    assert main(["montecarlo", CFG, "--runs", "1", "--steps", "5", "--scheduler", "tcp://127.0.0.1:%d" % port]) == 2
+    err = capsys.readouterr().err
+    assert "--scheduler" in err and str(port) in err
