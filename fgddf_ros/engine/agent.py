@@ -32,14 +32,18 @@ from .gaussian import schur_marginal, trailing_marginal
 from .information_filter import InformationFilter
 from .errors import NotPositiveDefiniteError
 from .linalg import asymmetry, chol_solve, cholesky, eye, is_symmetric
+from .trust import TRUST_FAILURES, LinkTrust, OwnDataMonitor, chi2_quantile
 from .variables import Scope, Variable
 
 #: reasons a message can be rejected, content first, then timing (``stale``, ``future``,
 #: ``duplicate``), then the result of fusing it; ``unauthenticated`` and ``step_window``
-#: are decided by the runtime before any of these
+#: are decided by the runtime before any of these; the last three are the trust checks
+#: (:mod:`.trust`): a neighbour in quarantine, a claim above the information ceiling, a window
+#: of messages that together are not consistent
 REJECT_REASONS = ("unauthenticated", "unknown_sender", "wrong_recipient", "wrong_rule", "unknown_variable",
                   "wrong_dims", "non_finite", "not_symmetric", "out_of_bounds", "step_window", "stale",
-                  "future", "duplicate", "not_positive_definite", "inconsistent")
+                  "future", "duplicate", "not_positive_definite", "inconsistent", "quarantined", "over_ceiling",
+                  "inconsistent_window")
 
 
 class MessageGates:
@@ -170,6 +174,7 @@ class Link:
         self.omega = None
         self.last_stamp = None
         self.peer_after = None    # the checked prev_after of the message being fused
+        self.trust = None         # LinkTrust (failures, window, quarantine), None: no trust checks
 
     def prior_account(self, step):
         """The account of a static link at the start: its common prior, held by both ends alike,
@@ -236,6 +241,11 @@ class Link:
                 "rejected": dict(self.rejected), "omega": self.omega,
                 "last_stamp": self.last_stamp}
 
+    def restart(self):
+        """Forget this end's account (after a re-initialisation of common variables): the next
+        exchange is fused by intersection at both ends, as after a restart (:mod:`.channel`)."""
+        self.previous = None
+
 
 class Agent:
     """One robot's filter and fusion state.
@@ -267,11 +277,15 @@ class Agent:
         0 offline).
     start_step : int
         Step of the prior (the team's step grid; later robots start later).
+    trust : TrustSettings, optional
+        Bounded trust in neighbours and lock-in recovery (:mod:`.trust`); None: neither.
+    ceilings : mapping Variable -> InformationCeiling, optional
+        The team's information ceiling per variable (checked with ``trust.ceiling_margin``).
     """
 
     def __init__(self, name, prior, dynamics, neighbours=None, rule="hs_cf",
                  conservative="conditional", holders=None, rule_options=None, filter_options=None, gates=None,
-                 incarnation=0, start_step=0):
+                 incarnation=0, start_step=0, trust=None, ceilings=None):
         self.name = str(name)
         self.incarnation = int(incarnation)
         self.gates = gates or MessageGates()
@@ -292,7 +306,8 @@ class Agent:
         for nb in sorted(neighbours):
             shared += [v for v in sorted(neighbours[nb], key=lambda v: v.name) if v not in shared]
         order = Scope([v for v in prior.scope if v not in set(shared)] + shared)
-        self.filter = InformationFilter(prior.reordered(order), dynamics, label=self.name,
+        self.prior = prior.reordered(order)   # what a re-initialisation falls back on (reinitialize)
+        self.filter = InformationFilter(self.prior, dynamics, label=self.name,
                                         **(filter_options or {}))
         self.filter.step = int(start_step)
         self.scope = self.filter.scope
@@ -341,6 +356,14 @@ class Agent:
         self.rejected_unknown = dict.fromkeys(REJECT_REASONS, 0)
         self.gated = {}    # measurement model name -> measurements left out by gate_measurements
         self._fused_now = set()   # neighbours fused in the current step
+        self.trust = trust
+        self.ceilings = {v: c for v, c in (ceilings or {}).items() if v in self.scope} \
+            if trust is not None and trust.ceiling_margin else {}
+        self.monitor = OwnDataMonitor(trust) if trust is not None else None
+        self.reinitializations = 0   # lock-ins recovered from (reinitialize)
+        self.reinitialized = []      # (step, variable names) of each re-initialisation
+        for link in self.links.values():
+            link.trust = LinkTrust(trust) if trust is not None else None
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -561,17 +584,96 @@ class Agent:
         """The measurements whose NIS against the predicted estimate is below the
         :math:`\\chi^2_{\\dim z}(` ``confidence`` :math:`)` quantile (linear models; others pass).
 
-        Changes nothing but the per-model count :attr:`gated` of those left out (a motion-capture
-        glitch, a swapped body). Call before :meth:`update`, on the predicted estimate.
+        Counts those left out per model (:attr:`gated`: a motion-capture glitch, a swapped body).
+        With trust checks on, it also watches for lock-in (:class:`.trust.OwnDataMonitor`): a
+        variable of which more than half of the step's own measurements were gated is noted, and
+        one noted in ``lockin_gated`` of the last ``lockin_window`` steps that measured it is
+        re-initialised (:meth:`reinitialize`); the step's measurements are then gated again against
+        the new estimate. Call before :meth:`update`, on the predicted estimate.
         """
+        passed = self._nis_pass(measurements, confidence)
+        if self.monitor is not None:
+            locked = self.monitor.record(*self._gated_variables(measurements, passed))
+            if locked:
+                self.reinitialize(locked)
+                passed = self._nis_pass(measurements, confidence)
         kept = []
-        for m in measurements:
-            e = self.filter.nis(m)
-            if e is not None and not e <= self.gates.nis_threshold(m.model.dim, confidence):
+        for m, ok in zip(measurements, passed):
+            if not ok:
                 self.gated[m.model.name] = self.gated.get(m.model.name, 0) + 1
                 continue
             kept.append(m)
         return kept
+
+    def _nis_pass(self, measurements, confidence):
+        """Per measurement, whether it passes the NIS gate (nonlinear models always pass)."""
+        out = []
+        for m in measurements:
+            e = self.filter.nis(m)
+            out.append(e is None or e <= self.gates.nis_threshold(m.model.dim, confidence))
+        return out
+
+    @staticmethod
+    def _gated_variables(measurements, passed):
+        """``(measured, gated)``: the variables of the step's linear measurements, and those of
+        which more than half of these measurements were gated."""
+        seen, bad = {}, {}
+        for m, ok in zip(measurements, passed):
+            if not m.model.linear:
+                continue
+            for v in m.model.variables:
+                seen[v] = seen.get(v, 0) + 1
+                if not ok:
+                    bad[v] = bad.get(v, 0) + 1
+        return list(seen), {v for v, n in bad.items() if 2 * n > seen[v]}
+
+    def reinitialize(self, variables, weight=0.9):
+        """Start the estimate of ``variables`` again from their prior (lock-in recovery).
+
+        The joint becomes the covariance intersection of the current marginal of the other
+        variables and the prior of ``variables``,
+
+        .. math:: \\Lambda' = \\operatorname{diag}(w \\bar\\Lambda_R,\\ (1 - w) \\Lambda^0_V),\\qquad
+                  \\zeta' = (w \\bar\\zeta_R,\\ (1 - w) \\zeta^0_V)
+
+        consistent whatever the unknown correlation of the two (Julier & Uhlmann 1997;
+        docs/theory.md §12.3), with :math:`w` = ``weight``. Every link sharing one of them forgets
+        its account (:meth:`Link.restart`: the next exchange is an intersection at both ends) and,
+        with trust checks on, refuses the neighbour's messages for ``recovery_steps``, so that the
+        variables are re-acquired from the robot's own measurements first. No replay is done in
+        this step. Only in the measurement phase (before the step's messages are built).
+        """
+        if self.phase == _FUSION:
+            raise PhaseError("%s: reinitialize() after the fusion phase of step %d began" % (self.name, self.step))
+        vs = Scope([self.variable(v) if not isinstance(v, Variable) else v for v in variables])
+        f = self.filter
+        vi = self.scope.indices(vs)
+        rest = self.scope.difference(vs)
+        ri = self.scope.indices(rest)
+        z, L = np.zeros(self.scope.dim), np.zeros((self.scope.dim, self.scope.dim))
+        pz, pL = schur_marginal(self.prior.zeta, self.prior.Lambda, vi, ri, "%s: prior" % self.name) \
+            if len(rest) else (self.prior.zeta, self.prior.Lambda)
+        z[vi] = (1.0 - weight) * pz
+        L[np.ix_(vi, vi)] = (1.0 - weight) * pL
+        if len(rest):
+            rz, rL = schur_marginal(f.zeta, f.Lambda, ri, vi, "%s: variables kept" % self.name)
+            z[ri] = weight * rz
+            L[np.ix_(ri, ri)] = weight * rL
+        c = cholesky(L, "%s: joint information after re-initialising %s" % (self.name, ", ".join(vs.names)),
+                     clean=1)
+        f.set_information(z, L, chol=c)
+        self._record = None
+        vset = set(vs)
+        for link in self.links.values():
+            if vset & set(link.common):
+                link.restart()
+                if link.trust is not None:
+                    link.trust.recover(self.step)
+        self.reinitializations += 1
+        self.reinitialized.append((self.step, tuple(vs.names)))
+        if self.monitor is not None:
+            for v in vs:
+                self.monitor.history.pop(v, None)
 
     def update(self, measurements):
         """Add this step's measurement factors (before the fusion phase of the step)."""
@@ -748,7 +850,12 @@ class Agent:
         (Bar-Shalom, Li & Kirubarajan 2001, 11.2.2; docs/theory.md §10): :math:`P_i + P_j` bounds
         the covariance of the difference when the two estimates are positively correlated
         (they share the common information), so the test is conservative. The sender's
-        marginal is the message itself (every rule sends its marginal). Rejects ``inconsistent``.
+        marginal is the message itself (every rule sends its marginal). Rejects ``inconsistent``
+        (a trust failure of the link, :mod:`.trust`). With trust checks on, the values of the
+        link's last ``consistency_window`` messages are also judged together,
+        :math:`\\sum_m \\chi^2_m \\le \\chi^2_{\\sum n_m}(1 - \\alpha)` (each term is at most
+        :math:`\\chi^2_n`-distributed; docs/theory.md §12.2): a teammate whose messages are each
+        plausible but together too confident is rejected ``inconsistent_window``.
         """
         try:
             c_i = cholesky(mL, "own common marginal")
@@ -761,7 +868,53 @@ class Agent:
         d = P_j.dot(z_in) - P_i.dot(mz)
         chi = float(d.dot(np.linalg.solve(P_i + P_j, d)))
         if not chi <= threshold:
-            self._reject(sender, "inconsistent", "chi2 = %.3g of the common estimates, gate %.3g" % (chi, threshold))
+            self._distrust(sender, link, "inconsistent", "chi2 = %.3g of the common estimates, gate %.3g"
+                           % (chi, threshold))
+        trust = link.trust
+        if trust is not None:
+            conf = self.trust.window_confidence
+            if not trust.window_ok(chi, n, lambda m: chi2_quantile(conf, m)):
+                self._distrust(sender, link, "inconsistent_window",
+                               "the last %d messages together exceed the chi2 quantile (this one %.3g)"
+                               % (self.trust.consistency_window, chi))
+        return chi
+
+    def _distrust(self, sender, link, reason, detail):
+        """Reject a message for a reason that counts against its sender (:data:`.trust.TRUST_FAILURES`):
+        enough of them within the window quarantine the neighbour (:class:`.trust.LinkTrust`)."""
+        if link.trust is not None and reason in TRUST_FAILURES:
+            if link.trust.fail(self.step, reason):
+                detail += "; %s quarantined for %d steps" % (sender, self.trust.quarantine_steps)
+        self._reject(sender, reason, detail)
+
+    def _check_ceiling(self, sender, link, L_in, step, what=""):
+        """Each common variable's marginal information in a message against the team's information
+        ceiling at ``step`` (:class:`.trust.InformationCeiling`): above ``ceiling_margin`` times it in
+        any direction is rejected ``over_ceiling`` (a trust failure). ``what`` names the array."""
+        margin = self.trust.ceiling_margin
+        names = link.common.names
+        if len(names) == 1:
+            blocks = [(link.common.variables[0], L_in)]
+        else:
+            try:
+                P = np.linalg.inv(L_in)
+            except np.linalg.LinAlgError:
+                self._reject(sender, "not_positive_definite", what + "information is singular")
+            blocks = []
+            for v in link.common:
+                sl = link.common.slice(v)
+                try:
+                    blocks.append((v, np.linalg.inv(P[sl, sl])))
+                except np.linalg.LinAlgError:
+                    self._reject(sender, "not_positive_definite", what + "marginal of %s is singular" % v.name)
+        for v, M in blocks:
+            ceiling = self.ceilings.get(v)
+            if ceiling is None:
+                continue
+            x = ceiling.excess(M, step)
+            if not x <= margin:
+                self._distrust(sender, link, "over_ceiling", "%sinformation on %s is %.3g times the team's "
+                               "ceiling at step %d (margin %g)" % (what, v.name, x, step, margin))
 
     @staticmethod
     def _permutation(link, variables):
@@ -786,6 +939,8 @@ class Agent:
         else:
             link, z_in, L_in, after = checked
             self.check_timing(link, msg)
+        if link.trust is not None:
+            self._check_trust(msg.sender, link, L_in, after)
         link.peer_after = after   # the sender's marginal after its previous step (hs_cf's union rule)
         self._open_fusion()
         f = self.filter
@@ -801,8 +956,9 @@ class Agent:
                 mz, mL = schur_marginal(Z, Lam, b, link.rest, link.label_rest)
         else:
             mz = mL = None
+        chi = None
         if gate is not None:   # (before pending replays are done: a gross-error gate)
-            self._check_consistency(msg.sender, link, mz, mL, z_in, L_in, gate)
+            chi = self._check_consistency(msg.sender, link, mz, mL, z_in, L_in, gate)
         try:
             dz, dL, info = self.rule.fuse(link, mz, mL, z_in, L_in, msg)
             if info.get("mode") == "ci" and self._record is not None and self._record.pending:
@@ -828,6 +984,8 @@ class Agent:
             self._reject(msg.sender, "out_of_bounds", "fused mean up to %.3g, bound %.3g"
                          % (np.abs(mu).max(), self.gates.mean_max))
         f.set_information(newz, newL, chol=c)
+        if chi is not None and link.trust is not None:
+            link.trust.accept(chi, link.common.dim)
         rec = self._record
         if rec is not None:
             fac = (b, dz, dL)
@@ -851,6 +1009,21 @@ class Agent:
         if "omega" in info:
             link.omega = info["omega"]
         return info
+
+    def _check_trust(self, sender, link, L_in, after):
+        """The trust checks before fusion: the neighbour is not in quarantine (``quarantined``,
+        not a failure of its own) and neither the message nor the marginal after its previous step
+        that it carries claims more than the information ceiling (``over_ceiling``)."""
+        step = self.step
+        if link.trust.quarantined(step):
+            self._reject(sender, "quarantined", "%s for %d more steps (%s)" % (
+                "recovering: no fusion on re-initialised variables" if link.trust.recovering
+                else "quarantined after repeated %s" % link.trust.reason, link.trust.remaining(step),
+                "since a re-initialisation" if link.trust.recovering else "trust failures"))
+        if self.ceilings:
+            self._check_ceiling(sender, link, L_in, step)
+            if after is not None:
+                self._check_ceiling(sender, link, after[1], step - 1, "the marginal after the previous step: ")
 
     # ------------------------------------------------------------------ reading
     def estimate(self, v):
@@ -885,7 +1058,19 @@ class Agent:
                 "conservative": self.scheme.name, "lambda": self.lam,
                 "links": {nb: l.snapshot() for nb, l in self.links.items()},
                 "rejected_unknown_sender": dict(self.rejected_unknown), "gated": dict(self.gated),
-                "replays_failed": self.replays_failed}
+                "replays_failed": self.replays_failed, "trust": self.trust_state()}
+
+    def trust_state(self):
+        """The trust mechanisms' state as a plain dict (None without trust checks): per link its
+        quarantine, failures and reason; the re-initialisations; per variable the share of recent
+        steps that gated an own measurement of it (the lock-in signal, where above 0)."""
+        if self.trust is None:
+            return None
+        step = self.step
+        return {"links": {nb: l.trust.snapshot(step) for nb, l in self.links.items()},
+                "reinitializations": self.reinitializations,
+                "reinitialized": [(k, list(names)) for k, names in self.reinitialized[-5:]],
+                "gated_share": {v.name: self.monitor.share(v) for v in self.scope if self.monitor.share(v) > 0}}
 
 
 def centralized(prior, dynamics, name="centralized", filter_options=None):

@@ -15,6 +15,7 @@ from ..engine import (Agent, Bicycle, InfoGaussian, Kind, LinearMeasurement, Mes
                      Variable, centralized, constant_velocity, controlled_position, product_of)
 from ..engine.conservative import SCHEMES
 from ..engine.fusion import INTERSECTIONS, RULES
+from .ceiling import information_ceilings, trust_settings
 from .spec import (DYNAMICS_TYPES, SENSOR_TYPES, FilterSettings, FusionSettings, IntegritySettings,
                    MeasurementOutliers, MocapOutliers, NetworkSettings, RobotMotion, ScenarioHead, TargetMotion,
                    TruthSettings, VariableSpec, ViconSettings)
@@ -136,12 +137,14 @@ class Scenario:
                            for v in variables])
 
     def make_agent(self, robot, rule=None, conservative=None, ci_criterion=None, cf_fallback=None, consistency=True,
-                   incarnation=0, start_step=0):
+                   incarnation=0, start_step=0, trust=True):
         """The :class:`~fgddf_ros.engine.Agent` of ``robot`` with this scenario's settings.
 
         ``consistency``: True for the scenario's track-to-track message gate
         (``integrity.consistency``, what the fusion nodes run), None for none, or a confidence.
-        ``incarnation``, ``start_step``: see :class:`~fgddf_ros.engine.Agent`.
+        ``trust``: True for the trust checks the fusion nodes run (information ceiling, window
+        test, quarantine, lock-in recovery: :mod:`fgddf_ros.engine.trust`, from ``integrity:``),
+        None or False for none. ``incarnation``, ``start_step``: see :class:`~fgddf_ros.engine.Agent`.
         """
         if robot not in self.robots:
             raise ScenarioError("robots", "unknown robot %r (known: %s)" % (robot, ", ".join(self.robots)))
@@ -158,7 +161,20 @@ class Scenario:
                      holders=self.holders, rule_options=opts, filter_options=self.filter_options,
                      gates=MessageGates(self.integrity.information_max, self.integrity.mean_max,
                                         self.integrity.consistency if consistency is True else consistency),
-                     incarnation=incarnation, start_step=start_step)
+                     incarnation=incarnation, start_step=start_step,
+                     trust=trust_settings(self) if trust else None,
+                     ceilings=self.ceilings([v for c in self.neighbours(robot).values() for v in c])
+                     if trust and self.integrity.ceiling_margin else None)
+
+    def ceilings(self, variables):
+        """The team's information ceilings of ``variables`` (:mod:`.ceiling`), computed once per
+        scenario and variable (on the team's step grid: step 0 is the prior)."""
+        cache = self.__dict__.setdefault("_ceilings", {})
+        todo = [v for v in variables if v not in cache]
+        if todo:
+            cache.update(information_ceilings(self, todo))
+            cache.update({v: None for v in todo if v not in cache})
+        return {v: cache[v] for v in variables if cache[v] is not None}
 
     def make_centralized(self):
         """The centralized estimator over :attr:`global_variables`, fed every robot's data."""
@@ -546,9 +562,25 @@ def _integrity(root):
         stamp_future=n.number("stamp_future", default=d.stamp_future, low=0.0),
         max_pending=n.number("max_pending", default=d.max_pending, integer=True, low=1),
         consistency=n.number("consistency", default=d.consistency, low=0.0, high=1.0) or None,
-        nis=n.number("nis", default=d.nis, low=0.0, high=1.0) or None)
+        nis=n.number("nis", default=d.nis, low=0.0, high=1.0) or None,
+        ceiling_margin=n.number("ceiling_margin", default=d.ceiling_margin, low=0.0) or None,
+        ceiling_rate=n.number("ceiling_rate", default=d.ceiling_rate, low=0, low_open=True),
+        ceiling_min_range=n.number("ceiling_min_range", default=d.ceiling_min_range, low=0, low_open=True),
+        consistency_window=n.number("consistency_window", default=d.consistency_window, integer=True, low=0),
+        trust_failures=n.number("trust_failures", default=d.trust_failures, integer=True, low=1),
+        trust_window=n.number("trust_window", default=d.trust_window, integer=True, low=1),
+        quarantine_time=n.number("quarantine_time", default=d.quarantine_time, low=0.0),
+        lockin_window=n.number("lockin_window", default=d.lockin_window, integer=True, low=0),
+        lockin_gated=n.number("lockin_gated", default=d.lockin_gated, integer=True, low=1),
+        recovery_time=n.number("recovery_time", default=d.recovery_time, low=0.0))
     if out.r_min >= out.r_max:
         raise ScenarioError("integrity.r_min", "r_min %g must be below r_max %g" % (out.r_min, out.r_max))
+    if out.ceiling_margin is not None and out.ceiling_margin < 1.0:
+        raise ScenarioError("integrity.ceiling_margin", "ceiling_margin %g is below 1: honest messages would "
+                            "be rejected (0 turns the check off)" % out.ceiling_margin)
+    if out.lockin_window and out.lockin_gated > out.lockin_window:
+        raise ScenarioError("integrity.lockin_gated", "lockin_gated %d exceeds lockin_window %d"
+                            % (out.lockin_gated, out.lockin_window))
     n.done()
     return out
 

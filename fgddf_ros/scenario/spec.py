@@ -225,6 +225,30 @@ class IntegritySettings:
     nis : float or None
         Confidence of the NIS gate of each (linear) measurement against the predicted estimate
         in the fusion node (``gated``, counted per sensor); None or 0 turns it off.
+    ceiling_margin : float or None
+        A fusion message whose marginal information on a variable exceeds the team's information
+        ceiling (docs/theory.md §12.1) by more than this factor is rejected ``over_ceiling``;
+        None or 0 turns the check off.
+    ceiling_rate : float
+        Measurements per sensor and step the ceiling allows for (the Vicon node's ``~min_period``
+        of 0.5 dt lets 2 through).
+    ceiling_min_range : float
+        Smallest range [m] of a range-bearing measurement the ceiling allows for.
+    consistency_window : int
+        The last this many messages of a link are tested together (``inconsistent_window``);
+        0 turns the window test off.
+    trust_failures, trust_window : int
+        ``trust_failures`` rejections ``over_ceiling``, ``inconsistent`` or ``inconsistent_window``
+        of a neighbour within ``trust_window`` steps quarantine it.
+    quarantine_time : float
+        Seconds a quarantined neighbour's messages are rejected (``quarantined``); it then rejoins
+        by covariance intersection.
+    lockin_window, lockin_gated : int
+        Lock-in: a variable of which most of the robot's own measurements were gated in
+        ``lockin_gated`` of the last ``lockin_window`` steps that measured it is re-initialised
+        from its prior and re-acquired from the robot's own data (0 turns it off).
+    recovery_time : float
+        Seconds after a re-initialisation in which no neighbour's message on the variable is fused.
     """
 
     information_max: float = 1e12
@@ -237,3 +261,13 @@ class IntegritySettings:
     max_pending: int = 10000
     consistency: Optional[float] = 0.999999
     nis: Optional[float] = 0.999999
+    ceiling_margin: Optional[float] = 1.5
+    ceiling_rate: float = 2.0
+    ceiling_min_range: float = 0.5
+    consistency_window: int = 10
+    trust_failures: int = 3
+    trust_window: int = 10
+    quarantine_time: float = 5.0
+    lockin_window: int = 10
+    lockin_gated: int = 5
+    recovery_time: float = 2.0

@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 
+from ..engine import MessageError
 from ..runtime.protocol import ack_drop_generators, drop_generators
 
 
@@ -70,7 +71,7 @@ def _store(res, name, agent, k):
 
 
 def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None, ci_criterion=None,
-             robots=None, nis=None, consistency=None, ack_loss=0.0, linearize="mean"):
+             robots=None, nis=None, consistency=None, ack_loss=0.0, linearize="mean", trust=None, forge=None):
     """Run every robot of ``sc`` with ``rule`` on recording ``rec``.
 
     Message delivery is drawn by the recipient, per link, with probability ``success_prob``
@@ -84,6 +85,9 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
     ``make bench`` measure the filter itself; the gates' false-rejection rates are in docs/ros.md).
     ``linearize``: ``"mean"`` (the extended filter the robots run) or ``"truth"`` (nonlinear models
     linearized at the recorded truth before each prediction and update, :meth:`.Agent.linearize_at`).
+    ``trust``: True for the fusion nodes' trust checks (:mod:`fgddf_ros.engine.trust`; default off,
+    as the gates). ``forge``: optional ``callable(k, agents)`` returning messages delivered before
+    the team's own in step ``k`` (an attacker holding the team key; the trust tests).
     """
     rule = rule or sc.rule
     p = sc.success_prob if success_prob is None else float(success_prob)
@@ -92,7 +96,7 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
     drops = {r: drop_generators(sc, r, sc.neighbours(r), seed) for r in names}
     ack_drops = {r: ack_drop_generators(sc, r, sc.neighbours(r), seed) for r in names}
     agents = {r: sc.make_agent(r, rule=rule, conservative=conservative, ci_criterion=ci_criterion,
-                               consistency=consistency)
+                               consistency=consistency, trust=trust)
               for r in names}
     steps = rec.steps
     res = RunResult(rule)
@@ -114,6 +118,12 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
                     res.floats_sent[r] += msg.floats
                     res.messages_sent[r] += 1
             res.step_time[r][k] += clock() - t0
+        if forge is not None:
+            for msg in forge(k, agents):
+                try:
+                    agents[msg.recipient].receive(msg)
+                except MessageError:
+                    pass   # counted by the recipient
         for msg in outbox:
             rcv_drops = drops.get(msg.recipient)
             delivered = p >= 1.0 or (rcv_drops is not None and bool(rcv_drops[msg.sender].random() < p))
