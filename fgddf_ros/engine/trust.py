@@ -194,11 +194,10 @@ class LinkTrust:
     def window_ok(self, chi, dof, threshold_of):
         """The window test with a new message's ``chi`` (``dof`` degrees of freedom): the sum of
         the last ``consistency_window`` accepted messages' values and this one against
-        :math:`\\chi^2_{\\sum n}`; only once the window is full. ``threshold_of(n)``: the quantile."""
+        :math:`\\chi^2_{\\sum n}` (over the messages there are, before the window is full).
+        ``threshold_of(n)``: the quantile."""
         w = self.settings.consistency_window
-        if w <= 0:
-            return True
-        if len(self.chis) + 1 < w:
+        if w <= 1:
             return True
         items = list(self.chis)[-(w - 1):] if w > 1 else []
         total = chi + sum(c for c, _ in items)

@@ -105,6 +105,7 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
         res.omega[r] = {nb: np.full(steps, np.nan) for nb in a.links}
     clock = time.perf_counter
     at_truth = linearizes_at_truth(linearize)
+    guarded = bool(consistency or trust or forge is not None)
     for k in range(steps):
         outbox = []
         for r, a in agents.items():
@@ -139,7 +140,12 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
             if delivered and msg.recipient in agents:
                 rcv = agents[msg.recipient]
                 t0 = clock()
-                info = rcv.receive(msg)
+                try:
+                    info = rcv.receive(msg)
+                except MessageError:
+                    if not guarded:   # without gates, trust checks or forgeries no message may fail
+                        raise
+                    info = {}         # rejected: counted by the recipient, as in the fusion node
                 res.step_time[msg.recipient][k] += clock() - t0
                 if "omega" in info:
                     res.omega[msg.recipient][msg.sender][k] = info["omega"]
