@@ -93,7 +93,8 @@ from ..msg import FusionMessage as FusionMsg
 from ..msg import Measurement as MeasurementMsg
 from ..runtime.clock import StepClock
 from ..runtime.robot import RobotRuntime
-from ..runtime.settings import settings_mismatch
+from ..runtime.health import trust_health
+from ..runtime.settings import DIGEST, fusion_digest, settings_mismatch
 from ..runtime import auth
 from . import connections, convert, params
 from .team_view import robot_color
@@ -136,6 +137,7 @@ class FusionNode:
         self.publisher_pattern = str(params.get("publisher_pattern", "/{robot}/fusion"))
         self.throttle = ReasonThrottle(rospy.logwarn, 5.0)
         self.diag_state = {}    # (link, counter) -> value at the last diagnostics; (link, "since") -> last fusion
+        self.trust_state = {}   # the same for runtime.health.trust_health
         self.max_catchup = params.number("max_catchup", 30.0, sc.dt)
         self.max_start_wait = params.number("max_start_wait", 600.0, 0.0)
         self.grace = params.number("shutdown_grace", 0.3, 0.0, 5.0)
@@ -204,6 +206,7 @@ class FusionNode:
                          "team_key": self.key is not None,
                          "fusion_message_md5": FusionMsg._md5sum, "fusion_ack_md5": AckMsg._md5sum,
                          "scenario_yaml": yaml.safe_dump(sc.raw, sort_keys=False)}
+        self.settings[DIGEST], self.settings[DIGEST + "_entries"] = fusion_digest(sc, rule, cons)
         # a neighbour whose team-wide settings differ cannot fuse with this robot: say which, by name
         self.peer_mismatch = {nb: [] for nb in self.rt.agent.links}   # -> ["key: theirs, here ours", ...]
         for nb in self.rt.agent.links:
@@ -451,6 +454,11 @@ class FusionNode:
         kv += [("catchup_ends/%s" % k, v) for k, v in self.drain_ends.items()]
         kv += [("measurements/%s" % k, v) for k, v in sorted(d["measurements"].items())]
         problems, error = self._problems(d), False
+        tvals, terrors, twarnings = trust_health(d, self.sc.dt, self.trust_state)
+        kv += tvals
+        if terrors:
+            error = True
+        problems = terrors + problems + twarnings
         for nb, c in d["links_runtime"].items():
             for k, v in c.items():
                 if k == "rejected_reasons":

@@ -22,13 +22,17 @@ per sensor, poses closer than this to the previous measurement are skipped), ``~
 (float s, 2.0: before it takes the first pose, the node waits at most this long (wall) for the
 subscribers of ``measurements`` that the master already lists - the fusion node, a recorder - to
 connect, so that a robot started after the recorder has its first measurements in the bag; a
-replay needs every measurement the fusion node used).
+replay needs every measurement the fusion node used), ``~diagnostics_period`` (float s, 1.0).
+
+On ``/diagnostics`` (status ``fgddf_vicon/<robot>``) it reports the measurements published and
+the poses rejected per reason (``rejected/<reason>``); WARN in a period that rejected any.
 """
 import math
 import threading
 
 import numpy as np
 import rospy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 
 from ..engine.errors import FgddfError
@@ -53,6 +57,9 @@ class ViconNode:
         connections.wait_for_connections([(self.pub.resolved_name, self.pub)], "subscribers",
                                          params.number("connect_wait", 2.0, 0.0))
         self.lock = threading.Lock()   # seq and the rate limiter are shared by subscriber threads
+        self.pub_diag = rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=5)
+        self.diag_before = 0   # poses rejected up to the last diagnostics
+        period = params.number("diagnostics_period", 1.0, 0.01)
         self.seq = 0
         self.rejected = {}    # reason -> poses rejected
         self.throttle = ReasonThrottle(rospy.logwarn, 5.0)
@@ -83,6 +90,7 @@ class ViconNode:
             else:
                 self.timer = rospy.Timer(rospy.Duration(sc.dt), lambda e: self._bias(bias_sensors,
                                                                                      rospy.Time.now()))
+        self.diag_timer = rospy.Timer(rospy.Duration(period), self.publish_diagnostics)
 
     def _truth(self, s):
         v = self.sc.specs[s].truth
@@ -90,6 +98,26 @@ class ViconNode:
             raise params.ParamError("parameter %s: variable %s has no `truth` (the true bias added to "
                                     "motion-capture data)" % (rospy.resolve_name("~scenario"), s.name))
         return v
+
+    def publish_diagnostics(self, _event=None):
+        """The published and rejected counts as a DiagnosticStatus (WARN if a pose was rejected
+        since the last one)."""
+        with self.lock:
+            rejected, seq = dict(self.rejected), self.seq
+        total = sum(rejected.values())
+        st = DiagnosticStatus(name="fgddf_vicon/%s" % self.robot, hardware_id=self.robot)
+        st.values = [KeyValue("published", str(seq))] + [KeyValue("rejected/%s" % r, str(n))
+                                                          for r, n in sorted(rejected.items())]
+        new = total - self.diag_before
+        self.diag_before = total
+        st.level = DiagnosticStatus.WARN if new > 0 else DiagnosticStatus.OK
+        st.message = ("%d motion-capture poses rejected in the last period (%s)" % (
+            new, ", ".join("%s %d" % kv for kv in sorted(rejected.items()))) if new > 0
+            else "%d measurements published" % seq)
+        arr = DiagnosticArray()
+        arr.header.stamp = rospy.Time.now()
+        arr.status = [st]
+        self.pub_diag.publish(arr)
 
     def _publish(self, sensor, model, stamp, z, _due=None):
         with self.lock:   # numbered and sent in one step: a gap at the fusion node is a lost measurement

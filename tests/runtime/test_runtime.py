@@ -195,7 +195,7 @@ def test_a_compromised_teammate_is_rejected_as_inconsistent_and_changes_nothing(
     a.tick(now)
     good, _ = b.tick(now)
     T3 = sc.variable("T3")
-    L = np.diag([400.0, 40.0, 400.0, 40.0])
+    L = sc.ceilings([T3])[T3].at(31)   # as confident as the team can be (above it: over_ceiling)
     mu_b, _ = b.agent.estimate(T3)
     bad_mu = mu_b + np.array([3.0, 0.0, 3.0, 0.0])
     forged = FusionMessage("robot2", "robot1", 31, "hs_cf", [T3], L @ bad_mu, L,   # hs_cf sends the marginal

@@ -1,0 +1,68 @@
+"""What the trust mechanisms say about a robot's health, for its diagnostics (no ROS).
+
+:func:`trust_health` turns a runtime's diagnostics (:meth:`.robot.RobotRuntime.diagnostics`)
+into key/value pairs and the problems a status must show:
+
+* ERROR while the robot's own measurements disagree with its estimate (the lock-in signal of
+  :class:`~fgddf_ros.engine.trust.OwnDataMonitor`: most of a variable's own measurements gated
+  in at least :data:`LOCKIN_ERROR_SHARE` of the recent steps), and in the period of a
+  re-initialisation;
+* WARN while a neighbour is quarantined (named, with the reason and the time left), and for
+  traffic that looks replayed: a duplicate (a second message of a step and link, which no node
+  sends) or more than :data:`STALE_WARN` stale messages of a link in one period.
+"""
+
+#: share of recent steps gating a variable's own measurements from which the status is ERROR
+LOCKIN_ERROR_SHARE = 0.3
+#: stale messages of one link per diagnostics period above which the status is WARN
+STALE_WARN = 5
+
+
+def trust_health(d, dt, previous):
+    """``(values, errors, warnings)`` of diagnostics ``d``.
+
+    Parameters
+    ----------
+    d : dict
+        :meth:`~.robot.RobotRuntime.diagnostics` (its ``trust`` entry None: no trust checks).
+    dt : float
+        Step period [s] (quarantine times are shown in seconds).
+    previous : dict
+        Counter values at the last call, updated in place (the growth per period).
+    """
+    values, errors, warnings = [], [], []
+
+    def increase(key, value):
+        before = previous.get(key, 0)
+        previous[key] = value
+        return value - before
+
+    for nb, c in sorted(d.get("links_runtime", {}).items()):
+        n = increase((nb, "duplicate"), c.get("duplicate", 0))
+        s = increase((nb, "stale"), c.get("stale", 0))
+        if n > 0 or s > STALE_WARN:
+            warnings.append("%d duplicate and %d stale messages from %s in one period (replayed or delayed "
+                            "traffic)" % (n, s, nb))
+    t = d.get("trust")
+    if t is None:
+        return values, errors, warnings
+    for nb, lt in sorted(t["links"].items()):
+        values.append(("%s/quarantined" % nb, "%.1f s" % (lt["remaining"] * dt) if lt["quarantined"] else "no"))
+        values.append(("%s/quarantines" % nb, lt["quarantines"]))
+        values += [("%s/trust_failures/%s" % (nb, r), n) for r, n in sorted(lt["failures"].items())]
+        if lt["quarantined"] and not lt["recovering"]:
+            warnings.append("%s quarantined for %.1f s more after repeated %s" % (nb, lt["remaining"] * dt,
+                                                                              lt["reason"]))
+    values.append(("reinitializations", t["reinitializations"]))
+    last = t["reinitialized"][-1] if t["reinitialized"] else None
+    values.append(("reinitialized", "none" if last is None else "%s at step %d" % (", ".join(last[1]), last[0])))
+    shares = t["gated_share"]
+    values += [("gated_share/%s" % v, "%.2f" % x) for v, x in sorted(shares.items())]
+    bad = sorted(v for v, x in shares.items() if x >= LOCKIN_ERROR_SHARE)
+    if bad:
+        errors.append("own measurements disagree with the estimate of %s (gated in %s of recent steps)"
+                      % (", ".join(bad), ", ".join("%.0f%%" % (100 * shares[v]) for v in bad)))
+    if increase("reinitializations", t["reinitializations"]) > 0 and last is not None:
+        errors.append("re-initialised %s after a lock-in (own measurements gated persistently); links "
+                      "sharing them restart by intersection" % ", ".join(last[1]))
+    return values, errors, warnings
