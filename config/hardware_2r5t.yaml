@@ -112,3 +112,14 @@ integrity:
   max_pending: 10000        # measurements queued at most
   consistency: 0.999999     # track-to-track chi-square gate of fusion messages (0: off)
   nis: 0.999999             # NIS gate of each measurement in the fusion node (0: off)
+  # bounded trust in teammates (docs/theory.md section 12):
+  ceiling_margin: 1.5       # a message claiming more than this times the team's information ceiling: over_ceiling (0: off)
+  ceiling_rate: 2.0         # measurements per sensor and step the ceiling allows for (Vicon ~min_period 0.5 dt)
+  ceiling_min_range: 0.5    # smallest range of a range-bearing measurement the ceiling allows for [m]
+  consistency_window: 10    # the last this many messages of a link tested together: inconsistent_window (0: off)
+  trust_failures: 3         # this many over_ceiling/inconsistent/inconsistent_window rejections ...
+  trust_window: 10          # ... within this many steps quarantine the neighbour ...
+  quarantine_time: 5.0      # ... for this long [s]; it then rejoins by intersection
+  lockin_window: 10         # lock-in: own measurements of a variable mostly gated in lockin_gated of the
+  lockin_gated: 5           #   last lockin_window steps: re-initialise it from its prior (0: off)
+  recovery_time: 2.0        # after that, no neighbour's message on it for this long [s]

@@ -35,3 +35,28 @@ def test_another_scenarios_links_are_named():
     diff = settings_mismatch(OURS, peer(robot="robot9"), "robot2")
     assert diff == ["robot: robot9, expected robot2"], diff
     assert settings_mismatch(OURS, peer(neighbours="robot1"), "robot2")   # not a list
+
+
+def test_the_fusion_digest_names_the_entry_of_a_config_that_is_not_the_teams():
+    """Two loads of one file agree; a robot1 whose target sensor has an R 100 times too small, or
+    another rule, differs by exactly that entry (the oracle: the edit made here)."""
+    import copy
+    import os
+
+    from conftest import CONFIG
+    from fgddf_ros.runtime.settings import fusion_digest
+    from fgddf_ros.scenario.loader import load_scenario
+    path = os.path.join(CONFIG, "hardware_2r5t.yaml")
+    sc = load_scenario(path)
+    d0, e0 = fusion_digest(sc, "hs_cf", "conditional")
+    assert fusion_digest(load_scenario(path), "hs_cf", "conditional") == (d0, e0)
+    raw = copy.deepcopy(sc.raw)
+    raw["robots"]["robot1"]["sensors"][2]["R"] = [0.01, 0.1]
+    d1, e1 = fusion_digest(load_scenario(raw), "hs_cf", "conditional")
+    assert d1 != d0 and sorted(k for k in e0 if e0[k] != e1[k]) == ["robots.robot1.sensors"]
+    ours = dict(OURS, fusion_digest=d0, fusion_digest_entries=e0)
+    diff = settings_mismatch(ours, peer(fusion_digest=d1, fusion_digest_entries=e1), "robot2")
+    assert diff == ["fusion_digest: differs in robots.robot1.sensors"], diff
+    d2, e2 = fusion_digest(sc, "hs_ci", "conditional")
+    assert sorted(k for k in e0 if e0[k] != e2[k]) == ["fusion"]
+    assert settings_mismatch(ours, peer(), "robot2") == ["fusion_digest: missing (an older fgddf_ros?)"]
