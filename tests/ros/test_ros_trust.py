@@ -1,0 +1,211 @@
+"""Teammates that go wrong while holding the team key (real roscore, roslaunch, rosbag).
+
+* A forger with the team key (the publisher check off, standing in for a stolen key) signs one
+  confident HS-CF message per step as robot1 for robot2 (sigma 0.1 m, T3 3 m off robot2's
+  latest estimate, robot1's incarnation and account copied from its genuine messages). The
+  reference is the same team on the same recorded measurements without the forger
+  (``analysis.replay.rerun``): robot2's T3 error in the attack stays within 3x the reference's,
+  and within 1.5x from 5 s after it; the forgeries are rejected over the ceiling, robot1 is
+  quarantined, and /diagnostics says WARN naming robot1 while it is.
+* A teammate whose config gives its target sensors an R 100 times too small: robot2 names it
+  by the fusion digest's entry within 5 s of the start, its messages are rejected over the
+  ceiling and it is quarantined; robot2's T3 NEES stays below twice the dimension.
+"""
+import math
+import os
+import threading
+import time
+
+import numpy as np
+import yaml
+
+from fgddf_ros.analysis.bagio import read_bag
+from fgddf_ros.analysis.evaluate import scenario_of
+from fgddf_ros.analysis.replay import rerun
+from fgddf_ros.analysis.truth import from_bag_data
+from fgddf_ros.programs.experiment import default_warmup
+from fgddf_ros.ros import processes
+
+from conftest import CONFIG, ROOT, require_ros, wait_until
+
+require_ros()
+
+HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
+LAUNCH = os.path.join(ROOT, "launch")
+ATTACK = (3.0, 9.0)      # seconds after step 0
+DURATION = 16.0
+
+
+def _t3_errors(sc, bag, estimates):
+    """``{step: (stamp, error [m], nees)}`` of robot2's T3 against the bag's motion-capture truth."""
+    T3 = sc.variable("T3")
+    truth = from_bag_data(bag)
+    out = {}
+    for e in estimates:
+        if e.mean is None:
+            continue
+        b = e.block("T3")
+        mu, P = e.mean[b], e.cov[b, b]
+        tr = truth.at(sc, T3, [e.stamp])[0]
+        if not np.isfinite(tr).all():
+            continue
+        d = np.array([mu[0] - tr[0], mu[2] - tr[1]])
+        Pp = P[np.ix_([0, 2], [0, 2])]
+        out[e.step] = (e.stamp, float(np.hypot(*d)), float(d.dot(np.linalg.solve(Pp, d))))
+    return out
+
+
+def _status(diags, robot):
+    return [st for arr in diags for st in arr.status if st.hardware_id == robot and st.name == "fgddf/" + robot]
+
+
+def test_a_key_holding_forger_costs_a_bounded_error_for_a_bounded_time(ros_master, rospy_node, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from fgddf_ros.engine import FusionMessage
+    from fgddf_ros.engine.channel import Header
+    from fgddf_ros.msg import Estimate
+    from fgddf_ros.msg import FusionMessage as FusionMsg
+    from fgddf_ros.ros import convert
+    from fgddf_ros.runtime import auth
+    from fgddf_ros.scenario.loader import load_scenario
+    rospy = rospy_node
+    env, d = ros_master
+    keyfile = tmp_path / "team.key"
+    keyfile.write_bytes(os.urandom(32).hex().encode())
+    key = auth.load_team_key(str(keyfile))
+    sc = load_scenario(HW)
+    T3 = sc.variable("T3")
+    bag_path = os.path.join(d, "forger.bag")
+    start = math.ceil((time.time() + default_warmup(2)) / 0.1) * 0.1
+    args = {"config": HW, "start_time": "%.3f" % start, "duration": DURATION, "bag": bag_path, "rule": "hs_cf",
+            "seed": 3, "output": "screen", "team_key_file": str(keyfile), "check_publisher": "false"}
+    diags, genuine, sent = [], {}, [0]
+    lock = threading.Lock()
+    pub = rospy.Publisher("/robot1/fusion/to_robot2", FusionMsg, queue_size=100)
+
+    def on_genuine(m):   # the forger copies robot1's incarnation and account from its genuine messages
+        with lock:
+            genuine["last"] = m
+
+    def on_local(e):     # robot2 processed step e.step: one forgery for it, 3 m off its estimate
+        t = e.header.stamp.to_sec() - start
+        if not ATTACK[0] <= t < ATTACK[1]:
+            return
+        with lock:
+            g = genuine.get("last")
+        names = list(e.variables)
+        off = sum(dim for n, dim in zip(names[:names.index("T3")], e.dims))
+        mu = np.array(e.mean[off:off + 4])
+        mu[0] += 3.0
+        L = np.eye(4) / 0.1 ** 2
+        hdr = Header(g.prev_mode, g.prev_clean, g.incarnation, g.peer_incarnation) if g is not None else Header()
+        msg = FusionMessage("robot1", "robot2", e.step, "hs_cf", (T3,), L.dot(mu), L, seq=10 ** 6 + e.step,
+                            stamp=e.header.stamp.to_sec(), header=hdr)
+        pub.publish(convert.fusion_to_msg(msg, "world", key))
+        sent[0] += 1
+
+    subs = [rospy.Subscriber("/diagnostics", DiagnosticArray, diags.append, queue_size=200),
+            rospy.Subscriber("/robot1/fusion/to_robot2", FusionMsg, on_genuine, queue_size=50),
+            rospy.Subscriber("/robot2/estimate_local", Estimate, on_local, queue_size=50)]
+    launch = processes.roslaunch(os.path.join(LAUNCH, "experiment.launch"), args, env, os.path.join(d, "forger.log"))
+    try:
+        wait_until(lambda: pub.get_num_connections() > 0, 40, "robot2 subscribed to robot1's topic")
+        while time.time() < start + DURATION + 1.5:
+            assert launch.alive(), launch.output()[-3000:]   # no node dies
+            time.sleep(0.2)
+    finally:
+        launch.stop()
+        for s in subs:
+            s.unregister()
+        pub.unregister()
+    assert sent[0] >= 40, sent
+    bag = read_bag(bag_path)
+    sc = scenario_of(bag)
+    attacked = _t3_errors(sc, bag, bag.estimates["robot2"])
+    clean_est, _, clean_diag = rerun(bag, sc)
+    clean = _t3_errors(sc, bag, clean_est["robot2"])
+    steps = sorted(set(attacked) & set(clean))
+
+    def worst(res, t0, t1):
+        vals = [res[k][1] for k in steps if t0 <= res[k][0] - start < t1]
+        assert len(vals) >= 10 * (t1 - t0) - 5, (t0, t1, len(vals))
+        return max(vals)
+    during = worst(attacked, *ATTACK), worst(clean, *ATTACK)
+    after = worst(attacked, ATTACK[1] + 5.0, DURATION), worst(clean, ATTACK[1] + 5.0, DURATION)
+    print("forger: robot2 T3 max error in the attack %.2f m (clean %.2f), from 5 s after %.2f m (clean %.2f); "
+          "%d forgeries, rejected %s" % (during + after + (sent[0], {k: v for k, v in bag.diagnostics["fgddf/robot2"].items()
+                                                                   if k.startswith("robot1/rejected/")})))
+    assert during[0] <= 3.0 * during[1], (during, after)
+    assert after[0] <= 1.5 * after[1], (during, after)
+    # nothing forged was fused; the forgeries were rejected over the ceiling and robot1 quarantined
+    fused = [s for e in bag.estimates["robot2"] for s in e.fused]
+    assert fused and all(seq < 10 ** 6 for _, seq in fused)
+    last = bag.diagnostics["fgddf/robot2"]
+    assert int(last["robot1/rejected/over_ceiling"]) >= 3, last
+    assert int(last["robot1/quarantines"]) >= 1, last
+    assert clean_diag["robot2"]["trust"]["links"]["robot1"]["quarantines"] == 0
+    warned = [st for st in _status(diags, "robot2") if st.level == 1 and "robot1 quarantined" in st.message]
+    assert warned, [st.message for st in _status(diags, "robot2")][-10:]
+
+
+def test_a_teammate_whose_config_is_not_the_teams_is_named_and_bounded(ros_master, rospy_node, tmp_path):
+    """robot1 runs a config whose target sensors' R is 100 times too small (its Vicon node draws the
+    noise of that config, and its messages claim it): robot2 names the digest's entry, rejects its
+    over-confident messages and quarantines it; robot2's T3 NEES (2-D position) stays below 4."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    rospy = rospy_node
+    env, d = ros_master
+    raw = yaml.safe_load(open(HW))
+    for s in raw["robots"]["robot1"]["sensors"]:
+        if s["type"] == "biased_position":
+            s["R"] = [x / 100.0 for x in s["R"]]
+    bad = tmp_path / "hardware_2r5t_robot1_R100.yaml"
+    bad.write_text(yaml.safe_dump(raw))
+    start = math.ceil((time.time() + default_warmup(2)) / 0.1) * 0.1
+    duration = 10.0
+    bag_path = os.path.join(d, "misconfigured.bag")
+    topics = " ".join("/robot%d/%s" % (i, t) for i in (1, 2) for t in ("estimate", "settings", "measurements")) \
+        + " /diagnostics " + " ".join("/vrpn_client_node/%s/pose" % b for b in
+                                      ["target%d" % i for i in range(1, 6)] + ["jackal1", "jackal2"])
+    launch_xml = tmp_path / "mis.launch"
+    launch_xml.write_text("""<launch>
+  <node pkg="fgddf_ros" type="mocap_sim_node" name="mocap_sim" output="screen">
+    <param name="scenario" value="{hw}"/> <param name="seed" type="int" value="3"/>
+    <param name="start_time" type="double" value="{start:.3f}"/> <param name="duration" type="double" value="{dur}"/>
+  </node>
+  <include file="{launch}/robot.launch"><arg name="robot" value="robot1"/> <arg name="config" value="{bad}"/>
+    <arg name="start_time" value="{start:.3f}"/> <arg name="output" value="screen"/></include>
+  <include file="{launch}/robot.launch"><arg name="robot" value="robot2"/> <arg name="config" value="{hw}"/>
+    <arg name="start_time" value="{start:.3f}"/> <arg name="output" value="screen"/></include>
+  <node pkg="rosbag" type="record" name="recorder" args="--lz4 -O {bag} {topics}"/>
+</launch>
+""".format(hw=HW, bad=bad, start=start, dur=duration, launch=LAUNCH, bag=bag_path, topics=topics))
+    diags = []
+    sub = rospy.Subscriber("/diagnostics", DiagnosticArray, diags.append, queue_size=200)
+    launch = processes.roslaunch(str(launch_xml), {}, env, os.path.join(d, "misconfigured.log"))
+    named = None
+    try:
+        while time.time() < start + duration + 1.5:
+            assert launch.alive(), launch.output()[-3000:]
+            if named is None:
+                for st in _status(diags, "robot2"):
+                    kv = {x.key: x.value for x in st.values}
+                    if kv.get("robot1/settings_mismatch", "none") != "none" and \
+                            "fusion_digest: differs in robots.robot1.sensors" in st.message:
+                        named = time.time()
+            time.sleep(0.2)
+    finally:
+        launch.stop()
+        sub.unregister()
+    assert named is not None and named - start <= 5.0, (named and named - start,
+                                                        [st.message for st in _status(diags, "robot2")][-5:])
+    bag = read_bag(bag_path)
+    last = bag.diagnostics["fgddf/robot2"]
+    assert int(last["robot1/rejected/over_ceiling"]) >= 1 and int(last["robot1/quarantines"]) >= 1, last
+    sc = scenario_of(bag)
+    errs = _t3_errors(sc, bag, bag.estimates["robot2"])
+    nees = [v[2] for k, v in errs.items() if v[0] - start > 2.0]
+    print("misconfigured teammate: named %.1f s after the start; robot2 T3 NEES %.2f (dim 2); %s"
+          % (named - start, np.mean(nees), {k: v for k, v in last.items() if k.startswith("robot1/")
+                                             and ("rejected" in k or "quarant" in k)}))
+    assert len(nees) > 50 and np.mean(nees) <= 2 * 2, np.mean(nees)
