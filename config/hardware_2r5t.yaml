@@ -83,7 +83,9 @@ filter:
 # Truth simulation (Monte Carlo, demo, motion-capture simulator).
 truth:
   # mocap_outliers: {radius: 1.5, prob: 1.0}  # mocap simulator: a target within radius [m] of a
-  #   robot is published at the robot (marker confusion); the clean truth goes to /mocap_truth
+  #   robot is published at the robot (marker confusion); the clean truth goes to /mocap_truth;
+  #   also start/duration [s after step 0], bodies [target bodies] and topic_prefix (confused poses
+  #   on that prefix only: one robot's fault, docs/ros.md "Motion-capture outliers")
   targets:
     motion: straight_then_turn   # drive straight, then turn right; repeat
     speed: 0.5                   # [m/s]

@@ -10,7 +10,9 @@ truth goes to ``/mocap_truth/<body>/pose`` for the evaluation.
 
 Private parameters: ``~scenario`` (required), ``~seed`` (int, 0), ``~start_time`` (float
 s, 0 = the next multiple of dt), ``~duration`` (float s, steps x dt of the scenario),
-``~topic_prefix`` (scenario's).
+``~topic_prefix`` (scenario's). With ``truth.mocap_outliers.topic_prefix`` the confused poses are
+published there and the scenario's prefix carries the clean ones (one robot's motion capture
+goes wrong, the others' does not).
 """
 import math
 
@@ -41,6 +43,9 @@ def main():
     bodies = [b for b, _, _ in fr.targets] + [b for b, _ in fr.robots]
     pubs = {b: rospy.Publisher("%s/%s/pose" % (prefix, b), PoseStamped, queue_size=10) for b in bodies}
     inject = sc.truth.mocap_outliers.radius > 0.0
+    alt = sc.truth.mocap_outliers.topic_prefix if inject else ""
+    # with truth.mocap_outliers.topic_prefix the confusions go there only; the scenario's prefix is clean
+    alt_pubs = {b: rospy.Publisher("%s/%s/pose" % (alt, b), PoseStamped, queue_size=10) for b in bodies} if alt else {}
     truth_pubs = {b: rospy.Publisher("%s/%s/pose" % (TRUTH_PREFIX, b), PoseStamped, queue_size=10)
                   for b in bodies} if inject else {}
     while rospy.get_rostime().to_sec() == 0 and not rospy.is_shutdown():
@@ -60,7 +65,11 @@ def main():
             break
         for b in bodies:
             yaw = None if fr.yaw[b] is None else float(fr.yaw[b][k])
-            pubs[b].publish(_pose(t, frame, fr.published[b][k], yaw))
+            if alt:
+                pubs[b].publish(_pose(t, frame, fr.truth[b][k], yaw))
+                alt_pubs[b].publish(_pose(t, frame, fr.published[b][k], yaw))
+            else:
+                pubs[b].publish(_pose(t, frame, fr.published[b][k], yaw))
             if inject:
                 truth_pubs[b].publish(_pose(t, frame, fr.truth[b][k], yaw))
         k += 1

@@ -519,8 +519,15 @@ def _truth(root):
                             % (outliers.jump_max, outliers.jump_min))
     on.done()
     mn, mo = _optional(node, "mocap_outliers"), MocapOutliers
+    bodies = mn.raw("bodies", default=[])
+    if not isinstance(bodies, list) or not all(isinstance(x, str) for x in bodies):
+        raise ScenarioError("truth.mocap_outliers.bodies", "expected a list of target body names")
     mocap = MocapOutliers(radius=mn.number("radius", default=mo.radius, low=0.0),
-                          prob=mn.number("prob", default=mo.prob, low=0.0, high=1.0))
+                          prob=mn.number("prob", default=mo.prob, low=0.0, high=1.0),
+                          start=mn.number("start", default=mo.start, low=0.0),
+                          duration=mn.number("duration", default=mo.duration, low=0.0),
+                          bodies=tuple(bodies),
+                          topic_prefix=mn.string("topic_prefix", default=mo.topic_prefix))
     mn.done()
     node.done()
     return TruthSettings(targets=targets, robots=robots, outliers=outliers, mocap_outliers=mocap)

@@ -170,10 +170,18 @@ class MocapOutliers:
     target is within ``radius`` [m] of a robot body, each of its published poses is, with
     probability ``prob``, the robot's position instead (the system takes the robot's markers for
     the target's, as in the paper's hardware runs). ``radius`` 0 (default) turns them off. The
-    simulator also publishes the clean truth (docs/ros.md, "Motion-capture outliers")."""
+    simulator also publishes the clean truth (docs/ros.md, "Motion-capture outliers").
+    ``start`` and ``duration`` [s after step 0] limit the confusions to a window (``duration`` 0:
+    no end); ``bodies`` to some target bodies (empty: all). With ``topic_prefix`` set the confused
+    poses go to that prefix only and the scenario's prefix stays clean, so that one robot's Vicon
+    node (``vicon_prefix:=``) sees them and the others do not."""
 
     radius: float = 0.0
     prob: float = 1.0
+    start: float = 0.0
+    duration: float = 0.0
+    bodies: Tuple[str, ...] = ()
+    topic_prefix: str = ""
 
 
 @dataclass(frozen=True)

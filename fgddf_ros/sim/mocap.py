@@ -58,6 +58,8 @@ def mocap_frames(sc, rec):
     truth, published, yaw, outlier = {}, {}, {}, {}
     u = np.random.default_rng([int(rec.seed), MOCAP_OUTLIER_STREAM]).random((steps, len(targets)))
     rxy = np.array([p for _, p in robots], dtype=float).reshape(-1, 2)
+    t = np.arange(steps) * sc.dt   # time after step 0 of each frame
+    window = (t >= cfg.start - 1e-9) & ((t < cfg.start + cfg.duration - 1e-9) if cfg.duration > 0 else True)
     for j, (b, v, pos) in enumerate(targets):
         x = rec.truth[v]
         xy = x[:, pos].astype(float)
@@ -67,7 +69,9 @@ def mocap_frames(sc, rec):
         if cfg.radius > 0.0 and len(rxy):
             d = np.linalg.norm(xy[:, None, :] - rxy[None, :, :], axis=2)   # (steps, robots)
             near = d.argmin(axis=1)
-            flag = (d[np.arange(steps), near] <= cfg.radius) & (u[:, j] < cfg.prob)
+            flag = (d[np.arange(steps), near] <= cfg.radius) & (u[:, j] < cfg.prob) & window
+            if cfg.bodies and b not in cfg.bodies:
+                flag[:] = False
             pub[flag] = rxy[near[flag]]
         published[b], outlier[b] = pub, flag
     for b, p in robots:

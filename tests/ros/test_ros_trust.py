@@ -209,3 +209,98 @@ def test_a_teammate_whose_config_is_not_the_teams_is_named_and_bounded(ros_maste
           % (named - start, np.mean(nees), {k: v for k, v in last.items() if k.startswith("robot1/")
                                              and ("rejected" in k or "quarant" in k)}))
     assert len(nees) > 50 and np.mean(nees) <= 2 * 2, np.mean(nees)
+
+
+def test_a_teammate_whose_motion_capture_confuses_a_target_recovers(ros_master, rospy_node, tmp_path):
+    """For 5 s robot1's motion capture (its own prefix) puts target3 at a robot's position; robot2's
+    is clean. The reference is the same team offline on the same measurements with the confusion
+    taken out (value - confused pose + true pose: the bias and the seeded noise stay): robot2's
+    T3 error stays within 3x the reference's during the fault and 1.5x from 5 s after; robot1 is
+    back within 1.5x from 5 s after too."""
+    from fgddf_ros.engine import Measurement
+    from fgddf_ros.runtime.robot import RobotRuntime
+    from fgddf_ros.scenario.loader import load_scenario
+    from fgddf_ros.sim.mocap import mocap_frames
+    from fgddf_ros.sim.recording import Recording, simulate
+    from fgddf_ros.sim.team import run_team
+    env, d = ros_master
+    fault, duration, seed = (3.0, 8.0), 16.0, 4
+    raw = yaml.safe_load(open(HW))
+    raw.setdefault("truth", {})["mocap_outliers"] = {"radius": 100.0, "prob": 1.0, "start": fault[0],
+                                                     "duration": fault[1] - fault[0], "bodies": ["target3"],
+                                                     "topic_prefix": "/vrpn_confused"}
+    cfg = tmp_path / "hardware_2r5t_confused.yaml"
+    cfg.write_text(yaml.safe_dump(raw))
+    sc = load_scenario(str(cfg))
+    start = math.ceil((time.time() + default_warmup(2)) / 0.1) * 0.1
+    bag_path = os.path.join(d, "confused.bag")
+    bodies = ["target%d" % i for i in range(1, 6)] + ["jackal1", "jackal2"]
+    topics = " ".join("/robot%d/%s" % (i, t) for i in (1, 2) for t in ("estimate", "settings", "measurements",
+                                                                       "estimate_local")) \
+        + " /diagnostics " + " ".join("%s/%s/pose" % (p, b) for p in ("/vrpn_client_node", "/mocap_truth")
+                                      for b in bodies)
+    launch_xml = tmp_path / "confused.launch"
+    launch_xml.write_text("""<launch>
+  <node pkg="fgddf_ros" type="mocap_sim_node" name="mocap_sim" output="screen">
+    <param name="scenario" value="{cfg}"/> <param name="seed" type="int" value="{seed}"/>
+    <param name="start_time" type="double" value="{start:.3f}"/> <param name="duration" type="double" value="{dur}"/>
+  </node>
+  <include file="{launch}/robot.launch"><arg name="robot" value="robot1"/> <arg name="config" value="{cfg}"/>
+    <arg name="start_time" value="{start:.3f}"/> <arg name="output" value="screen"/> <arg name="seed" value="{seed}"/>
+    <arg name="vicon_prefix" value="/vrpn_confused"/></include>
+  <include file="{launch}/robot.launch"><arg name="robot" value="robot2"/> <arg name="config" value="{cfg}"/>
+    <arg name="start_time" value="{start:.3f}"/> <arg name="output" value="screen"/> <arg name="seed" value="{seed}"/></include>
+  <node pkg="rosbag" type="record" name="recorder" args="--lz4 -O {bag} {topics}"/>
+</launch>
+""".format(cfg=cfg, seed=seed, start=start, dur=duration, launch=LAUNCH, bag=bag_path, topics=topics))
+    launch = processes.roslaunch(str(launch_xml), {}, env, os.path.join(d, "confused.log"))
+    try:
+        while time.time() < start + duration + 1.5:
+            assert launch.alive(), launch.output()[-3000:]
+            time.sleep(0.2)
+    finally:
+        launch.stop()
+    bag = read_bag(bag_path)
+    steps = int(round(duration / sc.dt))
+    frames = mocap_frames(sc, simulate(sc, seed, steps=steps + 1))
+    assert frames.outlier["target3"].sum() >= 40 and not frames.outlier["target1"].any()
+    # the reference's inputs: every measurement the Vicon nodes sent, the confusion taken out
+    T3 = sc.variable("T3")
+    meas = {r: [[] for _ in range(steps)] for r in sc.robots}
+    for r in sc.robots:
+        rt = RobotRuntime(sc, r, start_time=start)
+        for m in bag.measurements[r]:
+            k = int(math.ceil((m.stamp - start) / sc.dt - 1e-6))
+            if not 1 <= k <= steps:
+                continue
+            value = np.array(m.value, dtype=float)
+            if r == "robot1" and "T3" in m.variables and m.sensor == "biased_position":
+                value = value - frames.published["target3"][k] + frames.truth["target3"][k]
+            meas[r][k - 1].append(rt.measurement(m.sensor, m.variables, m.landmark, value, m.cov))
+    ref = run_team(sc, Recording(sc, seed, {}, [None] * steps, meas), trust=True, rule="hs_cf",
+                   nis=sc.integrity.nis, consistency=sc.integrity.consistency)
+    pos = list(sc.specs[T3].position)
+
+    def errors(robot):
+        got, want = {}, {}
+        for e in bag.estimates[robot]:
+            if 1 <= e.step <= steps and e.mean is not None:
+                got[e.step] = float(np.linalg.norm(e.mean[e.block("T3")][pos] - frames.truth["target3"][e.step]))
+                want[e.step] = float(np.linalg.norm(ref.means[robot][T3][e.step - 1][pos]
+                                                    - frames.truth["target3"][e.step]))
+        return got, want
+
+    def worst(series, t0, t1):
+        vals = [v for k, v in series.items() if t0 <= k * sc.dt < t1]
+        assert len(vals) >= 10 * (t1 - t0) - 5, (t0, t1, len(vals))
+        return max(vals)
+    figures = {}
+    for robot in ("robot2", "robot1"):
+        got, want = errors(robot)
+        figures[robot] = (worst(got, *fault), worst(want, *fault), worst(got, fault[1] + 5.0, duration),
+                          worst(want, fault[1] + 5.0, duration))
+    print("mocap confusion (robot1's T3, 5 s): robot2 max error %.2f m (clean %.2f), from 5 s after %.2f (clean %.2f);"
+          " robot1 %.2f (clean %.2f), from 5 s after %.2f (clean %.2f)" % (figures["robot2"] + figures["robot1"]))
+    r2, r1 = figures["robot2"], figures["robot1"]
+    assert r2[0] <= 3.0 * r2[1] and r2[2] <= 1.5 * r2[3], figures
+    assert r1[2] <= 1.5 * r1[3], figures
