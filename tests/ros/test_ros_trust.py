@@ -253,15 +253,35 @@ def test_a_teammate_whose_motion_capture_confuses_a_target_recovers(ros_master, 
   <node pkg="rosbag" type="record" name="recorder" args="--lz4 -O {bag} {topics}"/>
 </launch>
 """.format(cfg=cfg, seed=seed, start=start, dur=duration, launch=LAUNCH, bag=bag_path, topics=topics))
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+    rospy = rospy_node
+    diags = []
+    sub = rospy.Subscriber("/diagnostics", DiagnosticArray, diags.append, queue_size=200)
+    garbage = rospy.Publisher("/vrpn_client_node/target4/pose", PoseStamped, queue_size=50)   # a foreign node (robot2 measures T4)
     launch = processes.roslaunch(str(launch_xml), {}, env, os.path.join(d, "confused.log"))
+    n_garbage = 0
     try:
         while time.time() < start + duration + 1.5:
             assert launch.alive(), launch.output()[-3000:]
+            if time.time() > start + 1.0 and n_garbage < 20:
+                bad = PoseStamped()
+                bad.header.stamp = rospy.Time.from_sec(time.time())
+                bad.pose.position.x = float("nan")
+                garbage.publish(bad)
+                n_garbage += 1
             time.sleep(0.2)
     finally:
         launch.stop()
+        sub.unregister()
+        garbage.unregister()
     bag = read_bag(bag_path)
     steps = int(round(duration / sc.dt))
+    # the Vicon node's rejections are on /diagnostics, per reason
+    vicon = [st for arr in diags for st in arr.status if st.name == "fgddf_vicon/robot2"]
+    assert vicon and int({kv.key: kv.value for kv in vicon[-1].values}.get("rejected/non_finite", -1)) == n_garbage, \
+        (n_garbage, [(st.level, st.message, [(kv.key, kv.value) for kv in st.values]) for st in vicon[-3:]])
+    assert any(st.level == 1 for st in vicon)
     frames = mocap_frames(sc, simulate(sc, seed, steps=steps + 1))
     assert frames.outlier["target3"].sum() >= 40 and not frames.outlier["target1"].any()
     # the reference's inputs: every measurement the Vicon nodes sent, the confusion taken out

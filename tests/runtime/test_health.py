@@ -1,0 +1,77 @@
+"""What the trust checks make a robot's status say (fgddf_ros.runtime.health), on the diagnostics
+of real runtimes: a replayed message, a quarantined neighbour, a lock-in."""
+import os
+
+import numpy as np
+
+from fgddf_ros.engine import FusionMessage
+from fgddf_ros.runtime.health import LOCKIN_ERROR_SHARE, trust_health
+from fgddf_ros.runtime.robot import RobotRuntime
+from fgddf_ros.scenario.loader import load_scenario
+from fgddf_ros.sim.recording import simulate
+
+from conftest import CONFIG
+
+HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
+
+
+def _team(sc, steps):
+    """robot1 and robot2 on an ideal clock for ``steps`` steps; returns them and the last messages."""
+    rec = simulate(sc, 2, steps=steps)
+    rts = {r: RobotRuntime(sc, r) for r in ("robot1", "robot2")}
+    last = {}
+    for k in range(1, steps + 1):
+        out = {}
+        for r, rt in rts.items():
+            for m in rec.measurements[r][k - 1]:
+                rt.queue_measurement(rt.step_time(k), r + "/sim", k, m)
+            out[r], _ = rt.tick(rt.step_time(k) + rt.latency)
+        for r, msgs in out.items():
+            for m in msgs:
+                rts[m.recipient].on_fusion_message(m, rts[m.recipient].step_time(k) + 0.01)
+                last[m.recipient] = m
+    return rts, last
+
+
+def test_a_clean_team_is_ok_and_a_replayed_message_warns():
+    sc = load_scenario(HW)
+    rts, last = _team(sc, 20)
+    state = {}
+    values, errors, warnings = trust_health(rts["robot2"].diagnostics(), sc.dt, state)
+    assert errors == [] and warnings == []
+    assert dict(values)["robot1/quarantined"] == "no" and dict(values)["reinitializations"] == 0
+    rt = rts["robot2"]
+    rt.on_fusion_message(last["robot2"], rt.step_time(20) + 0.02)   # the same message again
+    _, errors, warnings = trust_health(rt.diagnostics(), sc.dt, state)
+    assert errors == [] and len(warnings) == 1 and "1 duplicate" in warnings[0] and "robot1" in warnings[0]
+    _, _, warnings = trust_health(rt.diagnostics(), sc.dt, state)
+    assert warnings == []   # per period: nothing new
+
+
+def test_a_quarantined_neighbour_warns_by_name_and_a_lock_in_is_an_error():
+    sc = load_scenario(HW)
+    rts, last = _team(sc, 20)
+    rt = rts["robot2"]
+    T3 = sc.variable("T3")
+    state = {}
+    trust_health(rt.diagnostics(), sc.dt, state)
+    rt.tick(rt.step_time(21) + rt.latency)   # step 21, nothing from robot1 yet
+    for i in range(3):   # three forgeries over the ceiling (the link's trust failures)
+        L = np.eye(4) * 1e4
+        m = FusionMessage("robot1", "robot2", rt.agent.step, "hs_cf", (T3,), L.dot(np.zeros(4)), L, seq=100 + i)
+        ack = rt.on_fusion_message(m, rt.step_time(21) + 0.02)
+        assert not ack.fused and ack.reason == "over_ceiling"
+    values, errors, warnings = trust_health(rt.diagnostics(), sc.dt, state)
+    assert dict(values)["robot1/quarantined"] == "%.1f s" % sc.integrity.quarantine_time
+    assert any(w.startswith("robot1 quarantined for 5.0 s more after repeated over_ceiling") for w in warnings), warnings
+    assert errors == []
+    # the lock-in signal: most of T3's own measurements gated in the recent steps
+    mon = rt.agent.monitor
+    mon.history[T3].extend([True] * 4)
+    assert mon.share(T3) >= LOCKIN_ERROR_SHARE
+    _, errors, _ = trust_health(rt.diagnostics(), sc.dt, state)
+    assert len(errors) == 1 and "own measurements disagree with the estimate of T3" in errors[0]
+    rt.agent.predict()   # the measurement phase of the next step
+    rt.agent.reinitialize([T3])
+    _, errors, _ = trust_health(rt.diagnostics(), sc.dt, state)
+    assert any("re-initialised T3" in e for e in errors), errors
