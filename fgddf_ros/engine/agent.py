@@ -911,6 +911,8 @@ class Agent:
             ceiling = self.ceilings.get(v)
             if ceiling is None:
                 continue
+            if ceiling.within(M, step, margin):
+                continue
             x = ceiling.excess(M, step)
             if not x <= margin:
                 self._distrust(sender, link, "over_ceiling", "%sinformation on %s is %.3g times the team's "

@@ -26,6 +26,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from .errors import InputError
+from .linalg import potrf
 
 #: the rejection reasons a :class:`LinkTrust` counts as failures of the neighbour
 TRUST_FAILURES = ("over_ceiling", "inconsistent", "inconsistent_window")
@@ -122,6 +123,13 @@ class InformationCeiling:
                 self._converged = True
             self._Y.append(Yn)
         return self._Y[min(k, len(self._Y) - 1)]
+
+    def within(self, M, step, margin):
+        """Whether ``M`` claims at most ``margin`` times the ceiling in every direction:
+        :math:`\\text{margin}\\,Y_k - M \\succ 0`, by one Cholesky factorisation (the cheap test
+        of every message; :meth:`excess` says by how much when it fails)."""
+        _, info = potrf(margin * self.at(step) - M, lower=1, clean=0)
+        return info == 0
 
     def excess(self, M, step):
         """The largest generalized eigenvalue :math:`\\max_u u^T M u / u^T Y_k u` of a claimed
