@@ -238,3 +238,12 @@ def test_a_misconfigured_teammate_is_bounded(sc):
     assert nees(new) <= 2 * 4
     t = new.diagnostics["robot2"]["trust"]["links"]["robot1"]
     assert t["quarantines"] >= 1 and t["failures"]["over_ceiling"] >= 1
+
+
+def test_a_clean_team_never_quarantines_nor_re_initialises():
+    """Clean runs with the nodes' gates at p = 1 and 0.5: no trust failure, and the estimates are
+    those of the same runs without the checks (RMSE ratio 1 to 1e-12)."""
+    from fgddf_ros.programs.trustbench import false_alarms
+    for prob in (1.0, 0.5):
+        q, r, rejected, ratio = false_alarms(os.path.join(CONFIG, "hardware_4r7t.yaml"), 2, prob, seed=40)
+        assert (q, r, rejected) == (0, 0, {}) and abs(ratio - 1.0) < 1e-12, (prob, q, r, rejected, ratio)
