@@ -356,6 +356,7 @@ class Agent:
         self.rejected_unknown = dict.fromkeys(REJECT_REASONS, 0)
         self.gated = {}    # measurement model name -> measurements left out by gate_measurements
         self._fused_now = set()   # neighbours fused in the current step
+        self._last_nis = []       # NIS of the measurements _nis_pass looked at last (None: nonlinear)
         self.trust = trust
         self.ceilings = {v: c for v, c in (ceilings or {}).items() if v in self.scope} \
             if trust is not None and trust.ceiling_margin else {}
@@ -597,6 +598,9 @@ class Agent:
             if locked:
                 self.reinitialize(locked)
                 passed = self._nis_pass(measurements, confidence)
+            self.monitor.record_nis(sum(e for e, ok in zip(self._last_nis, passed) if ok and e is not None),
+                                    sum(m.model.dim for m, e, ok in zip(measurements, self._last_nis, passed)
+                                        if ok and e is not None))
         kept = []
         for m, ok in zip(measurements, passed):
             if not ok:
@@ -607,9 +611,10 @@ class Agent:
 
     def _nis_pass(self, measurements, confidence):
         """Per measurement, whether it passes the NIS gate (nonlinear models always pass)."""
-        out = []
+        out, self._last_nis = [], []
         for m in measurements:
             e = self.filter.nis(m)
+            self._last_nis.append(e)
             out.append(e is None or e <= self.gates.nis_threshold(m.model.dim, confidence))
         return out
 
@@ -1072,7 +1077,8 @@ class Agent:
         return {"links": {nb: l.trust.snapshot(step) for nb, l in self.links.items()},
                 "reinitializations": self.reinitializations,
                 "reinitialized": [(k, list(names)) for k, names in self.reinitialized[-5:]],
-                "gated_share": {v.name: self.monitor.share(v) for v in self.scope if self.monitor.share(v) > 0}}
+                "gated_share": {v.name: self.monitor.share(v) for v in self.scope if self.monitor.share(v) > 0},
+                "own_nis": self.monitor.nis_excess(lambda n: chi2_quantile(self.trust.window_confidence, n))}
 
 
 def centralized(prior, dynamics, name="centralized", filter_options=None):

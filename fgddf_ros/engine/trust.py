@@ -234,6 +234,22 @@ class OwnDataMonitor:
     def __init__(self, settings):
         self.settings = settings
         self.history = {}   # Variable -> deque of bool (a measurement of it gated in that step)
+        self.nis = deque(maxlen=max(1, settings.consistency_window))   # (sum of NIS, sum of dims) per step
+
+    def record_nis(self, total, dims):
+        """Keep one step's sum of own normalized innovations (of the measurements the gate passed)."""
+        if dims and self.settings.consistency_window > 0:
+            self.nis.append((total, dims))
+
+    def nis_excess(self, threshold_of):
+        """``(sum, dof)`` of the own normalized innovations of the last ``consistency_window`` steps
+        when they exceed :math:`\\chi^2_{\\text{dof}}` (``threshold_of(dof)``), else None: the robot's own
+        R or Q is too small for its data (the window test of §12.2 on its own measurements)."""
+        if len(self.nis) < self.nis.maxlen:
+            return None
+        total = sum(t for t, _ in self.nis)
+        dof = sum(d for _, d in self.nis)
+        return (total, dof) if total > threshold_of(dof) else None
 
     def record(self, measured, gated):
         """Note one step: ``measured`` the variables of the step's measurements, ``gated`` those of

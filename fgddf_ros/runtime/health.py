@@ -7,6 +7,8 @@ into key/value pairs and the problems a status must show:
   :class:`~fgddf_ros.engine.trust.OwnDataMonitor`: most of a variable's own measurements gated
   in at least :data:`LOCKIN_ERROR_SHARE` of the recent steps), and in the period of a
   re-initialisation;
+* WARN while the robot's own normalized innovations over the last ``consistency_window`` steps
+  exceed their chi-square quantile (its own R or Q is too small for its data);
 * WARN while a neighbour is quarantined (named, with the reason and the time left), and for
   traffic that looks replayed: a duplicate (a second message of a step and link, which no node
   sends) or more than :data:`STALE_WARN` stale messages of a link in one period.
@@ -62,6 +64,11 @@ def trust_health(d, dt, previous):
     if bad:
         errors.append("own measurements disagree with the estimate of %s (gated in %s of recent steps)"
                       % (", ".join(bad), ", ".join("%.0f%%" % (100 * shares[v]) for v in bad)))
+    own = t.get("own_nis")
+    values.append(("own_nis", "ok" if own is None else "%.1f for %d dims" % tuple(own)))
+    if own is not None:
+        warnings.append("own measurements' innovations too large over the recent steps (NIS %.1f for %d dims): "
+                        "this robot's R or Q may be too small for its sensors" % tuple(own))
     if increase("reinitializations", t["reinitializations"]) > 0 and last is not None:
         errors.append("re-initialised %s after a lock-in (own measurements gated persistently); links "
                       "sharing them restart by intersection" % ", ".join(last[1]))

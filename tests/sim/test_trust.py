@@ -247,3 +247,28 @@ def test_a_clean_team_never_quarantines_nor_re_initialises():
     for prob in (1.0, 0.5):
         q, r, rejected, ratio = false_alarms(os.path.join(CONFIG, "hardware_4r7t.yaml"), 2, prob, seed=40)
         assert (q, r, rejected) == (0, 0, {}) and abs(ratio - 1.0) < 1e-12, (prob, q, r, rejected, ratio)
+
+
+def test_a_robot_whose_own_r_is_too_small_is_told_so_by_its_own_innovations(sc):
+    """robot1 believes an R 100 times too small for its sensors (the data have the scenario's noise):
+    the window test of its own normalized innovations fires; with the right R it does not."""
+    rec = simulate(sc, 11, steps=60)
+    cache = {}
+
+    def conv(m):
+        mm = cache.get(m.model)
+        if mm is None:
+            mm = cache[m.model] = LinearMeasurement(list(zip(m.model.variables, m.model.H_blocks)), m.model.R / 100.0,
+                                                    name=m.model.name)
+        return Measurement(mm, m.value)
+    verdicts = {}
+    for name, wrong in (("right", False), ("wrong", True)):
+        a = sc.make_agent("robot1", rule="isolated")
+        fired = 0
+        for k in range(60):
+            a.predict()
+            ms = rec.measurements["robot1"][k]
+            a.update(a.gate_measurements([conv(m) for m in ms] if wrong else ms, 0.999999))
+            fired += a.trust_state()["own_nis"] is not None
+        verdicts[name] = fired
+    assert verdicts["right"] == 0 and verdicts["wrong"] >= 30, verdicts
