@@ -170,3 +170,21 @@ def incomplete_measurement_steps(bag, sc):
         first, last = min(recs), max(recs)
         out += [(r, k) for k, e in recs.items() if first < k < last and len(e.measurements) < len(sc.robots[r].sensors)]
     return sorted(out, key=lambda x: x[1])
+
+
+def aggregator_leaves(config, status_name):
+    """The analyzer paths of a diagnostic_aggregator ``analyzers:`` config that take a status of
+    this name, by the GenericAnalyzer rules (``startswith``, ``contains``, ``name``: any match)."""
+    out = []
+
+    def walk(analyzers, prefix):
+        for a in analyzers.values():
+            path = prefix + "/" + a["path"]
+            if a["type"].endswith("AnalyzerGroup"):
+                walk(a.get("analyzers", {}), path)
+                continue
+            if any(status_name.startswith(s) for s in a.get("startswith", [])) or \
+                    any(c in status_name for c in a.get("contains", [])) or status_name in a.get("name", []):
+                out.append(path)
+    walk(config["analyzers"], "")
+    return out

@@ -15,14 +15,14 @@ ROS_DEBS=(ros-core-dev python3-rospy python3-roslaunch python3-rosbag catkin pyt
           python3-rosunit python3-rosgraph ros-message-generation ros-message-runtime
           ros-std-msgs ros-geometry-msgs ros-visualization-msgs ros-diagnostic-msgs
           python3-std-msgs python3-geometry-msgs python3-visualization-msgs
-          python3-diagnostic-msgs python3-genpy python3-genmsg rosbash)
+          python3-diagnostic-msgs python3-diagnostic-updater python3-genpy python3-genmsg rosbash)
 # Optional, for the multi-host test (network namespaces with packet loss) and the live-view test
 # (rviz under Xvfb, screenshots with xwd); those tests skip without them. Installed when this runs
 # as root or with sudo, otherwise only named.
 TEST_DEBS=(nftables iproute2 rviz xvfb x11-apps)
 # On a Jackal (ROS Noetic from packages.ros.org) these ROS packages provide the same:
 NOETIC_PKGS=(ros_comm rospy roslaunch rosbag rostest message_generation message_runtime
-             std_msgs geometry_msgs visualization_msgs diagnostic_msgs)
+             std_msgs geometry_msgs visualization_msgs diagnostic_msgs diagnostic_updater)
 
 installed() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q "install ok installed"; }
 

@@ -11,6 +11,7 @@ import yaml
 
 from ..engine.errors import FgddfError
 from ..runtime import wire
+from ..runtime.health import status_key
 from ..scenario.spec import TRUTH_PREFIX
 
 FGDDF_TYPES = ("fgddf_ros/msg/Estimate", "fgddf_ros/msg/FusionMessage", "fgddf_ros/msg/FusionAck",
@@ -193,6 +194,7 @@ def _collect(out, topic, msgtype, m, received=None):
         if not hist or hist[-1].get("incarnation") != st.get("incarnation"):
             hist.append(st)
     elif msgtype == "diagnostic_msgs/msg/DiagnosticArray":
-        for st in m.status:
-            out.diagnostics[st.name] = {kv.key: kv.value for kv in st.values}
-            out.diagnostic_levels.setdefault(st.name, []).append((stamp(m.header), int(st.level), st.message))
+        for st in m.status:   # by runtime.health.status_key: the same keys before and after diagnostic_updater
+            key = status_key(st.name, st.hardware_id)
+            out.diagnostics[key] = {kv.key: kv.value for kv in st.values}
+            out.diagnostic_levels.setdefault(key, []).append((stamp(m.header), int(st.level), st.message))

@@ -70,7 +70,9 @@ every neighbour's message of the step is in and every own one acked, at the late
 is processed),
 ``settings`` (std_msgs/String, latched YAML: the effective settings and the scenario),
 ``targets/<variable>`` (geometry_msgs/PoseWithCovarianceStamped), ``ellipses``
-(visualization_msgs/MarkerArray, 2-sigma) and ``/diagnostics``.
+(visualization_msgs/MarkerArray, 2-sigma) and ``/diagnostics`` through diagnostic_updater:
+``<node>: status`` (the robot: counters, trust, problems), ``<node>: link <peer>`` (one per
+neighbour) and ``<node>: step rate`` (its frequency check against 1/dt, from the first step on).
 """
 import os
 import signal
@@ -80,7 +82,8 @@ import time
 import numpy as np
 import rospy
 import yaml
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import diagnostic_updater
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point, PoseWithCovarianceStamped
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
@@ -176,7 +179,19 @@ class FusionNode:
             self.lock.acquire()
         self.pub_est = rospy.Publisher("estimate", EstimateMsg, queue_size=20)
         self.pub_ell = rospy.Publisher("ellipses", MarkerArray, queue_size=5)
-        self.pub_diag = rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=5)
+        # /diagnostics through ROS's own diagnostic_updater: the standard statuses and frequency check
+        # that rqt_robot_monitor and diagnostic_aggregator expect (config/diagnostics_analyzers.yaml)
+        self.updater = diagnostic_updater.Updater()
+        self.updater.setHardwareID(robot)
+        self._last = (DiagnosticStatus.OK, "starting", [], {nb: (DiagnosticStatus.OK, "starting", [])
+                                                             for nb in self.rt.agent.links})
+        self.updater.add("status", lambda st: self._fill(st, lambda: self._last[:3]))
+        for nb in sorted(self.rt.agent.links):
+            self.updater.add("link %s" % nb, lambda st, nb=nb: self._fill(st, lambda: self._last[3][nb]))
+        rate = 1.0 / sc.dt
+        self.step_rate = diagnostic_updater.FrequencyStatus(
+            diagnostic_updater.FrequencyStatusParam({"min": rate, "max": rate}, 0.1, 10), "step rate")
+        self.rate_checked = False   # the check starts with the first step (not while waiting for step 0)
         self.pub_local = rospy.Publisher("estimate_local", EstimateMsg, queue_size=50)
         self.pub_targets = {v: rospy.Publisher("targets/%s" % v.name, PoseWithCovarianceStamped, queue_size=5)
                             for v in self.rt.agent.scope if v.kind.value == "target"}
@@ -443,10 +458,11 @@ class FusionNode:
         m.text = name
         return m
 
-    def publish_diagnostics(self):
+    def _diagnostics(self):
+        """``(level, message, values, links)`` of the robot's status now, ``links`` the same per
+        neighbour (``{peer: (level, message, values)}``); runs once per period."""
         with self.lock:
             d = self.rt.diagnostics()
-        st = DiagnosticStatus(name="fgddf/%s" % self.robot, hardware_id=self.robot)
         kv = [("step", d["step"]), ("rule", d["rule"]), ("conservative", d["conservative"]),
               ("lambda", "%.6f" % d["lambda"]), ("unknown_sender", d["unknown_sender"]),
               ("steps_without_fusion", d["steps_without_fusion"]), ("catchups", self.catchups),
@@ -455,35 +471,61 @@ class FusionNode:
         kv += [("measurements/%s" % k, v) for k, v in sorted(d["measurements"].items())]
         problems, error = self._problems(d), False
         tvals, terrors, twarnings = trust_health(d, self.sc.dt, self.trust_state)
-        kv += tvals
         if terrors:
             error = True
-        problems = terrors + problems + twarnings
+        problems = [(None, e) for e in terrors] + problems + twarnings
+        per_link = {nb: [] for nb in d["links_runtime"]}
+        for k, v in tvals:   # trust values of a link ("<peer>/...") go with the link too
+            peer = k.split("/", 1)[0]
+            if peer in per_link:
+                per_link[peer].append((k, v))
         for nb, c in d["links_runtime"].items():
+            lk = per_link[nb]
             for k, v in c.items():
                 if k == "rejected_reasons":
-                    kv += [("%s/rejected/%s" % (nb, r), n) for r, n in sorted(v.items())]
+                    lk += [("%s/rejected/%s" % (nb, r), n) for r, n in sorted(v.items())]
                 elif k == "last_age":
-                    kv.append(("%s/last_age" % nb, "none" if v is None else "%.3f" % v))
+                    lk.append(("%s/last_age" % nb, "none" if v is None else "%.3f" % v))
                 else:
-                    kv.append(("%s/%s" % (nb, k), v))
+                    lk.append(("%s/%s" % (nb, k), v))
             om = d["links"][nb]["omega"]
-            kv.append(("%s/omega" % nb, "none" if om is None else "%.6f" % om))
-            kv.append(("%s/settings_mismatch" % nb, ", ".join(x.split(":")[0] for x in self.peer_mismatch.get(nb, []))
+            lk.append(("%s/omega" % nb, "none" if om is None else "%.6f" % om))
+            lk.append(("%s/settings_mismatch" % nb, ", ".join(x.split(":")[0] for x in self.peer_mismatch.get(nb, []))
                        or "none"))
+        for k, v in tvals:
+            if k.split("/", 1)[0] not in per_link:
+                kv.append((k, v))
+        for nb in sorted(per_link):
+            kv += per_link[nb]
         with self.lock:
             mu, cov = self.rt.agent.moments(copy=False)
             finite = bool(np.isfinite(mu).all() and np.isfinite(cov).all())
         if not finite:
-            problems.insert(0, "non-finite estimate")
+            problems.insert(0, (None, "non-finite estimate"))
             error = True
-        st.values = [KeyValue(str(k), str(v)) for k, v in kv]
-        st.level = DiagnosticStatus.ERROR if error else (DiagnosticStatus.WARN if problems else DiagnosticStatus.OK)
-        st.message = "step %d" % d["step"] + (": " + "; ".join(problems) if problems else "")
-        arr = DiagnosticArray()
-        arr.header.stamp = rospy.Time.now()
-        arr.status = [st]
-        self.pub_diag.publish(arr)
+        texts = [t for _, t in problems]
+        level = DiagnosticStatus.ERROR if error else (DiagnosticStatus.WARN if problems else DiagnosticStatus.OK)
+        links = {}
+        for nb, lk in per_link.items():
+            mine = [t for peer, t in problems if peer == nb]
+            links[nb] = (DiagnosticStatus.WARN if mine else DiagnosticStatus.OK,
+                         "; ".join(mine) if mine else "step %d" % d["step"], lk)
+        return level, "step %d" % d["step"] + (": " + "; ".join(texts) if texts else ""), kv, links
+
+    def _fill(self, stat, part):
+        """A diagnostic_updater task: the status ``part`` of the last :meth:`_diagnostics`."""
+        level, message, values = part()
+        stat.summary(level, message)
+        for k, v in values:
+            stat.add(str(k), str(v))
+        return stat
+
+    def publish_diagnostics(self):
+        """The robot's statuses on ``/diagnostics`` through diagnostic_updater (docs/ros.md,
+        "Diagnostics"): ``<node>: status`` (the whole robot), ``<node>: link <peer>`` (one per
+        neighbour) and ``<node>: step rate`` (the standard frequency check of the processed steps)."""
+        self._last = self._diagnostics()
+        self.updater.force_update()
 
     #: rejections per diagnostics period above which the status is WARN
     REJECTION_RATE_WARN = 5
@@ -491,7 +533,8 @@ class FusionNode:
     def _problems(self, d):
         """What is wrong since the last diagnostics: links that fused nothing for more than 1 s,
         rejections above REJECTION_RATE_WARN per period, unauthenticated traffic, channel-filter
-        desyncs (a positive ack after its step). Runs once per period (publish_diagnostics)."""
+        desyncs (a positive ack after its step), as ``(peer, text)`` (``peer`` None: the robot itself).
+        Runs once per period (publish_diagnostics)."""
         now = self.now()
         out = []
 
@@ -506,25 +549,25 @@ class FusionNode:
                 self.diag_state[(nb, "since")] = now
             quiet = now - self.diag_state[(nb, "since")]
             if self.rt.agent.rule.communicates and self.rt.agent.step > 0 and quiet > 1.0:
-                out.append("link %s fused nothing for %.1f s" % (nb, quiet))
+                out.append((nb, "link %s fused nothing for %.1f s" % (nb, quiet)))
             n = increase((nb, "rejected"), c["rejected"] - unauth)
             if n > self.REJECTION_RATE_WARN:
-                out.append("%d rejected from %s" % (n, nb))
+                out.append((nb, "%d rejected from %s" % (n, nb)))
             n = increase((nb, "unauthenticated"), unauth)
             if n > 0:
-                out.append("%d unauthenticated as %s" % (n, nb))
+                out.append((nb, "%d unauthenticated as %s" % (n, nb)))
             n = increase((nb, "missing"), c["missing"])
             if n > 0:
-                out.append("%d messages from %s missing (lost, or dropped by a full subscriber queue)" % (n, nb))
+                out.append((nb, "%d messages from %s missing (lost, or dropped by a full subscriber queue)" % (n, nb)))
             n = increase((nb, "desync"), c["late_ack_fused"])
             if n > 0:
-                out.append("%d positive acks from %s arrived after their step" % (n, nb))
+                out.append((nb, "%d positive acks from %s arrived after their step" % (n, nb)))
         for nb, diff in sorted(self.peer_mismatch.items()):
             if diff:
-                out.append("settings of %s differ: %s" % (nb, "; ".join(diff)))
+                out.append((nb, "settings of %s differ: %s" % (nb, "; ".join(diff))))
         n = increase("measurements_missing", d["measurements"].get("missing", 0))
         if n > 0:
-            out.append("%d measurements missing (lost, or dropped by a full subscriber queue)" % n)
+            out.append((None, "%d measurements missing (lost, or dropped by a full subscriber queue)" % n))
         return out
 
     # -- main loop -----------------------------------------------------------------------------
@@ -566,6 +609,10 @@ class FusionNode:
             self.pub_fusion[msg.recipient].publish(convert.fusion_to_msg(msg, self.frame, self.key))
         for rec in local:   # the step's estimate before fusion: nobody waits for the window
             self.pub_local.publish(convert.estimate_to_msg(rec, self.frame))
+            self.step_rate.tick()
+            if not self.rate_checked:
+                self.rate_checked = True
+                self.updater.add(self.step_rate)
         for a in acks:
             self._answer(a)
         self.publish_records(records)
@@ -644,7 +691,7 @@ class FusionNode:
         if not rospy.is_shutdown():
             self.publish_records(records)
             self.publish_diagnostics()
-            if self.pub_est.get_num_connections() or self.pub_diag.get_num_connections():
+            if self.pub_est.get_num_connections() or self.updater.publisher.get_num_connections():
                 time.sleep(self.grace)   # publishing is asynchronous: let the queues drain
             rospy.signal_shutdown("%s: stopped" % self.robot)
 

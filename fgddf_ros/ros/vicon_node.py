@@ -24,15 +24,17 @@ subscribers of ``measurements`` that the master already lists - the fusion node,
 connect, so that a robot started after the recorder has its first measurements in the bag; a
 replay needs every measurement the fusion node used), ``~diagnostics_period`` (float s, 1.0).
 
-On ``/diagnostics`` (status ``fgddf_vicon/<robot>``) it reports the measurements published and
-the poses rejected per reason (``rejected/<reason>``); WARN in a period that rejected any.
+On ``/diagnostics`` (diagnostic_updater: status ``<node>: measurements``, e.g.
+``robot2/vicon: measurements``) it reports the measurements published and the poses rejected
+per reason (``rejected/<reason>``); WARN in a period that rejected any.
 """
 import math
 import threading
 
 import numpy as np
 import rospy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+import diagnostic_updater
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 
 from ..engine.errors import FgddfError
@@ -57,7 +59,9 @@ class ViconNode:
         connections.wait_for_connections([(self.pub.resolved_name, self.pub)], "subscribers",
                                          params.number("connect_wait", 2.0, 0.0))
         self.lock = threading.Lock()   # seq and the rate limiter are shared by subscriber threads
-        self.pub_diag = rospy.Publisher("/diagnostics", DiagnosticArray, queue_size=5)
+        self.updater = diagnostic_updater.Updater()   # /diagnostics: "<node>: measurements"
+        self.updater.setHardwareID(robot)
+        self.updater.add("measurements", self._status)
         self.diag_before = 0   # poses rejected up to the last diagnostics
         period = params.number("diagnostics_period", 1.0, 0.01)
         self.seq = 0
@@ -100,24 +104,25 @@ class ViconNode:
         return v
 
     def publish_diagnostics(self, _event=None):
-        """The published and rejected counts as a DiagnosticStatus (WARN if a pose was rejected
-        since the last one)."""
+        """Publish the status (diagnostic_updater; called every ``~diagnostics_period``)."""
+        self.updater.force_update()
+
+    def _status(self, stat):
+        """The published and rejected counts (WARN if a pose was rejected since the last status)."""
         with self.lock:
             rejected, seq = dict(self.rejected), self.seq
         total = sum(rejected.values())
-        st = DiagnosticStatus(name="fgddf_vicon/%s" % self.robot, hardware_id=self.robot)
-        st.values = [KeyValue("published", str(seq))] + [KeyValue("rejected/%s" % r, str(n))
-                                                          for r, n in sorted(rejected.items())]
         new = total - self.diag_before
         self.diag_before = total
-        st.level = DiagnosticStatus.WARN if new > 0 else DiagnosticStatus.OK
-        st.message = ("%d motion-capture poses rejected in the last period (%s)" % (
-            new, ", ".join("%s %d" % kv for kv in sorted(rejected.items()))) if new > 0
-            else "%d measurements published" % seq)
-        arr = DiagnosticArray()
-        arr.header.stamp = rospy.Time.now()
-        arr.status = [st]
-        self.pub_diag.publish(arr)
+        if new > 0:
+            stat.summary(DiagnosticStatus.WARN, "%d motion-capture poses rejected in the last period (%s)" % (
+                new, ", ".join("%s %d" % kv for kv in sorted(rejected.items()))))
+        else:
+            stat.summary(DiagnosticStatus.OK, "%d measurements published" % seq)
+        stat.add("published", str(seq))
+        for r, n in sorted(rejected.items()):
+            stat.add("rejected/%s" % r, str(n))
+        return stat
 
     def _publish(self, sensor, model, stamp, z, _due=None):
         with self.lock:   # numbered and sent in one step: a gap at the fusion node is a lost measurement

@@ -21,7 +21,8 @@ STALE_WARN = 5
 
 
 def trust_health(d, dt, previous):
-    """``(values, errors, warnings)`` of diagnostics ``d``.
+    """``(values, errors, warnings)`` of diagnostics ``d``: ``values`` key/value pairs, ``errors``
+    texts, ``warnings`` ``(peer, text)`` pairs (``peer`` None: about the robot itself).
 
     Parameters
     ----------
@@ -43,8 +44,8 @@ def trust_health(d, dt, previous):
         n = increase((nb, "duplicate"), c.get("duplicate", 0))
         s = increase((nb, "stale"), c.get("stale", 0))
         if n > 0 or s > STALE_WARN:
-            warnings.append("%d duplicate and %d stale messages from %s in one period (replayed or delayed "
-                            "traffic)" % (n, s, nb))
+            warnings.append((nb, "%d duplicate and %d stale messages from %s in one period (replayed or delayed "
+                                 "traffic)" % (n, s, nb)))
     t = d.get("trust")
     if t is None:
         return values, errors, warnings
@@ -53,8 +54,8 @@ def trust_health(d, dt, previous):
         values.append(("%s/quarantines" % nb, lt["quarantines"]))
         values += [("%s/trust_failures/%s" % (nb, r), n) for r, n in sorted(lt["failures"].items())]
         if lt["quarantined"] and not lt["recovering"]:
-            warnings.append("%s quarantined for %.1f s more after repeated %s" % (nb, lt["remaining"] * dt,
-                                                                              lt["reason"]))
+            warnings.append((nb, "%s quarantined for %.1f s more after repeated %s" % (nb, lt["remaining"] * dt,
+                                                                                   lt["reason"])))
     values.append(("reinitializations", t["reinitializations"]))
     last = t["reinitialized"][-1] if t["reinitialized"] else None
     values.append(("reinitialized", "none" if last is None else "%s at step %d" % (", ".join(last[1]), last[0])))
@@ -67,9 +68,51 @@ def trust_health(d, dt, previous):
     own = t.get("own_nis")
     values.append(("own_nis", "ok" if own is None else "%.1f for %d dims" % tuple(own)))
     if own is not None:
-        warnings.append("own measurements' innovations too large over the recent steps (NIS %.1f for %d dims): "
-                        "this robot's R or Q may be too small for its sensors" % tuple(own))
+        warnings.append((None, "own measurements' innovations too large over the recent steps (NIS %.1f for %d "
+                                 "dims): this robot's R or Q may be too small for its sensors" % tuple(own)))
     if increase("reinitializations", t["reinitializations"]) > 0 and last is not None:
         errors.append("re-initialised %s after a lock-in (own measurements gated persistently); links "
                       "sharing them restart by intersection" % ", ".join(last[1]))
     return values, errors, warnings
+
+
+#: diagnostic_updater task names of the fusion and Vicon nodes -> the key analysis uses
+_TASK_KEYS = {"status": "fgddf/%s", "measurements": "fgddf_vicon/%s", "step rate": "fgddf/%s/step_rate"}
+
+
+def status_key(name, hardware_id):
+    """The key under which analysis files a ``/diagnostics`` status: ``fgddf/<robot>`` for a fusion
+    node's robot status, ``fgddf/<robot>/link/<peer>`` for one of its links,
+    ``fgddf/<robot>/step_rate`` for its frequency check and ``fgddf_vicon/<robot>`` for a Vicon
+    node's status. diagnostic_updater names a status ``<node>: <task>`` (``robot2/fusion: status``);
+    bags recorded before it name them ``fgddf/robot2`` (kept as they are), and so are statuses of
+    other nodes."""
+    node, sep, task = name.partition(": ")
+    if not sep or not hardware_id:
+        return name
+    if task.startswith("link "):
+        return "fgddf/%s/link/%s" % (hardware_id, task[5:])
+    fmt = _TASK_KEYS.get(task)
+    return fmt % hardware_id if fmt else name
+
+
+def aggregator_config(robots):
+    """A diagnostic_aggregator analyzer configuration (``analyzers:``) that shows a team's status per
+    robot and per link in rqt_robot_monitor: under ``fgddf_ros/<robot>``, ``Fusion`` (the robot's
+    status and its step-rate check), ``Links`` (one entry per neighbour) and ``Vicon``. Its
+    GenericAnalyzers match the names diagnostic_updater gives the nodes' statuses (``<node>: <task>``,
+    the nodes in the robot's namespace as ``robot.launch`` starts them)."""
+    per_robot = {}
+    for r in robots:
+        per_robot[r] = {
+            "type": "diagnostic_aggregator/AnalyzerGroup", "path": r,
+            "analyzers": {
+                "fusion": {"type": "diagnostic_aggregator/GenericAnalyzer", "path": "Fusion",
+                           "startswith": ["%s/fusion: status" % r, "%s/fusion: step rate" % r]},
+                "links": {"type": "diagnostic_aggregator/GenericAnalyzer", "path": "Links",
+                          "startswith": ["%s/fusion: link " % r]},
+                "vicon": {"type": "diagnostic_aggregator/GenericAnalyzer", "path": "Vicon",
+                          "startswith": ["%s/vicon: " % r]},
+            }}
+    return {"analyzers": {"fgddf_ros": {"type": "diagnostic_aggregator/AnalyzerGroup", "path": "fgddf_ros",
+                                        "analyzers": per_robot}}}

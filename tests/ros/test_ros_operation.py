@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 
 from fgddf_ros.ros import processes
+from fgddf_ros.runtime.health import status_key
 from fgddf_ros.scenario.loader import load_scenario
 
 from conftest import CONFIG, ROOT, require_ros, wait_until
@@ -86,7 +87,7 @@ class Collector:
     def _diag(self, arr):
         for st in arr.status:
             r = st.hardware_id
-            if r in self.diag:
+            if r in self.diag and status_key(st.name, r) == "fgddf/" + r:
                 self.diag[r].append((time.time(), {kv.key: kv.value for kv in st.values}))
 
     def connected(self):
@@ -322,7 +323,7 @@ def test_a_neighbour_whose_team_settings_differ_is_named_in_the_log_and_the_diag
     diags = []
 
     def on_diag(m):
-        diags.extend(s for s in m.status if s.name == "fgddf/robot1")
+        diags.extend(s for s in m.status if status_key(s.name, s.hardware_id) == "fgddf/robot1")
     sub = rospy_node.Subscriber("/diagnostics", DiagnosticArray, on_diag)
     pub = rospy_node.Publisher("/robot2/settings", String, queue_size=1, latch=True)
     node = _fusion_node(env, d, "settings_node", check_publisher="false")

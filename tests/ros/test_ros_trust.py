@@ -25,6 +25,7 @@ from fgddf_ros.analysis.replay import rerun
 from fgddf_ros.analysis.truth import from_bag_data
 from fgddf_ros.programs.experiment import default_warmup
 from fgddf_ros.ros import processes
+from fgddf_ros.runtime.health import status_key
 
 from conftest import CONFIG, ROOT, require_ros, wait_until
 
@@ -56,7 +57,7 @@ def _t3_errors(sc, bag, estimates):
 
 
 def _status(diags, robot):
-    return [st for arr in diags for st in arr.status if st.hardware_id == robot and st.name == "fgddf/" + robot]
+    return [st for arr in diags for st in arr.status if status_key(st.name, st.hardware_id) == "fgddf/" + robot]
 
 
 def test_a_key_holding_forger_costs_a_bounded_error_for_a_bounded_time(ros_master, rospy_node, tmp_path):
@@ -146,6 +147,19 @@ def test_a_key_holding_forger_costs_a_bounded_error_for_a_bounded_time(ros_maste
     assert clean_diag["robot2"]["trust"]["links"]["robot1"]["quarantines"] == 0
     warned = [st for st in _status(diags, "robot2") if st.level == 1 and "robot1 quarantined" in st.message]
     assert warned, [st.message for st in _status(diags, "robot2")][-10:]
+    # diagnostic_updater's statuses: the link's own status says it too, the step rate is checked, and
+    # the shipped aggregator config files every status of the team under its robot (GenericAnalyzer rules)
+    link = [st for arr in diags for st in arr.status if st.name == "robot2/fusion: link robot1"]
+    assert any(st.level == 1 and "robot1 quarantined" in st.message for st in link)
+    rate = [st for arr in diags for st in arr.status if st.name == "robot2/fusion: step rate"]
+    assert rate and {kv.key for kv in rate[-1].values} >= {"Events in window", "Actual frequency (Hz)"}, rate[-1:]
+    from oracles import aggregator_leaves
+    analyzers = yaml.safe_load(open(os.path.join(CONFIG, "diagnostics_analyzers.yaml")))
+    names = {st.name for arr in diags for st in arr.status if st.hardware_id in ("robot1", "robot2")}
+    assert len(names) == 8, names   # per robot: status, step rate, one link, the Vicon node
+    for name in names:
+        leaves = aggregator_leaves(analyzers, name)
+        assert len(leaves) == 1 and leaves[0].startswith("/fgddf_ros/" + name.split("/")[0] + "/"), (name, leaves)
 
 
 def test_a_teammate_whose_config_is_not_the_teams_is_named_and_bounded(ros_master, rospy_node, tmp_path):
@@ -278,7 +292,7 @@ def test_a_teammate_whose_motion_capture_confuses_a_target_recovers(ros_master, 
     bag = read_bag(bag_path)
     steps = int(round(duration / sc.dt))
     # the Vicon node's rejections are on /diagnostics, per reason
-    vicon = [st for arr in diags for st in arr.status if st.name == "fgddf_vicon/robot2"]
+    vicon = [st for arr in diags for st in arr.status if status_key(st.name, st.hardware_id) == "fgddf_vicon/robot2"]
     assert vicon and int({kv.key: kv.value for kv in vicon[-1].values}.get("rejected/non_finite", -1)) == n_garbage, \
         (n_garbage, [(st.level, st.message, [(kv.key, kv.value) for kv in st.values]) for st in vicon[-3:]])
     assert any(st.level == 1 for st in vicon)

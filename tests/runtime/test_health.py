@@ -43,7 +43,7 @@ def test_a_clean_team_is_ok_and_a_replayed_message_warns():
     rt = rts["robot2"]
     rt.on_fusion_message(last["robot2"], rt.step_time(20) + 0.02)   # the same message again
     _, errors, warnings = trust_health(rt.diagnostics(), sc.dt, state)
-    assert errors == [] and len(warnings) == 1 and "1 duplicate" in warnings[0] and "robot1" in warnings[0]
+    assert errors == [] and len(warnings) == 1 and warnings[0][0] == "robot1" and "1 duplicate" in warnings[0][1]
     _, _, warnings = trust_health(rt.diagnostics(), sc.dt, state)
     assert warnings == []   # per period: nothing new
 
@@ -63,7 +63,8 @@ def test_a_quarantined_neighbour_warns_by_name_and_a_lock_in_is_an_error():
         assert not ack.fused and ack.reason == "over_ceiling"
     values, errors, warnings = trust_health(rt.diagnostics(), sc.dt, state)
     assert dict(values)["robot1/quarantined"] == "%.1f s" % sc.integrity.quarantine_time
-    assert any(w.startswith("robot1 quarantined for 5.0 s more after repeated over_ceiling") for w in warnings), warnings
+    assert any(peer == "robot1" and w.startswith("robot1 quarantined for 5.0 s more after repeated over_ceiling")
+               for peer, w in warnings), warnings
     assert errors == []
     # the lock-in signal: most of T3's own measurements gated in the recent steps
     mon = rt.agent.monitor
@@ -75,3 +76,19 @@ def test_a_quarantined_neighbour_warns_by_name_and_a_lock_in_is_an_error():
     rt.agent.reinitialize([T3])
     _, errors, _ = trust_health(rt.diagnostics(), sc.dt, state)
     assert any("re-initialised T3" in e for e in errors), errors
+
+
+def test_the_shipped_aggregator_config_is_the_generators_and_routes_per_robot_and_link():
+    """config/diagnostics_analyzers.yaml is aggregator_config(robot1..robot10); a status of each
+    node of robot2 (names as diagnostic_updater writes them) goes to exactly one analyzer, under
+    robot2 (the oracle: GenericAnalyzer's matching rules, tests/oracles.py)."""
+    import yaml
+    from fgddf_ros.runtime.health import aggregator_config
+    from oracles import aggregator_leaves
+    shipped = yaml.safe_load(open(os.path.join(CONFIG, "diagnostics_analyzers.yaml")))
+    assert shipped == aggregator_config(["robot%d" % i for i in range(1, 11)])
+    for name, leaf in [("robot2/fusion: status", "Fusion"), ("robot2/fusion: step rate", "Fusion"),
+                       ("robot2/fusion: link robot1", "Links"), ("robot2/fusion: link robot10", "Links"),
+                       ("robot2/vicon: measurements", "Vicon")]:
+        assert aggregator_leaves(shipped, name) == ["/fgddf_ros/robot2/" + leaf], name
+    assert aggregator_leaves(shipped, "robot20/fusion: status") == []
