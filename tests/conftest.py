@@ -20,6 +20,16 @@ def wait_until(pred, timeout, what, poll=0.05):
     raise AssertionError("timed out after %.0f s waiting for %s" % (timeout, what))
 
 
+def run_while_alive(launch, t_end, each=None, poll=0.2):
+    """Until wall time ``t_end``: every ``poll`` s, fail (with the launch's log) if ``launch`` died,
+    else call ``each()`` if given."""
+    while time.time() < t_end:
+        assert launch.alive(), launch.output()[-3000:]
+        if each is not None:
+            each()
+        time.sleep(poll)
+
+
 def require_ros():
     """Import rospy for a ROS test module, or skip the module where ROS is absent (the Noetic-
     stack venv of `make test-noetic` has no rospy). With FGDDF_REQUIRE_ROS=1 (`make test`)

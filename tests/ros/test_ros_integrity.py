@@ -23,7 +23,7 @@ from fgddf_ros.analysis.replay import REPLAY_RTOL, ReplayCheck, reconstruct
 from fgddf_ros.programs.experiment import default_warmup
 from fgddf_ros.ros import processes
 
-from conftest import CONFIG, ROOT, require_ros, wait_until
+from conftest import CONFIG, ROOT, require_ros, run_while_alive, wait_until
 
 require_ros()
 
@@ -72,9 +72,7 @@ def run_attacked(env, d, rospy, name, colliding_acks, **args):
                             fused=False, reason="dropped", auth=b"\x01" * 32)
             pub_ack.publish(ack)
             time.sleep(0.02)                                 # 50 Hz for 2 s
-        while time.time() < start + duration + 1.5:
-            assert launch.alive(), launch.output()[-3000:]
-            time.sleep(0.2)
+        run_while_alive(launch, start + duration + 1.5)
     finally:
         launch.stop()
         for s in subs:

@@ -27,7 +27,7 @@ from fgddf_ros.programs.experiment import default_warmup
 from fgddf_ros.ros import processes
 from fgddf_ros.runtime.health import status_key
 
-from conftest import CONFIG, ROOT, require_ros, wait_until
+from conftest import CONFIG, ROOT, require_ros, run_while_alive, wait_until
 
 require_ros()
 
@@ -54,6 +54,26 @@ def _t3_errors(sc, bag, estimates):
         Pp = P[np.ix_([0, 2], [0, 2])]
         out[e.step] = (e.stamp, float(np.hypot(*d)), float(d.dot(np.linalg.solve(Pp, d))))
     return out
+
+
+def _team_launch(path, mocap_config, robots, start, duration, seed, bag, topics):
+    """A launch file: the mocap simulator on ``mocap_config``, one robot.launch per entry of
+    ``robots`` (``{robot: (config, {arg: value})}``) and a recorder of ``topics`` (by name)."""
+    inc = "".join("""
+  <include file="{launch}/robot.launch"><arg name="robot" value="{r}"/> <arg name="config" value="{cfg}"/>
+    <arg name="start_time" value="{start:.3f}"/> <arg name="output" value="screen"/> <arg name="seed" value="{seed}"/>
+    {extra}</include>""".format(launch=LAUNCH, r=r, cfg=cfg, start=start, seed=seed,
+                                extra=" ".join('<arg name="%s" value="%s"/>' % kv for kv in args.items()))
+                  for r, (cfg, args) in robots.items())
+    path.write_text("""<launch>
+  <node pkg="fgddf_ros" type="mocap_sim_node" name="mocap_sim" output="screen">
+    <param name="scenario" value="{cfg}"/> <param name="seed" type="int" value="{seed}"/>
+    <param name="start_time" type="double" value="{start:.3f}"/> <param name="duration" type="double" value="{dur}"/>
+  </node>{inc}
+  <node pkg="rosbag" type="record" name="recorder" args="--lz4 -O {bag} {topics}"/>
+</launch>
+""".format(cfg=mocap_config, seed=seed, start=start, dur=duration, inc=inc, bag=bag, topics=topics))
+    return str(path)
 
 
 def _status(diags, robot):
@@ -111,9 +131,7 @@ def test_a_key_holding_forger_costs_a_bounded_error_for_a_bounded_time(ros_maste
     launch = processes.roslaunch(os.path.join(LAUNCH, "experiment.launch"), args, env, os.path.join(d, "forger.log"))
     try:
         wait_until(lambda: pub.get_num_connections() > 0, 40, "robot2 subscribed to robot1's topic")
-        while time.time() < start + DURATION + 1.5:
-            assert launch.alive(), launch.output()[-3000:]   # no node dies
-            time.sleep(0.2)
+        run_while_alive(launch, start + DURATION + 1.5)   # no node dies
     finally:
         launch.stop()
         for s in subs:
@@ -181,33 +199,22 @@ def test_a_teammate_whose_config_is_not_the_teams_is_named_and_bounded(ros_maste
     topics = " ".join("/robot%d/%s" % (i, t) for i in (1, 2) for t in ("estimate", "settings", "measurements")) \
         + " /diagnostics " + " ".join("/vrpn_client_node/%s/pose" % b for b in
                                       ["target%d" % i for i in range(1, 6)] + ["jackal1", "jackal2"])
-    launch_xml = tmp_path / "mis.launch"
-    launch_xml.write_text("""<launch>
-  <node pkg="fgddf_ros" type="mocap_sim_node" name="mocap_sim" output="screen">
-    <param name="scenario" value="{hw}"/> <param name="seed" type="int" value="3"/>
-    <param name="start_time" type="double" value="{start:.3f}"/> <param name="duration" type="double" value="{dur}"/>
-  </node>
-  <include file="{launch}/robot.launch"><arg name="robot" value="robot1"/> <arg name="config" value="{bad}"/>
-    <arg name="start_time" value="{start:.3f}"/> <arg name="output" value="screen"/></include>
-  <include file="{launch}/robot.launch"><arg name="robot" value="robot2"/> <arg name="config" value="{hw}"/>
-    <arg name="start_time" value="{start:.3f}"/> <arg name="output" value="screen"/></include>
-  <node pkg="rosbag" type="record" name="recorder" args="--lz4 -O {bag} {topics}"/>
-</launch>
-""".format(hw=HW, bad=bad, start=start, dur=duration, launch=LAUNCH, bag=bag_path, topics=topics))
+    launch_xml = _team_launch(tmp_path / "mis.launch", HW, {"robot1": (bad, {}), "robot2": (HW, {})}, start,
+                              duration, 3, bag_path, topics)
     diags = []
     sub = rospy.Subscriber("/diagnostics", DiagnosticArray, diags.append, queue_size=200)
-    launch = processes.roslaunch(str(launch_xml), {}, env, os.path.join(d, "misconfigured.log"))
+    launch = processes.roslaunch(launch_xml, {}, env, os.path.join(d, "misconfigured.log"))
     named = None
     try:
-        while time.time() < start + duration + 1.5:
-            assert launch.alive(), launch.output()[-3000:]
+        def look():
+            nonlocal named
             if named is None:
                 for st in _status(diags, "robot2"):
                     kv = {x.key: x.value for x in st.values}
                     if kv.get("robot1/settings_mismatch", "none") != "none" and \
                             "fusion_digest: differs in robots.robot1.sensors" in st.message:
                         named = time.time()
-            time.sleep(0.2)
+        run_while_alive(launch, start + duration + 1.5, look)
     finally:
         launch.stop()
         sub.unregister()
@@ -253,38 +260,27 @@ def test_a_teammate_whose_motion_capture_confuses_a_target_recovers(ros_master, 
                                                                        "estimate_local")) \
         + " /diagnostics " + " ".join("%s/%s/pose" % (p, b) for p in ("/vrpn_client_node", "/mocap_truth")
                                       for b in bodies)
-    launch_xml = tmp_path / "confused.launch"
-    launch_xml.write_text("""<launch>
-  <node pkg="fgddf_ros" type="mocap_sim_node" name="mocap_sim" output="screen">
-    <param name="scenario" value="{cfg}"/> <param name="seed" type="int" value="{seed}"/>
-    <param name="start_time" type="double" value="{start:.3f}"/> <param name="duration" type="double" value="{dur}"/>
-  </node>
-  <include file="{launch}/robot.launch"><arg name="robot" value="robot1"/> <arg name="config" value="{cfg}"/>
-    <arg name="start_time" value="{start:.3f}"/> <arg name="output" value="screen"/> <arg name="seed" value="{seed}"/>
-    <arg name="vicon_prefix" value="/vrpn_confused"/></include>
-  <include file="{launch}/robot.launch"><arg name="robot" value="robot2"/> <arg name="config" value="{cfg}"/>
-    <arg name="start_time" value="{start:.3f}"/> <arg name="output" value="screen"/> <arg name="seed" value="{seed}"/></include>
-  <node pkg="rosbag" type="record" name="recorder" args="--lz4 -O {bag} {topics}"/>
-</launch>
-""".format(cfg=cfg, seed=seed, start=start, dur=duration, launch=LAUNCH, bag=bag_path, topics=topics))
+    launch_xml = _team_launch(tmp_path / "confused.launch", cfg,
+                              {"robot1": (cfg, {"vicon_prefix": "/vrpn_confused"}), "robot2": (cfg, {})}, start,
+                              duration, seed, bag_path, topics)
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     rospy = rospy_node
     diags = []
     sub = rospy.Subscriber("/diagnostics", DiagnosticArray, diags.append, queue_size=200)
     garbage = rospy.Publisher("/vrpn_client_node/target4/pose", PoseStamped, queue_size=50)   # a foreign node (robot2 measures T4)
-    launch = processes.roslaunch(str(launch_xml), {}, env, os.path.join(d, "confused.log"))
+    launch = processes.roslaunch(launch_xml, {}, env, os.path.join(d, "confused.log"))
     n_garbage = 0
     try:
-        while time.time() < start + duration + 1.5:
-            assert launch.alive(), launch.output()[-3000:]
+        def publish_garbage():
+            nonlocal n_garbage
             if time.time() > start + 1.0 and n_garbage < 20:
                 bad = PoseStamped()
                 bad.header.stamp = rospy.Time.from_sec(time.time())
                 bad.pose.position.x = float("nan")
                 garbage.publish(bad)
                 n_garbage += 1
-            time.sleep(0.2)
+        run_while_alive(launch, start + duration + 1.5, publish_garbage)
     finally:
         launch.stop()
         sub.unregister()

@@ -212,19 +212,26 @@ def test_lock_in_is_detected_and_the_variable_re_acquired_from_own_data(sc):
     assert eh[80:].max() <= 1.5 * ec[80:].max()   # ... re-acquired within 3 s of the lock-in
 
 
-def test_a_misconfigured_teammate_is_bounded(sc):
-    """robot1's config gives its sensors an R 100 times too small (true noise: the scenario's).
-    Without the checks robot2's T3 NEES is far above its dimension; with them it stays below twice
-    the dimension, its messages are rejected (over the ceiling, inconsistent) and it is quarantined."""
-    rec = simulate(sc, 9, steps=300)
+def believing_r_over(factor):
+    """A measurement -> the same value under a model whose R is ``factor`` times too small (the
+    robot's belief; its data keep the scenario's noise)."""
     cache = {}
 
     def conv(m):
         mm = cache.get(m.model)
         if mm is None:
-            mm = cache[m.model] = LinearMeasurement(list(zip(m.model.variables, m.model.H_blocks)), m.model.R / 100.0,
+            mm = cache[m.model] = LinearMeasurement(list(zip(m.model.variables, m.model.H_blocks)), m.model.R / factor,
                                                     name=m.model.name)
         return Measurement(mm, m.value)
+    return conv
+
+
+def test_a_misconfigured_teammate_is_bounded(sc):
+    """robot1's config gives its sensors an R 100 times too small (true noise: the scenario's).
+    Without the checks robot2's T3 NEES is far above its dimension; with them it stays below twice
+    the dimension, its messages are rejected (over the ceiling, inconsistent) and it is quarantined."""
+    rec = simulate(sc, 9, steps=300)
+    conv = believing_r_over(100.0)
     ms = dict(rec.measurements, robot1=[[conv(m) for m in x] for x in rec.measurements["robot1"]])
     bad = Recording(rec.scenario, rec.seed, rec.truth, rec.controls, ms, rec.outliers)
     T3 = sc.variable("T3")
@@ -253,14 +260,7 @@ def test_a_robot_whose_own_r_is_too_small_is_told_so_by_its_own_innovations(sc):
     """robot1 believes an R 100 times too small for its sensors (the data have the scenario's noise):
     the window test of its own normalized innovations fires; with the right R it does not."""
     rec = simulate(sc, 11, steps=60)
-    cache = {}
-
-    def conv(m):
-        mm = cache.get(m.model)
-        if mm is None:
-            mm = cache[m.model] = LinearMeasurement(list(zip(m.model.variables, m.model.H_blocks)), m.model.R / 100.0,
-                                                    name=m.model.name)
-        return Measurement(mm, m.value)
+    conv = believing_r_over(100.0)
     verdicts = {}
     for name, wrong in (("right", False), ("wrong", True)):
         a = sc.make_agent("robot1", rule="isolated")
