@@ -45,4 +45,4 @@ bench: build
 	@$(PY) -m fgddf_ros.programs.bench $(BENCH_ARGS)
 
 clean:
-	rm -rf catkin_ws/build catkin_ws/devel catkin_ws/src/CMakeLists.txt .pytest_cache out
+	rm -rf build catkin_ws/build catkin_ws/devel catkin_ws/install .pytest_cache out

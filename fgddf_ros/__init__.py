@@ -6,8 +6,23 @@ __version__ = "0.1.0"
 # (sourcing catkin_ws/devel/setup.bash does the same through the devel __init__).
 import os as _os
 
+
+def _root():
+    """The repository root (= the catkin package): config/, launch/, bags/, catkin_ws/.
+
+    With the devel space sourced, catkin's relay ``catkin_ws/devel/lib/python3/dist-packages/
+    fgddf_ros/__init__.py`` executes this file with its own ``__file__``; the package's source
+    directory is then the entry of ``__path__`` that holds the subpackages. Real paths: the
+    workspace's source space links to the repository's parts.
+    """
+    for d in list(__path__) + [_os.path.dirname(__file__)]:
+        if _os.path.isfile(_os.path.join(d, "engine", "__init__.py")):
+            return _os.path.dirname(_os.path.realpath(d))
+    return _os.path.dirname(_os.path.dirname(_os.path.realpath(__file__)))
+
+
 #: the repository root (= the catkin package): config/, launch/, bags/, catkin_ws/
-ROOT = _os.path.dirname(_os.path.dirname(_os.path.abspath(__file__)))
+ROOT = _root()
 #: the built-in default scenario (the paper's hardware experiment) of `make demo` and `make bench`
 DEFAULT_SCENARIO = _os.path.join(ROOT, "config", "hardware_2r5t.yaml")
 

@@ -54,7 +54,7 @@ from oracles import IncompleteRecording, incomplete_measurement_steps, team_wors
 HW4 = os.path.join(CONFIG, "hardware_4r7t.yaml")
 HW2 = os.path.join(CONFIG, "hardware_2r5t.yaml")
 ROBOT_LAUNCH = os.path.join(ROOT, "launch", "robot.launch")
-MOCAP = os.path.join(ROOT, "catkin_ws", "devel", "lib", "fgddf_ros", "mocap_sim_node")
+MOCAP = os.path.join(ROOT, "nodes", "mocap_sim_node")
 #: every robot within +-50 ms of true time, monotone along the chain: neighbours 33 ms apart,
 #: the chain's ends 100 ms
 OFFSETS = {"robot1": 0.05, "robot2": 0.0167, "robot3": -0.0167, "robot4": -0.05}

@@ -25,7 +25,7 @@ require_ros()
 
 HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
 LAUNCH = os.path.join(ROOT, "launch")
-NODE = os.path.join(ROOT, "catkin_ws", "devel", "lib", "fgddf_ros", "fusion_node")
+NODE = os.path.join(ROOT, "nodes", "fusion_node")
 
 
 def start_time_in(seconds, dt=0.1):

@@ -32,7 +32,7 @@ require_ros()
 
 HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
 LAUNCH = os.path.join(ROOT, "launch")
-NODE = os.path.join(ROOT, "catkin_ws", "devel", "lib", "fgddf_ros", "fusion_node")
+NODE = os.path.join(ROOT, "nodes", "fusion_node")
 DT = 0.1
 #: an epoch-sized first stamp that is not a multiple of dt (as a real mocap recording)
 T0 = 1765900000.037

@@ -37,7 +37,7 @@ require_ros()
 HW2 = os.path.join(CONFIG, "hardware_2r5t.yaml")
 HW4 = os.path.join(CONFIG, "hardware_4r7t.yaml")
 LAUNCH = os.path.join(ROOT, "launch")
-MOCAP = os.path.join(ROOT, "catkin_ws", "devel", "lib", "fgddf_ros", "mocap_sim_node")
+MOCAP = os.path.join(ROOT, "nodes", "mocap_sim_node")
 #: the worst direction allowed (rounding of the information form; docs/conservative.md)
 WD_TOL = 1e-6
 #: shared-target RMSE <= F x the centralized oracle's in one 20 s run, mean over (robot, target)
