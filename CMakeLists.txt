@@ -19,14 +19,14 @@ catkin_package(CATKIN_DEPENDS geometry_msgs message_runtime std_msgs)
 set(FGDDF_NODES
   nodes/fusion_node
   nodes/mocap_sim_node
-  nodes/vicon_measurement_node
   nodes/team_view_node
+  nodes/vicon_measurement_node
 )
 # ON in the repository's own workspace (tools/build.sh): no devel-space copies of the nodes,
 # which rosrun would find a second time below the package when this repository is also
 # cloned into another workspace; there the nodes run from nodes/ (docs/ros.md, "Workspaces").
-option(FGDDF_NO_DEVEL_RELAYS "install the nodes without devel-space relays" OFF)
-if(FGDDF_NO_DEVEL_RELAYS)
+option(FGDDF_ROS_NO_DEVEL_RELAYS "install the nodes without devel-space relays" OFF)
+if(FGDDF_ROS_NO_DEVEL_RELAYS)
   install(PROGRAMS ${FGDDF_NODES} DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})
 else()
   catkin_install_python(PROGRAMS ${FGDDF_NODES} DESTINATION ${CATKIN_PACKAGE_BIN_DESTINATION})

@@ -15,8 +15,15 @@ setup:
 build: setup
 	@tools/build.sh
 
+# catkin_lint (Debian's catkin-lint, Noetic's python3-catkin-lint): warnings fail; without rosdep it
+# checks no dependency names (its two lines about that are dropped)
 lint: setup
 	@.venv/bin/vermin -q -t=3.8- --no-tips --violations --eval-annotations fgddf_ros nodes tests && echo "[lint] vermin: Python 3.8 compatible"
+	@if command -v catkin_lint >/dev/null; then \
+	  catkin_lint --strict -W1 --offline -q . 2>&1 | grep -v -e 'cannot load rosdep' -e 'unknown dependencies will be ignored'; \
+	  st=$${PIPESTATUS[0]}; [ $$st -eq 0 ] || { echo "[lint] catkin_lint: problems above" >&2; exit $$st; }; \
+	  echo "[lint] catkin_lint: no problems"; \
+	else echo "[lint] catkin_lint skipped: not installed (tools/setup.sh installs catkin-lint)"; fi
 
 # `make test`: the Noetic-stack run (tests that need no ROS, on Python 3.8 / numpy 1.17 /
 # scipy 1.3 / rosbags 0.9), then every test on this machine's stack with ROS; fails if either

@@ -26,6 +26,8 @@
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-scipy</exec_depend>
   <exec_depend condition="$ROS_PYTHON_VERSION == 3">python3-yaml</exec_depend>
   <exec_depend>rosbag</exec_depend>
+  <!-- launch/team_view.launch (rviz:=true); the robots themselves need no display -->
+  <exec_depend>rviz</exec_depend>
   <exec_depend>rospy</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
 

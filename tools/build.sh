@@ -2,7 +2,7 @@
 # Build the repository's own catkin workspace: catkin_ws/ (devel/ and build/; `source
 # catkin_ws/devel/setup.bash`). Its source space is build/.catkin_src, whose fgddf_ros/ links
 # to this repository's parts. It lies under build/ and a dot directory, and the workspace
-# makes no devel-space copies of the nodes (FGDDF_NO_DEVEL_RELAYS), so that when this
+# makes no devel-space copies of the nodes (FGDDF_ROS_NO_DEVEL_RELAYS), so that when this
 # repository is itself cloned into another workspace (~/ws/src/fgddf_ros), roslaunch
 # (which skips dot directories) and rosrun (which skips <package>/build/) find every launch
 # file and node of the package once (docs/ros.md, "Workspaces").
@@ -30,7 +30,7 @@ fi
 log=catkin_ws/build/catkin_make.log
 mkdir -p catkin_ws/build
 if ! (cd catkin_ws && PATH=/usr/bin:$PATH catkin_make --source "$root/$src" -DPYTHON_EXECUTABLE=/usr/bin/python3 \
-        -DFGDDF_NO_DEVEL_RELAYS=ON) >"$log" 2>&1; then
+        -DFGDDF_ROS_NO_DEVEL_RELAYS=ON) >"$log" 2>&1; then
   tail -40 "$log" >&2
   echo "[build] catkin_make failed; full log in $log" >&2
   exit 1

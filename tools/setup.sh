@@ -15,7 +15,7 @@ ROS_DEBS=(ros-core-dev python3-rospy python3-roslaunch python3-rosbag catkin pyt
           python3-rosunit python3-rosgraph ros-message-generation ros-message-runtime
           ros-std-msgs ros-geometry-msgs ros-visualization-msgs ros-diagnostic-msgs
           python3-std-msgs python3-geometry-msgs python3-visualization-msgs
-          python3-diagnostic-msgs python3-genpy python3-genmsg rosbash)
+          python3-diagnostic-msgs python3-genpy python3-genmsg rosbash catkin-tools catkin-lint)
 # Optional, for the multi-host test (network namespaces with packet loss) and the live-view test
 # (rviz under Xvfb, screenshots with xwd); those tests skip without them. Installed when this runs
 # as root or with sudo, otherwise only named.
@@ -23,6 +23,10 @@ TEST_DEBS=(nftables iproute2 rviz xvfb x11-apps)
 # On a Jackal (ROS Noetic from packages.ros.org) these ROS packages provide the same:
 NOETIC_PKGS=(ros_comm rospy roslaunch rosbag rostest message_generation message_runtime
              std_msgs geometry_msgs visualization_msgs diagnostic_msgs)
+# and these Ubuntu/packages.ros.org packages `catkin build` (the outer-workspace test) and
+# `catkin_lint` (make lint); installed where apt knows them, otherwise the test skips and the
+# lint says it did not run
+NOETIC_TOOL_DEBS=(python3-catkin-tools python3-catkin-lint)
 
 installed() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q "install ok installed"; }
 
@@ -32,6 +36,11 @@ if [ -d /opt/ros/noetic ]; then
   say "ROS Noetic found in /opt/ros/noetic: using it instead of Debian's ROS packages"
   for p in "${NOETIC_PKGS[@]}"; do
     [ -d "/opt/ros/noetic/share/$p" ] || missing+=("ros-noetic-${p//_/-}")
+  done
+  for p in "${NOETIC_TOOL_DEBS[@]}"; do   # their names differ between distributions: only if apt has them
+    if ! installed "$p"; then
+      if apt-cache show "$p" >/dev/null 2>&1; then missing+=("$p"); else say "no package $p here: not installing it"; fi
+    fi
   done
 else
   for p in "${ROS_DEBS[@]}"; do installed "$p" || missing+=("$p"); done
