@@ -10,6 +10,7 @@ runs elsewhere.
 """
 import math
 import os
+import sys
 import time
 
 from ..analysis.report import progress
@@ -57,6 +58,28 @@ def write_launch(sc, config, out, clock_offsets=None, topics=None):
                                    clock_offsets, topics)
 
 
+#: seconds between two looks at the started processes (a node that dies ends the command this soon)
+WATCH_PERIOD = 0.2
+
+
+def watch(managed, until):
+    """Sleep until the wall time ``until``, looking every :data:`WATCH_PERIOD` s whether a process
+    of ``managed`` (:class:`~fgddf_ros.ros.processes.Managed`) ended or a node it launched died;
+    then raises :class:`~fgddf_ros.ros.processes.NodeDied` naming it, with its last error lines."""
+    from ..ros.processes import NodeDied
+    while True:
+        for m in managed:
+            try:
+                m.check()
+            except NodeDied as e:   # say so now: stopping the others takes a few seconds
+                print("\nfgddf: %s; stopping every process started" % str(e).split(";")[0], file=sys.stderr)
+                raise
+        left = until - time.time()
+        if left <= 0:
+            return
+        time.sleep(min(WATCH_PERIOD, left))
+
+
 def run(config, out, rule=None, success_prob=None, duration=20.0, warmup=None, seed=0, bag=None,
         clock_offsets=None, conservative=None, topics=None, on_tick=None, rviz=False):
     """Run the experiment of ``config`` over ROS; returns the bag path (see the module docstring).
@@ -96,11 +119,9 @@ def run(config, out, rule=None, success_prob=None, duration=20.0, warmup=None, s
         end = start + duration + 1.5
         total = int(math.ceil(end - time.time())) + 1
         for _ in progress(range(total), total, "experiment"):
-            if not launch.alive():
-                raise RuntimeError("roslaunch exited early; see %s" % launch.log_path)
             if on_tick is not None:
                 on_tick(out, start, end)
-            time.sleep(max(0.0, min(1.0, end - time.time())))
+            watch([launch], min(time.time() + 1.0, end))
     finally:
         if launch is not None:
             launch.stop()

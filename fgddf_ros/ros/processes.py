@@ -4,7 +4,9 @@ Every process runs in its own session on a free loopback port, and :meth:`Manage
 takes the whole process group down (SIGINT, then SIGTERM, then SIGKILL), so nothing
 outlives the demo or a test. No rospy here: only subprocesses.
 """
+import glob
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -12,6 +14,7 @@ import time
 import xmlrpc.client
 
 from .. import ROOT
+from ..engine.errors import FgddfError
 
 DEVEL_SETUP = os.path.join(ROOT, "catkin_ws", "devel", "setup.bash")
 
@@ -25,11 +28,12 @@ def free_port():
     return port
 
 
-def workspace_env():
-    """The environment after ``source catkin_ws/devel/setup.bash`` (the workspace must be built)."""
-    if not os.path.exists(DEVEL_SETUP):
-        raise RuntimeError("catkin workspace not built: %s is missing (run `make build`)" % DEVEL_SETUP)
-    out = subprocess.run(["bash", "-c", "source %s >/dev/null 2>&1 && env -0" % DEVEL_SETUP],
+def workspace_env(setup=DEVEL_SETUP):
+    """The environment after ``source SETUP`` (default ``catkin_ws/devel/setup.bash``, which
+    must be built), whatever workspace the calling shell has sourced."""
+    if not os.path.exists(setup):
+        raise RuntimeError("catkin workspace not built: %s is missing (run `make build`)" % setup)
+    out = subprocess.run(["bash", "-c", "source %s >/dev/null 2>&1 && env -0" % setup],
                          capture_output=True, check=True, timeout=60).stdout
     env = dict(kv.split("=", 1) for kv in out.decode().split("\0") if "=" in kv)
     # /usr/bin first: ROS tools (and scripts starting `#!/usr/bin/env python3`) must run on
@@ -38,14 +42,38 @@ def workspace_env():
     return env
 
 
-def ros_env(port, ros_home):
-    """Workspace environment pointed at a private master on ``127.0.0.1:port``."""
-    env = workspace_env()
+def ros_env(port, ros_home, setup=DEVEL_SETUP):
+    """Workspace environment (:func:`workspace_env` of ``setup``) pointed at a private master on
+    ``127.0.0.1:port``."""
+    env = workspace_env(setup)
     env.update({"ROS_MASTER_URI": "http://127.0.0.1:%d" % port, "ROS_IP": "127.0.0.1",
                 "ROS_HOME": ros_home, "ROS_LOG_DIR": os.path.join(ros_home, "log"), "PYTHONUNBUFFERED": "1"})
     env.pop("ROS_HOSTNAME", None)
     os.makedirs(ros_home, exist_ok=True)
     return env
+
+
+class NodeDied(FgddfError, RuntimeError):
+    """A process or a node that a command started ended while the command needed it (the
+    message names it and quotes its last error lines)."""
+
+
+#: roslaunch's line for a node that exited with an error (its colour codes aside)
+_DIED = re.compile(r"\[(?P<name>[^\[\]\s]+)-\d+\] process has died \[pid \d+, exit code (?P<code>-?\d+), [^\n]*\n"
+                   r"log file: (?P<log>[^\s\x1b]+)")
+#: the lines of a rospy log file that say why a node stopped
+_ERROR_LINE = re.compile(r"\[(ERROR|CRITICAL|FATAL)\]|Traceback|Error:")
+
+
+def last_error_lines(log_glob, n=6):
+    """The last ``n`` error lines of a node's log files (``log_glob``: roslaunch's ``log file:``
+    pattern, ``DIR/NAME-N*.log``); without error lines its last ``n`` lines of output."""
+    lines = []
+    for path in sorted(glob.glob(log_glob)):
+        with open(path, "rb") as f:
+            lines += f.read().decode(errors="replace").splitlines()
+    errors = [ln for ln in lines if _ERROR_LINE.search(ln)]
+    return (errors or [ln for ln in lines if ln.strip()])[-n:]
 
 
 class Managed:
@@ -101,6 +129,28 @@ class Managed:
     def output(self):
         with open(self.log_path, "rb") as f:
             return f.read().decode(errors="replace")
+
+    def died(self):
+        """The nodes this roslaunch reported dead: ``[(name, exit code, log glob)]``."""
+        return [("/" + m.group("name"), int(m.group("code")), m.group("log")) for m in _DIED.finditer(self.output())]
+
+    def check(self, what=None):
+        """Raise :class:`NodeDied` if this process ended or (a roslaunch) reported a node dead:
+        the message names the node and quotes its last error lines."""
+        what = what or os.path.basename(self.cmd[0])
+        dead = self.died()
+        if dead:
+            name, code, log = dead[0]
+            lines = last_error_lines(log)
+            raise NodeDied("node %s (started by %s) died with exit code %d%s%s\n  %s\n(its log: %s; %s's output: %s)"
+                           % (name, what, code, "" if len(dead) == 1 else
+                              ", and %d more: %s" % (len(dead) - 1, ", ".join(d[0] for d in dead[1:])),
+                              "; its last error lines:" if lines else "", "\n  ".join(lines) or "(no output)",
+                              log, what, self.log_path))
+        if not self.alive():
+            tail = [ln for ln in self.output().splitlines() if ln.strip()][-6:]
+            raise NodeDied("%s exited early with code %s; its last lines:\n  %s\n(its output: %s)"
+                           % (what, self.proc.returncode, "\n  ".join(tail) or "(no output)", self.log_path))
 
 
 def wait_for_master(uri, timeout=30.0):
