@@ -8,7 +8,9 @@ evaluate BAG...     errors, NEES, lambda/omega and link counts of recorded runs
 replay BAG          re-run the engine on a bag's measurements (same or other settings)
 losssweep CONFIG    worst direction and accuracy of rules under message and ack loss
 experiment CONFIG   the whole team over ROS (private roscore, one robot.launch per robot,
-                    recorder), then its evaluation; needs ROS (the only subcommand that does)
+                    recorder), then its evaluation; needs ROS
+run-bag MOCAP.bag   the whole team over ROS on a recorded motion-capture bag (sim time), then
+                    its evaluation against the bag's motion capture; needs ROS
 """
 import os
 
@@ -23,7 +25,7 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..engine.errors import FgddfError  # noqa: E402
-from . import experiment  # noqa: E402
+from . import experiment, runbag  # noqa: E402
 from ..engine.fusion import RULES, message_floats  # noqa: E402
 from ..analysis.runkey import RunKey  # noqa: E402
 from ..sim.montecarlo import CENTRAL, aggregate, run_once  # noqa: E402
@@ -387,6 +389,10 @@ def build_parser():
     x.add_argument("--out", default="out/experiment", help="output directory (default %(default)s)")
     x.add_argument("--conservative", default=None, choices=["none", "uniform", "conditional"])
     x.set_defaults(func=experiment.run_and_evaluate)
+    rb = sub.add_parser("run-bag", help="run a scenario's whole team over ROS on a recorded motion-capture bag, "
+                                        "then evaluate against the bag's motion capture")
+    runbag.add_arguments(rb)
+    rb.set_defaults(func=runbag.run_and_evaluate)
     return p
 
 

@@ -20,6 +20,8 @@ ARGS = (
     ("seed", "0", "seeds message drops and synthetic measurement noise"),
     ("start_time", None, "ROS time [s] of step 0 for every node"),
     ("duration", "20.0", "simulated motion-capture duration [s]"),
+    ("mocap_sim", "true", "true: the motion-capture simulator; false: the poses come from elsewhere (a played bag)"),
+    ("use_sim_time", "false", "true: every node on /clock (rosbag play --clock)"),
     ("bag", "$(find fgddf_ros)/bags/experiment.bag", "output bag"),
     ("record", "true", "record what evaluation and replay need (record_topics)"),
     ("output", "log", "node output: log | screen"),
@@ -30,7 +32,7 @@ ARGS = (
 )
 #: what robot.launch gets from the experiment's arguments
 ROBOT_ARGS = ("rule", "conservative", "success_prob", "seed", "start_time", "output", "team_key_file",
-              "check_publisher")
+              "check_publisher", "use_sim_time")
 
 
 def record_topics(sc):
@@ -89,8 +91,8 @@ def experiment_launch(sc, config_path, clock_offsets=None, topics=None):
         if default is not None:
             attrs["default"] = default
         ET.SubElement(root, "arg", attrs)
-    sim = ET.SubElement(root, "node", pkg="fgddf_ros", type="mocap_sim_node", name="mocap_sim",
-                        output="$(arg output)")
+    sim = ET.SubElement(root, "node", {"if": "$(arg mocap_sim)", "pkg": "fgddf_ros", "type": "mocap_sim_node",
+                                       "name": "mocap_sim", "output": "$(arg output)"})
     for name, typ in (("scenario", None), ("seed", "int"), ("start_time", "double"), ("duration", "double")):
         attrs = {"name": name, "value": "$(arg %s)" % ("config" if name == "scenario" else name)}
         if typ:
