@@ -93,22 +93,24 @@ def parse_bodies(text, sc):
     return {b: out.get(b, b) for b in sorted(set(names.values()))}
 
 
-def playback(sc, mapping, bag_topics):
+def playback(sc, mapping, bag_topics, bag_name="the bag"):
     """The topics to play and their renaming: ``[(bag topic, scenario topic)]`` for every body the
-    team subscribes to; :class:`RunBagError` naming a body that the bag lacks."""
+    team subscribes to; :class:`RunBagError` naming each body that the bag lacks."""
     prefix = sc.vicon.topic_prefix.rstrip("/")
     out, missing = [], []
     for body, (name, robots) in sorted(team_bodies(sc).items()):
         src = "%s/%s/pose" % (prefix, mapping.get(body, body))
         if src not in bag_topics:
-            missing.append("%s (%s, used by %s%s)" % (mapping.get(body, body), name, ", ".join(robots),
-                                                        "" if mapping.get(body, body) != body else
-                                                        "; --bodies %s=NAME names its body in the bag" % name))
+            what = ("%s's own body, for its bias measurements" % name if name in sc.robots else
+                    "target %s, measured by %s" % (name, ", ".join(robots)))
+            how = ("given by --bodies" if mapping.get(body, body) != body else
+                   "--bodies %s=BODY names it in the bag" % name)
+            missing.append("'%s' (%s; %s)" % (mapping.get(body, body), what, how))
         out.append((src, "%s/%s/pose" % (prefix, body)))
     if missing:
         poses = sorted(t for t in bag_topics if t.endswith("/pose"))
-        raise RunBagError("the bag has no pose of body %s; its pose topics: %s"
-                          % ("; ".join(missing), ", ".join(poses) or "none"))
+        raise RunBagError("%s has no pose of body %s; its pose topics: %s"
+                          % (bag_name, ", ".join(missing), ", ".join(poses) or "none"))
     return out
 
 
@@ -156,7 +158,7 @@ def run(mocap, config, out, rule=None, success_prob=None, seed=0, bodies=None, b
     mapping = parse_bodies(bodies, sc)
     mocap = os.path.abspath(mocap)
     data = read_bag(mocap, require_estimates=False, require_fgddf=False)
-    plays = playback(sc, mapping, data.topics)
+    plays = playback(sc, mapping, data.topics, "bag %s" % os.path.basename(mocap))
     truth = renamed_truth(from_bag_data(data), mapping)
     starts = [t[0] for t, _ in data.mocap.values() if len(t)]
     if not starts:
@@ -220,6 +222,22 @@ def run(mocap, config, out, rule=None, success_prob=None, seed=0, bodies=None, b
     return bag, truth
 
 
+def print_arguments(a):
+    """``--print record``: the topics to record, by name; ``--print play``: the renaming and the
+    topics of ``rosbag play`` (for the README's procedure with robots on several machines)."""
+    from ..analysis.bagio import read_bag
+    from ..ros.launchgen import record_topics
+    sc = load_scenario(a.config)
+    mapping = parse_bodies(a.bodies, sc)
+    data = read_bag(a.mocap, require_estimates=False, require_fgddf=False)
+    plays = playback(sc, mapping, data.topics, "bag %s" % os.path.basename(a.mocap))
+    if a.print == "record":
+        print(" ".join(record_topics(sc)))
+    else:   # remappings first: rosbag play's --topics takes every argument after it
+        print(" ".join(["%s:=%s" % (s, d) for s, d in plays if s != d] + ["--topics"] + [s for s, _ in plays]))
+    return 0
+
+
 def run_and_evaluate(a):
     """The ``fgddf run-bag`` command on parsed arguments."""
     from ..analysis.evaluate import evaluate
@@ -227,6 +245,8 @@ def run_and_evaluate(a):
         raise RunBagError("--success-prob: %r is outside [0, 1]" % a.success_prob)
     if not os.path.exists(a.mocap):
         raise RunBagError("bag %s does not exist" % a.mocap)
+    if a.print:
+        return print_arguments(a)
     bag, truth = run(a.mocap, a.config, a.out, rule=a.rule, success_prob=a.success_prob, seed=a.seed,
                      bodies=a.bodies, bag=a.bag, conservative=a.conservative)
     _, written = evaluate([bag], a.out, truth=truth)
@@ -248,4 +268,7 @@ def add_arguments(p):
     p.add_argument("--conservative", default=None, choices=["none", "uniform", "conditional"])
     p.add_argument("--bag", default=None, help="recorded bag (default OUT/SCENARIO_RULE_pP.bag)")
     p.add_argument("--out", default="out/run_bag", help="output directory (default %(default)s)")
+    p.add_argument("--print", default=None, choices=["record", "play"],
+                   help="run nothing: print the topics to record (record) or the arguments of rosbag play "
+                        "after the bag (play), for running the robots on their own machines (README)")
     return p

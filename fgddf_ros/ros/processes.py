@@ -79,12 +79,12 @@ def last_error_lines(log_glob, n=6):
 class Managed:
     """A subprocess in its own session whose whole group is stopped on :meth:`stop`."""
 
-    def __init__(self, cmd, env, log_path):
+    def __init__(self, cmd, env, log_path, cwd=None):
         self.cmd = cmd
         self.log_path = log_path
         self.log = open(log_path, "wb")
         self.proc = subprocess.Popen(cmd, env=env, stdout=self.log, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+                                     start_new_session=True, cwd=cwd)
 
     def alive(self):
         return self.proc.poll() is None
