@@ -41,7 +41,7 @@ variables:
 robots:
   robot1:
     variables: [T1, T2, T3, S1]
-    vicon_body: jackal1      # motion-capture body of the robot itself (for the mocap simulator)
+    vicon_body: jackal1      # the robot's own motion-capture body: its bias measurements m = s + v (and the simulator's pose)
     sensors:
       - {type: biased_position, target: T1, bias: S1, R: [1.0, 10.0]}
       - {type: biased_position, target: T2, bias: S1, R: [1.0, 10.0]}
@@ -93,7 +93,9 @@ truth:
     turn_angle_std_deg: 25.0     # [deg]
     area: 10.0                   # initial positions uniform in [-area/2, area/2]^2 [m]
 
-# Motion capture (vrpn_client_ros topics /vrpn_client_node/<body>/pose).
+# Motion capture (vrpn_client_ros topics /vrpn_client_node/<body>/pose). Every body the team uses is
+# named here (targets) or in robots.<R>.vicon_body (the robots); a bag with other names:
+# fgddf run-bag --bodies T1=NAME,robot1=NAME,... (README, "Running the robots on a recorded mocap bag").
 vicon:
   topic_prefix: /vrpn_client_node
   frame_id: world
