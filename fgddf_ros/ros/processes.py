@@ -84,7 +84,7 @@ class Managed:
         self.log_path = log_path
         self.log = open(log_path, "wb")
         self.proc = subprocess.Popen(cmd, env=env, stdout=self.log, stderr=subprocess.STDOUT,
-                                     start_new_session=True, cwd=cwd)
+                                     stdin=subprocess.DEVNULL, start_new_session=True, cwd=cwd)
 
     def alive(self):
         return self.proc.poll() is None
