@@ -2,7 +2,8 @@
 
 * two ``robot.launch`` on a recorded, vrpn_client_ros-shaped motion-capture bag with
   epoch stamps and a foreign body, on sim time, started before ``rosbag play --clock``
-  exactly as the README says: every step after the first pose fuses, none is late;
+  (the README's procedure itself runs as written in test_ros_run_bag.py): every step after the
+  first pose fuses, none is late;
 * the same twice with the same seeds: identical measurement noise per (sensor, stamp),
   identical estimates where the message timing is the same;
 * a fusion node stopped (SIGSTOP) for 5 s: the queued measurements are used, not dropped;
