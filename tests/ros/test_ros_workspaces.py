@@ -65,8 +65,18 @@ def copy(tmp_path_factory):
     base = str(tmp_path_factory.mktemp("workspaces"))
     pkg = os.path.join(base, "make", "src", "fgddf_ros")
     os.makedirs(pkg)
-    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT, capture_output=True,
-                           check=True, timeout=60).stdout.decode().split("\0")
+    git = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT, capture_output=True,
+                         timeout=60)
+    if git.returncode == 0:
+        files = git.stdout.decode().split("\0")
+    else:   # not a git checkout (an unpacked archive): everything but what builds and runs make
+        skip = {".git", ".venv", ".venv-noetic", "build", "out", "__pycache__", ".pytest_cache", "bench_results"}
+        files = []
+        for d, dirs, names in os.walk(ROOT):
+            rel_d = os.path.relpath(d, ROOT)
+            dirs[:] = [x for x in dirs if x not in skip and not (rel_d == "catkin_ws" and x in ("build", "devel",
+                                                                                                   "install"))]
+            files += [os.path.normpath(os.path.join(rel_d, n)) for n in names]
     for rel in filter(None, files):
         src = os.path.join(ROOT, rel)
         if not os.path.lexists(src):
