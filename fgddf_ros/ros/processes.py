@@ -28,12 +28,11 @@ def free_port():
     return port
 
 
-def workspace_env(setup=DEVEL_SETUP):
-    """The environment after ``source SETUP`` (default ``catkin_ws/devel/setup.bash``, which
-    must be built), whatever workspace the calling shell has sourced."""
-    if not os.path.exists(setup):
-        raise RuntimeError("catkin workspace not built: %s is missing (run `make build`)" % setup)
-    out = subprocess.run(["bash", "-c", "source %s >/dev/null 2>&1 && env -0" % setup],
+def workspace_env():
+    """The environment after ``source catkin_ws/devel/setup.bash`` (the workspace must be built)."""
+    if not os.path.exists(DEVEL_SETUP):
+        raise RuntimeError("catkin workspace not built: %s is missing (run `make build`)" % DEVEL_SETUP)
+    out = subprocess.run(["bash", "-c", "source %s >/dev/null 2>&1 && env -0" % DEVEL_SETUP],
                          capture_output=True, check=True, timeout=60).stdout
     env = dict(kv.split("=", 1) for kv in out.decode().split("\0") if "=" in kv)
     # /usr/bin first: ROS tools (and scripts starting `#!/usr/bin/env python3`) must run on
@@ -42,10 +41,9 @@ def workspace_env(setup=DEVEL_SETUP):
     return env
 
 
-def ros_env(port, ros_home, setup=DEVEL_SETUP):
-    """Workspace environment (:func:`workspace_env` of ``setup``) pointed at a private master on
-    ``127.0.0.1:port``."""
-    env = workspace_env(setup)
+def ros_env(port, ros_home):
+    """Workspace environment pointed at a private master on ``127.0.0.1:port``."""
+    env = workspace_env()
     env.update({"ROS_MASTER_URI": "http://127.0.0.1:%d" % port, "ROS_IP": "127.0.0.1",
                 "ROS_HOME": ros_home, "ROS_LOG_DIR": os.path.join(ros_home, "log"), "PYTHONUNBUFFERED": "1"})
     env.pop("ROS_HOSTNAME", None)
