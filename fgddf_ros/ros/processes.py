@@ -177,6 +177,6 @@ def start_roscore(port, env, log_dir):
 
 
 def roslaunch(launch_file, args, env, log_path):
-    """``roslaunch FILE key:=value ...`` by absolute path (see README: package-relative lookup)."""
+    """``roslaunch FILE key:=value ...`` by the file's path (generated launch files are not in the package)."""
     cmd = ["roslaunch", "--wait", launch_file] + ["%s:=%s" % kv for kv in args.items()]
     return Managed(cmd, env, log_path)
