@@ -41,7 +41,7 @@ variables:
 robots:
   robot1:
     variables: [T1, T2, T3, S1]
-    vicon_body: jackal1      # motion-capture body of the robot itself (for the mocap simulator)
+    vicon_body: jackal1      # the robot's own motion-capture body: its bias measurements m = s + v (and the simulator's pose)
     sensors:
       - {type: biased_position, target: T1, bias: S1, R: [1.0, 10.0]}
       - {type: biased_position, target: T2, bias: S1, R: [1.0, 10.0]}
@@ -83,7 +83,9 @@ filter:
 # Truth simulation (Monte Carlo, demo, motion-capture simulator).
 truth:
   # mocap_outliers: {radius: 1.5, prob: 1.0}  # mocap simulator: a target within radius [m] of a
-  #   robot is published at the robot (marker confusion); the clean truth goes to /mocap_truth
+  #   robot is published at the robot (marker confusion); the clean truth goes to /mocap_truth;
+  #   also start/duration [s after step 0], bodies [target bodies] and topic_prefix (confused poses
+  #   on that prefix only: one robot's fault, docs/ros.md "Motion-capture outliers")
   targets:
     motion: straight_then_turn   # drive straight, then turn right; repeat
     speed: 0.5                   # [m/s]
@@ -93,7 +95,9 @@ truth:
     turn_angle_std_deg: 25.0     # [deg]
     area: 10.0                   # initial positions uniform in [-area/2, area/2]^2 [m]
 
-# Motion capture (vrpn_client_ros topics /vrpn_client_node/<body>/pose).
+# Motion capture (vrpn_client_ros topics /vrpn_client_node/<body>/pose). Every body the team uses is
+# named here (targets) or in robots.<R>.vicon_body (the robots); a bag with other names:
+# fgddf run-bag --bodies T1=NAME,robot1=NAME,... (README, "Running the robots on a recorded mocap bag").
 vicon:
   topic_prefix: /vrpn_client_node
   frame_id: world
@@ -112,3 +116,14 @@ integrity:
   max_pending: 10000        # measurements queued at most
   consistency: 0.999999     # track-to-track chi-square gate of fusion messages (0: off)
   nis: 0.999999             # NIS gate of each measurement in the fusion node (0: off)
+  # bounded trust in teammates (docs/theory.md section 12):
+  ceiling_margin: 1.5       # a message claiming more than this times the team's information ceiling: over_ceiling (0: off)
+  ceiling_rate: 2.0         # measurements per sensor and step the ceiling allows for (Vicon ~min_period 0.5 dt)
+  ceiling_min_range: 0.5    # smallest range of a range-bearing measurement the ceiling allows for [m]
+  consistency_window: 10    # the last this many messages of a link tested together: inconsistent_window (0: off)
+  trust_failures: 3         # this many over_ceiling/inconsistent/inconsistent_window rejections ...
+  trust_window: 10          # ... within this many steps quarantine the neighbour ...
+  quarantine_time: 5.0      # ... for this long [s]; it then rejoins by intersection
+  lockin_window: 10         # lock-in: own measurements of a variable mostly gated in lockin_gated of the
+  lockin_gated: 5           #   last lockin_window steps: re-initialise it from its prior (0: off)
+  recovery_time: 2.0        # after that, no neighbour's message on it for this long [s]

@@ -15,7 +15,8 @@ ROS_DEBS=(ros-core-dev python3-rospy python3-roslaunch python3-rosbag catkin pyt
           python3-rosunit python3-rosgraph ros-message-generation ros-message-runtime
           ros-std-msgs ros-geometry-msgs ros-visualization-msgs ros-diagnostic-msgs
           python3-std-msgs python3-geometry-msgs python3-visualization-msgs
-          python3-diagnostic-msgs python3-genpy python3-genmsg rosbash)
+          python3-diagnostic-msgs python3-diagnostic-updater python3-genpy python3-genmsg rosbash
+          catkin-tools catkin-lint)
 # Optional, for the multi-host test (network namespaces with packet loss), the live-view test
 # (rviz under Xvfb, screenshots with xwd) and the Dask cluster test and `--scheduler` of
 # `fgddf montecarlo`/`losssweep` (python3-distributed); those tests skip without them. Installed
@@ -23,7 +24,11 @@ ROS_DEBS=(ros-core-dev python3-rospy python3-roslaunch python3-rosbag catkin pyt
 TEST_DEBS=(nftables iproute2 rviz xvfb x11-apps python3-distributed)
 # On a Jackal (ROS Noetic from packages.ros.org) these ROS packages provide the same:
 NOETIC_PKGS=(ros_comm rospy roslaunch rosbag rostest message_generation message_runtime
-             std_msgs geometry_msgs visualization_msgs diagnostic_msgs)
+             std_msgs geometry_msgs visualization_msgs diagnostic_msgs diagnostic_updater)
+# and these Ubuntu/packages.ros.org packages `catkin build` (the outer-workspace test) and
+# `catkin_lint` (make lint); installed where apt knows them, otherwise the test skips and the
+# lint says it did not run
+NOETIC_TOOL_DEBS=(python3-catkin-tools python3-catkin-lint)
 
 installed() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q "install ok installed"; }
 
@@ -33,6 +38,11 @@ if [ -d /opt/ros/noetic ]; then
   say "ROS Noetic found in /opt/ros/noetic: using it instead of Debian's ROS packages"
   for p in "${NOETIC_PKGS[@]}"; do
     [ -d "/opt/ros/noetic/share/$p" ] || missing+=("ros-noetic-${p//_/-}")
+  done
+  for p in "${NOETIC_TOOL_DEBS[@]}"; do   # their names differ between distributions: only if apt has them
+    if ! installed "$p"; then
+      if apt-cache show "$p" >/dev/null 2>&1; then missing+=("$p"); else say "no package $p here: not installing it"; fi
+    fi
   done
 else
   for p in "${ROS_DEBS[@]}"; do installed "$p" || missing+=("$p"); done

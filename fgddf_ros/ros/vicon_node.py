@@ -22,13 +22,19 @@ per sensor, poses closer than this to the previous measurement are skipped), ``~
 (float s, 2.0: before it takes the first pose, the node waits at most this long (wall) for the
 subscribers of ``measurements`` that the master already lists - the fusion node, a recorder - to
 connect, so that a robot started after the recorder has its first measurements in the bag; a
-replay needs every measurement the fusion node used).
+replay needs every measurement the fusion node used), ``~diagnostics_period`` (float s, 1.0).
+
+On ``/diagnostics`` (diagnostic_updater: status ``<node>: measurements``, e.g.
+``robot2/vicon: measurements``) it reports the measurements published and the poses rejected
+per reason (``rejected/<reason>``); WARN in a period that rejected any.
 """
 import math
 import threading
 
 import numpy as np
 import rospy
+import diagnostic_updater
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 
 from ..engine.errors import FgddfError
@@ -53,6 +59,11 @@ class ViconNode:
         connections.wait_for_connections([(self.pub.resolved_name, self.pub)], "subscribers",
                                          params.number("connect_wait", 2.0, 0.0))
         self.lock = threading.Lock()   # seq and the rate limiter are shared by subscriber threads
+        self.updater = diagnostic_updater.Updater()   # /diagnostics: "<node>: measurements"
+        self.updater.setHardwareID(robot)
+        self.updater.add("measurements", self._status)
+        self.diag_before = 0   # poses rejected up to the last diagnostics
+        period = params.number("diagnostics_period", 1.0, 0.01)
         self.seq = 0
         self.rejected = {}    # reason -> poses rejected
         self.throttle = ReasonThrottle(rospy.logwarn, 5.0)
@@ -83,6 +94,7 @@ class ViconNode:
             else:
                 self.timer = rospy.Timer(rospy.Duration(sc.dt), lambda e: self._bias(bias_sensors,
                                                                                      rospy.Time.now()))
+        self.diag_timer = rospy.Timer(rospy.Duration(period), self.publish_diagnostics)
 
     def _truth(self, s):
         v = self.sc.specs[s].truth
@@ -90,6 +102,27 @@ class ViconNode:
             raise params.ParamError("parameter %s: variable %s has no `truth` (the true bias added to "
                                     "motion-capture data)" % (rospy.resolve_name("~scenario"), s.name))
         return v
+
+    def publish_diagnostics(self, _event=None):
+        """Publish the status (diagnostic_updater; called every ``~diagnostics_period``)."""
+        self.updater.force_update()
+
+    def _status(self, stat):
+        """The published and rejected counts (WARN if a pose was rejected since the last status)."""
+        with self.lock:
+            rejected, seq = dict(self.rejected), self.seq
+        total = sum(rejected.values())
+        new = total - self.diag_before
+        self.diag_before = total
+        if new > 0:
+            stat.summary(DiagnosticStatus.WARN, "%d motion-capture poses rejected in the last period (%s)" % (
+                new, ", ".join("%s %d" % kv for kv in sorted(rejected.items()))))
+        else:
+            stat.summary(DiagnosticStatus.OK, "%d measurements published" % seq)
+        stat.add("published", str(seq))
+        for r, n in sorted(rejected.items()):
+            stat.add("rejected/%s" % r, str(n))
+        return stat
 
     def _publish(self, sensor, model, stamp, z, _due=None):
         with self.lock:   # numbered and sent in one step: a gap at the fusion node is a lost measurement

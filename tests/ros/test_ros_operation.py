@@ -2,7 +2,8 @@
 
 * two ``robot.launch`` on a recorded, vrpn_client_ros-shaped motion-capture bag with
   epoch stamps and a foreign body, on sim time, started before ``rosbag play --clock``
-  exactly as the README says: every step after the first pose fuses, none is late;
+  (the README's procedure itself runs as written in test_ros_run_bag.py): every step after the
+  first pose fuses, none is late;
 * the same twice with the same seeds: identical measurement noise per (sensor, stamp),
   identical estimates where the message timing is the same;
 * a fusion node stopped (SIGSTOP) for 5 s: the queued measurements are used, not dropped;
@@ -24,6 +25,7 @@ import numpy as np
 import pytest
 
 from fgddf_ros.ros import processes
+from fgddf_ros.runtime.health import status_key
 from fgddf_ros.scenario.loader import load_scenario
 
 from conftest import CONFIG, ROOT, require_ros, wait_until
@@ -32,7 +34,7 @@ require_ros()
 
 HW = os.path.join(CONFIG, "hardware_2r5t.yaml")
 LAUNCH = os.path.join(ROOT, "launch")
-NODE = os.path.join(ROOT, "catkin_ws", "devel", "lib", "fgddf_ros", "fusion_node")
+NODE = os.path.join(ROOT, "nodes", "fusion_node")
 DT = 0.1
 #: an epoch-sized first stamp that is not a multiple of dt (as a real mocap recording)
 T0 = 1765900000.037
@@ -86,7 +88,7 @@ class Collector:
     def _diag(self, arr):
         for st in arr.status:
             r = st.hardware_id
-            if r in self.diag:
+            if r in self.diag and status_key(st.name, r) == "fgddf/" + r:
                 self.diag[r].append((time.time(), {kv.key: kv.value for kv in st.values}))
 
     def connected(self):
@@ -322,7 +324,7 @@ def test_a_neighbour_whose_team_settings_differ_is_named_in_the_log_and_the_diag
     diags = []
 
     def on_diag(m):
-        diags.extend(s for s in m.status if s.name == "fgddf/robot1")
+        diags.extend(s for s in m.status if status_key(s.name, s.hardware_id) == "fgddf/robot1")
     sub = rospy_node.Subscriber("/diagnostics", DiagnosticArray, on_diag)
     pub = rospy_node.Publisher("/robot2/settings", String, queue_size=1, latch=True)
     node = _fusion_node(env, d, "settings_node", check_publisher="false")
