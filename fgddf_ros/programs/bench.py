@@ -6,6 +6,8 @@ delivery confirmation and fusion of the neighbour's message - for hs_cf, hs_ci a
 next to the centralized filter's step. The public reference code took about 17 ms
 per robot step on this kind of machine; the goal is <= 0.17 ms.
 
+``trust``: the CPU per fusion message of the trust checks (:mod:`fgddf_ros.programs.trustbench`).
+
 ``ros``: a chain of 10 robots over a real ROS master at 10 Hz for 60 s on this machine: late
 steps, CPU per fusion node, fusion latency (:mod:`fgddf_ros.programs.rosbench`).
 
@@ -59,9 +61,10 @@ def bench_step(config, seeds, steps, conservative=None):
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="fgddf-bench", description=__doc__.split("\n")[0])
-    p.add_argument("what", nargs="?", default="all", choices=["step", "montecarlo", "scaling", "ros", "all"],
+    p.add_argument("what", nargs="?", default="all", choices=["step", "montecarlo", "scaling", "ros", "trust", "all"],
                    help="step: one robot step; montecarlo: 50 runs x 200 steps x 3 rules on sim_10r12t; "
-                        "scaling: chains of 10-100 robots; ros: a chain of --ros-robots over ROS; all (default)")
+                        "scaling: chains of 10-100 robots; ros: a chain of --ros-robots over ROS; trust: the CPU "
+                        "per message of the trust checks (trustbench.py); all (default)")
     p.add_argument("--ros-robots", type=int, default=10, help="ros: robots on the chain (default %(default)s)")
     p.add_argument("--ros-duration", type=float, default=60.0, help="ros: seconds of steps (default %(default)s)")
     p.add_argument("--config", default=DEFAULT_CONFIG)
@@ -90,6 +93,10 @@ def main(argv=None):
     if a.what in ("scaling", "all"):
         print("\n== Scaling: per-robot step time for chains of 10, 20, 50, 100 robots (goal growth <= 1.2x)")
         fgddf("scaling", "--sizes", "10,20,50,100", "--steps", "60", "--out", "out/bench_scaling")
+    if a.what in ("trust", "all"):
+        from .trustbench import main as trust_bench
+        print("\n== Trust checks: CPU per fusion message (docs/theory.md section 12)")
+        trust_bench([])
     if a.what in ("ros", "all"):
         from .rosbench import ros_chain_bench
         res = ros_chain_bench(a.ros_robots, a.ros_duration, os.path.abspath("out/bench_ros"))
