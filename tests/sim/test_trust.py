@@ -7,10 +7,11 @@ import os
 import numpy as np
 import pytest
 
-from fgddf_ros.engine import FusionMessage, LinearMeasurement, Measurement, MessageError
+from fgddf_ros.engine import FusionMessage, MessageError
 from fgddf_ros.engine.trust import InformationCeiling, LinkTrust, TrustSettings
 from fgddf_ros.scenario.loader import load_scenario
-from fgddf_ros.sim.recording import Recording, simulate
+from fgddf_ros.sim.faults import believing_r_over, biased_sensor, forger, misconfigured, position_errors
+from fgddf_ros.sim.recording import simulate
 from fgddf_ros.sim.team import run_team
 from conftest import CONFIG
 from oracles import OracleKF
@@ -120,32 +121,15 @@ def test_the_window_test_sees_what_each_message_hides():
     assert 25.0 * (first_bad + 1) > q(4 * (first_bad + 1)) and 25.0 * first_bad <= q(4 * first_bad)
 
 
-def _errors(sc, res, rec, robot):
-    T3 = sc.variable("T3")
-    pos = list(sc.specs[T3].position)
-    return np.linalg.norm(res.means[robot][T3][:, pos] - rec.truth[T3][1:, pos], axis=1)
-
-
 A0, A1, STEPS = 100, 200, 320   # a 10 s fault from 10 s on
 
 
+def _errors(sc, res, rec, robot):
+    return position_errors(sc, res, rec, robot, "T3")
+
+
 def _forger(sc, sigma):
-    def forge(k, agents):
-        if not A0 <= k < A1:
-            return []
-        b, a = agents["robot2"], agents["robot1"]
-        m = _forged(sc, b, sigma)
-        m.header = a.links["robot2"].outbox.header   # the genuine sender's account: the strongest forgery
-        return [m]
-    return forge
-
-
-def _biased(rec, robot, var, offset):
-    ms = {r: [list(x) for x in rec.measurements[r]] for r in rec.measurements}
-    for k in range(A0, A1):
-        ms[robot][k] = [Measurement(m.model, m.value + offset) if var in m.model.variables and len(m.model.variables) > 1
-                        else m for m in ms[robot][k]]
-    return Recording(rec.scenario, rec.seed, rec.truth, rec.controls, ms, rec.outliers)
+    return forger(sc, "robot1", "robot2", "T3", range(A0, A1), offset=3.0, sigma=sigma)
 
 
 @pytest.mark.parametrize("seed", [5, 6])
@@ -173,7 +157,8 @@ def test_a_teammate_with_a_biased_sensor_costs_a_bounded_error_and_recovers(sc, 
     """robot1's own T3 measurements offset by ``offset`` m for 10 s, paired with the clean run."""
     rec = simulate(sc, 7, steps=STEPS)
     clean = run_team(sc, rec, trust=True, **GATES)
-    hit = run_team(sc, _biased(rec, "robot1", sc.variable("T3"), np.array([offset, 0.0])), trust=True, **GATES)
+    hit = run_team(sc, biased_sensor(rec, "robot1", sc.variable("T3"), [offset, 0.0], range(A0, A1)), trust=True,
+                   **GATES)
     ec, eh = _errors(sc, clean, rec, "robot2"), _errors(sc, hit, rec, "robot2")
     assert eh[A0:A1].max() <= 3.0 * ec[A0:A1].max()
     assert eh[A1 + 50:].max() <= 1.5 * ec[A1 + 50:].max()
@@ -212,28 +197,12 @@ def test_lock_in_is_detected_and_the_variable_re_acquired_from_own_data(sc):
     assert eh[80:].max() <= 1.5 * ec[80:].max()   # ... re-acquired within 3 s of the lock-in
 
 
-def believing_r_over(factor):
-    """A measurement -> the same value under a model whose R is ``factor`` times too small (the
-    robot's belief; its data keep the scenario's noise)."""
-    cache = {}
-
-    def conv(m):
-        mm = cache.get(m.model)
-        if mm is None:
-            mm = cache[m.model] = LinearMeasurement(list(zip(m.model.variables, m.model.H_blocks)), m.model.R / factor,
-                                                    name=m.model.name)
-        return Measurement(mm, m.value)
-    return conv
-
-
 def test_a_misconfigured_teammate_is_bounded(sc):
     """robot1's config gives its sensors an R 100 times too small (true noise: the scenario's).
     Without the checks robot2's T3 NEES is far above its dimension; with them it stays below twice
     the dimension, its messages are rejected (over the ceiling, inconsistent) and it is quarantined."""
     rec = simulate(sc, 9, steps=300)
-    conv = believing_r_over(100.0)
-    ms = dict(rec.measurements, robot1=[[conv(m) for m in x] for x in rec.measurements["robot1"]])
-    bad = Recording(rec.scenario, rec.seed, rec.truth, rec.controls, ms, rec.outliers)
+    bad = misconfigured(rec, "robot1", 100.0)
     T3 = sc.variable("T3")
 
     def nees(res):
