@@ -8,7 +8,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 COLORS = {"centralized": "k", "isolated": "0.55", "hs_cf": "tab:blue", "hs_ci": "tab:red",
-          "naive": "tab:orange", "hs_ici": "tab:green"}
+          "naive": "tab:orange", "hs_ici": "tab:green", "bound": "tab:purple"}
 
 
 def _label(key):

@@ -28,7 +28,7 @@ from . import experiment, runbag  # noqa: E402
 from .cluster import cluster_workers, run_tasks, scenario_file, scenario_source  # noqa: E402
 from ..engine.fusion import RULES, message_floats  # noqa: E402
 from ..analysis.runkey import RunKey  # noqa: E402
-from ..sim.montecarlo import CENTRAL, aggregate, run_once  # noqa: E402
+from ..sim.montecarlo import BOUND, CENTRAL, REFERENCES, aggregate, run_once  # noqa: E402
 from ..sim.losssweep import summarize, sweep_run  # noqa: E402
 from ..analysis.report import fmt, markdown_table, progress, text_table  # noqa: E402
 from ..scenario.loader import check_topology, load_scenario  # noqa: E402
@@ -93,10 +93,10 @@ def _scenario(config):
 
 
 def _mc_worker(args):
-    config, seed, rules, probs, conservative, ci, steps = args
+    config, seed, rules, probs, conservative, ci, steps, bound = args
     sc = _scenario(config)
     return run_once(sc, seed, rules, conservative=conservative, ci_criterion=ci, steps=steps,
-                    success_probs=probs)
+                    success_probs=probs, bound=bound)
 
 
 def _json_robot(rr):
@@ -121,6 +121,8 @@ def summary_json(sc, summary, meta):
 def timing_json(sc, summary, runs, steps):
     out = {}
     for key, s in summary.items():
+        if key.rule == BOUND:   # an evaluation, not a filter: no step time
+            continue
         out[key.name] = {r: {"step_time_median_ms": rr["step_time_median"] * 1e3,
                                   "step_time_p95_ms": rr["step_time_p95"] * 1e3}
                               for r, rr in s["robots"].items()}
@@ -161,6 +163,39 @@ def table3(sc, summary, probs, rules):
     return parts
 
 
+def reference_table(sc, summary, probs, rules):
+    """Per success probability, each fusing rule's ratios to the centralized filter and to the
+    information-set bound (with ``--bound``): position RMSE and the model standard deviation (from
+    the filters' own covariances, without Monte Carlo noise), over each robot's shared variables,
+    with the worst robot last."""
+    fusing = [r for r in rules if r not in (CENTRAL, "isolated")]
+    refs = [ref for ref in ("centralized", "bound")
+            if any(("shared_rmse_to_%s" % ref) in rr for s in summary.values() for rr in s["robots"].values())]
+    if not fusing or not refs:
+        return []
+    parts = []
+    for p in probs:
+        header = ["robot"] + ["%s %s / %s" % (r, what, ref) for r in fusing for ref in refs for what in ("RMSE", "std")]
+        rows, worst = [], {}
+        for robot in sc.robots:
+            row = [robot]
+            for r in fusing:
+                rr = summary[RunKey(r, p)]["robots"][robot]
+                for ref in refs:
+                    for what in ("rmse", "std"):
+                        x = rr.get("shared_%s_to_%s" % (what, ref))
+                        row.append(fmt(x, "%.3f"))
+                        if x is not None:
+                            k = (r, ref, what)
+                            worst[k] = max(worst.get(k, x), x)
+            rows.append(row)
+        rows.append(["worst robot"] + [fmt(worst.get((r, ref, w)), "%.3f") for r in fusing for ref in refs
+                                       for w in ("rmse", "std")])
+        parts.append(("shared variables against the references, success probability %g (RMSE: from the errors; "
+                      "std: the filters' own position covariances)" % p, header, rows))
+    return parts
+
+
 def cmd_montecarlo(a):
     sc = load_scenario(a.config)
     rules = _rules(a.rules, sc)
@@ -171,7 +206,7 @@ def cmd_montecarlo(a):
     steps = a.steps or sc.steps
     os.makedirs(a.out, exist_ok=True)
     config = scenario_source(a.config)
-    tasks = [(config, seed, rules, probs, a.conservative, a.ci_criterion, steps)
+    tasks = [(config, seed, rules, probs, a.conservative, a.ci_criterion, steps, a.bound)
              for seed in range(a.seed, a.seed + a.runs)]
     t0 = time.time()
     runs = run_tasks(_mc_worker, tasks, jobs=jobs, scheduler=a.scheduler)
@@ -195,13 +230,13 @@ def cmd_montecarlo(a):
           "Target position RMSE [m], mean ± std over runs of each run's RMSE over the robot's targets "
           "and steps; NEES of the robot's whole state, fraction of steps inside the two-sided 95 %% "
           "chi-square interval / below its upper bound.\n"]
-    for title, header, rows in table3(sc, summary, probs, rules):
+    for title, header, rows in table3(sc, summary, probs, rules) + reference_table(sc, summary, probs, rules):
         md += ["## %s\n" % title, markdown_table(header, rows), ""]
         print("\n%s\n%s" % (title, text_table(header, rows)))
     md += ["", "## Communication and compute per robot and step\n"]
     crow = []
     for key, s in summary.items():
-        if key == CENTRAL:
+        if key.rule in REFERENCES:
             continue
         for robot, rr in s["robots"].items():
             crow.append([key.name, robot, fmt(rr.get("floats_per_step"), "%.1f"),
@@ -225,7 +260,8 @@ def cmd_montecarlo(a):
     fused = [k for k in summary if k.success_prob is not None]
     error_figure(sc, runs, robot, fused + ([RunKey(CENTRAL)] if RunKey(CENTRAL) in summary else []),
                  os.path.join(a.out, "errors_%s.png" % robot), sc.dt)
-    lambda_figure(sc, summary, robot, fused, os.path.join(a.out, "lambda_%s.png" % robot), sc.dt)
+    lambda_figure(sc, summary, robot, [k for k in fused if k.rule != BOUND], os.path.join(a.out, "lambda_%s.png" % robot),
+                  sc.dt)
     print("\nwrote %s/{summary.json, timing.json, table.md, errors_%s.png, lambda_%s.png} "
           "(%d runs in %.1f s on %d %s)" % (a.out, robot, robot, a.runs, wall, jobs,
                                             "cluster threads at %s" % a.scheduler if a.scheduler else "processes"))
@@ -339,6 +375,9 @@ def build_parser():
                    help="message success probability, or a comma-separated list (e.g. 1.0,0.5)")
     m.add_argument("--seed", type=int, default=0, help="seed of the first run; run i uses seed+i")
     m.add_argument("--out", default="out/montecarlo", help="output directory (default %(default)s)")
+    m.add_argument("--bound", action="store_true",
+                   help="also the information-set bound of each drop pattern (the centralized filter on the "
+                        "data that reached each robot): a 'bound' column and each rule's ratios to it")
     m.add_argument("--jobs", type=int, default=0, help="worker processes (default: all cores)")
     m.add_argument("--scheduler", default=None, metavar="ADDRESS", help=SCHEDULER_HELP)
     m.add_argument("--steps", type=int, default=0, help="steps per run (default: the scenario's)")

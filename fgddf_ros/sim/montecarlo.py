@@ -12,10 +12,16 @@ import numpy as np
 from ..engine import wrap_angle
 from ..analysis.runkey import RunKey
 from ..analysis.metrics import consistency, nees, nees_bounds
+from ..engine import InputError
+from .bound import run_bound
 from .team import run_rule
 from .recording import simulate
 
 CENTRAL = "centralized"
+#: the pseudo-rule of the information-set bound (:mod:`.bound`), one per success probability
+BOUND = "bound"
+#: references: no fusion, no lambda, omega or messages
+REFERENCES = (CENTRAL, BOUND)
 
 
 def error_series(sc, rec, res, robot_vars):
@@ -75,12 +81,15 @@ def _entry(sc, rec, res, robot_vars, central):
 
 
 def run_once(sc, seed, rules, success_prob=None, conservative=None, ci_criterion=None, steps=None,
-             success_probs=None):
+             success_probs=None, bound=False):
     """Simulate run ``seed`` and evaluate every rule on it; returns plain arrays (picklable).
 
     Results are keyed by :class:`~fgddf_ros.analysis.runkey.RunKey`: with ``success_probs``
     (a list) the fusing rules run once per probability, keyed ``RunKey(rule, p)``; rules
     that exchange nothing, and every rule without ``success_probs``, ``RunKey(rule)``.
+    ``bound``: also the information-set bound of each probability's drop pattern
+    (:func:`.bound.run_bound`; every fusing rule draws the same pattern from the run's seed),
+    keyed like the fusing rules with the rule :data:`BOUND`.
     """
     rec = simulate(sc, seed, steps=steps)
     robot_vars = {r: list(rb.variables) for r, rb in sc.robots.items()}
@@ -95,6 +104,17 @@ def run_once(sc, seed, rules, success_prob=None, conservative=None, ci_criterion
             res = run_rule(sc, rec, rule, success_prob=p, conservative=conservative, ci_criterion=ci_criterion)
             key = RunKey(rule) if (success_probs is None or not communicates) else RunKey(rule, p)
             out[key] = _entry(sc, rec, res, robot_vars, False)
+            if bound and communicates:
+                bkey = RunKey(BOUND, key.success_prob)
+                pattern = {k: v.tobytes() for k, v in res.delivery.items()}
+                if bkey not in out:
+                    bnd = run_bound(sc, rec, res.delivery)
+                    out[bkey] = {"errors": error_series(sc, rec, bnd, robot_vars), "pattern": pattern}
+                elif out[bkey]["pattern"] != pattern:
+                    raise InputError("--bound: %s drew another drop pattern than the rules before it at p = %s "
+                                     "(run %d): one bound per pattern is not defined" % (rule, key.success_prob, seed))
+    for key in [k for k in out if k.rule == BOUND]:
+        del out[key]["pattern"]
     return out
 
 
@@ -146,7 +166,7 @@ def aggregate(sc, runs, alpha=0.05):
                 per_run = np.sqrt(sq.mean(axis=(1, 2)))
                 rr["target_rmse_mean"] = float(per_run.mean())
                 rr["target_rmse_std"] = float(per_run.std())
-            if rule.rule != CENTRAL:
+            if rule.rule not in REFERENCES:
                 lam = np.array([run[rule]["lam"][robot] for run in runs])
                 rr["lambda_mean"] = float(lam.mean())
                 rr["lambda_series"] = lam.mean(axis=0)
@@ -158,10 +178,47 @@ def aggregate(sc, runs, alpha=0.05):
                 rr["floats_per_step"] = float(np.mean([run[rule]["floats_sent"][robot] for run in runs]) / K)
                 rr["messages_per_step"] = float(np.mean([run[rule]["messages_sent"][robot] for run in runs]) / K)
                 st = np.concatenate([run[rule]["step_time"][robot] for run in runs])
-            else:
+            elif rule.rule == CENTRAL:
                 st = np.concatenate([run[rule]["step_time"][CENTRAL] for run in runs])
-            rr["step_time_median"] = float(np.median(st))
-            rr["step_time_p95"] = float(np.percentile(st, 95))
+            else:
+                st = None   # the bound: an evaluation, not a filter anyone runs
+            if st is not None:
+                rr["step_time_median"] = float(np.median(st))
+                rr["step_time_p95"] = float(np.percentile(st, 95))
             robots[robot] = rr
         summary[rule] = {"variables": per_var, "robots": robots}
+    _reference_ratios(sc, runs, summary)
     return summary
+
+
+def _pooled(runs, key, variables, field):
+    """Sum over runs, variables and steps of an error series' ``field`` (``sq_pos``, ``var_pos``)."""
+    return float(sum(run[key]["errors"][v][field].sum() for run in runs for v in variables))
+
+
+def _reference_ratios(sc, runs, summary):
+    """Each fusing rule's position RMSE and model standard deviation (the square root of the mean
+    trace of its own position covariance: no Monte Carlo noise in it) against the centralized
+    filter and, where the study has it, the information-set bound of the same drop pattern; per
+    robot, over its targets (``target_*``) and over its shared variables (``shared_*``, those
+    another robot estimates too). Added to the robots' entries of ``summary``:
+    ``<set>_rmse_to_<ref>`` and ``<set>_std_to_<ref>``."""
+    holders = sc.holders
+    for key in summary:
+        if key.rule in REFERENCES:
+            continue
+        refs = {"centralized": RunKey(CENTRAL), "bound": RunKey(BOUND, key.success_prob)}
+        for robot, rb in sc.robots.items():
+            rr = summary[key]["robots"][robot]
+            sets = {"target": [(robot, v.name) for v in rb.variables if v.kind.value == "target"],
+                    "shared": [(robot, v.name) for v in rb.variables if len(holders.get(v, ())) > 1]}
+            for ref_name, ref in refs.items():
+                if ref not in summary:
+                    continue
+                for set_name, vs in sets.items():
+                    if not vs:
+                        continue
+                    for field, label in (("sq_pos", "rmse"), ("var_pos", "std")):
+                        own, base = _pooled(runs, key, vs, field), _pooled(runs, ref, vs, field)
+                        rr["%s_%s_to_%s" % (set_name, label, ref_name)] = float(np.sqrt(own / base)) if base > 0 \
+                            else None

@@ -177,3 +177,34 @@ def test_the_consistency_gate_never_rejects_genuine_messages():
                         received += link["received"]
                         rejected += link["rejected"]["inconsistent"]
     assert received > 10000 and rejected == 0, (received, rejected)
+
+
+def test_the_bound_column_is_the_isolated_filter_without_messages_and_below_hs_cf(tmp_path):
+    """``--bound``: with no message delivered (p = 0) each robot's information set is its own data,
+    so the bound's position variance on the robot's variables is the isolated filter's (a linear
+    scenario: both are the exact Kalman filter of the robot's data; two code paths, sim/bound.py
+    and the engine's isolated agent). At p = 1 a conservative HS-CF claims no less variance than
+    the bound. The CLI writes the ratios to summary.json and a table."""
+    sc = load_scenario(linear_scenario())
+    runs = [run_once(sc, s, ["centralized", "isolated", "hs_cf"], success_probs=[0.0, 1.0], bound=True)
+            for s in (3, 4)]
+    for run in runs:
+        for r, rb in sc.robots.items():
+            for v in rb.variables:
+                b = run[RunKey("bound", 0.0)]["errors"][(r, v.name)]["var_pos"]
+                i = run[RunKey("isolated")]["errors"][(r, v.name)]["var_pos"]
+                np.testing.assert_allclose(b, i, rtol=1e-9)
+    summary = aggregate(sc, runs)
+    for r in sc.robots:
+        rr = summary[RunKey("hs_cf", 1.0)]["robots"][r]
+        assert rr["shared_std_to_bound"] >= 1.0 - 1e-9 and rr["shared_std_to_centralized"] >= rr["shared_std_to_bound"]
+        assert rr["shared_rmse_to_bound"] > 0
+    cfg = tmp_path / "linear.yaml"
+    import yaml
+    cfg.write_text(yaml.safe_dump(linear_scenario()))
+    out = tmp_path / "mc"
+    assert fgddf(["montecarlo", str(cfg), "--runs", "2", "--rules", "centralized,hs_cf", "--success-prob", "1.0,0.5",
+                  "--bound", "--jobs", "1", "--out", str(out)]) == 0
+    js = json.load(open(out / "summary.json"))
+    assert "bound@0.5" in js["results"] and "shared_rmse_to_bound" in js["results"]["hs_cf@0.5"]["robots"]["r1"]
+    assert "shared variables against the references" in open(out / "table.md").read()
