@@ -108,7 +108,10 @@ def test_a_key_holding_forger_costs_a_bounded_error_for_a_bounded_time(ros_maste
         with lock:
             genuine["last"] = m
 
-    def on_local(e):     # robot2 processed step e.step: one forgery for it, 3 m off its estimate
+    def on_local(e):
+        # robot2 processed step e.step: one forgery for the next step, 3 m off this estimate, sent at
+        # once, so that it is in robot2's buffer before robot1's genuine message of that step (a
+        # forgery after the genuine one would only be a duplicate: counted, never fused)
         t = e.header.stamp.to_sec() - start
         if not ATTACK[0] <= t < ATTACK[1]:
             return
@@ -120,8 +123,8 @@ def test_a_key_holding_forger_costs_a_bounded_error_for_a_bounded_time(ros_maste
         mu[0] += 3.0
         L = np.eye(4) / 0.1 ** 2
         hdr = Header(g.prev_mode, g.prev_clean, g.incarnation, g.peer_incarnation) if g is not None else Header()
-        msg = FusionMessage("robot1", "robot2", e.step, "hs_cf", (T3,), L.dot(mu), L, seq=10 ** 6 + e.step,
-                            stamp=e.header.stamp.to_sec(), header=hdr)
+        msg = FusionMessage("robot1", "robot2", e.step + 1, "hs_cf", (T3,), L.dot(mu), L, seq=10 ** 6 + e.step,
+                            stamp=e.header.stamp.to_sec() + sc.dt, header=hdr)
         pub.publish(convert.fusion_to_msg(msg, "world", key))
         sent[0] += 1
 
