@@ -32,7 +32,7 @@ from .gaussian import schur_marginal, trailing_marginal
 from .information_filter import InformationFilter
 from .errors import NotPositiveDefiniteError
 from .linalg import asymmetry, chol_solve, cholesky, eye, is_symmetric
-from .trust import TRUST_FAILURES, LinkTrust, OwnDataMonitor, chi2_quantile
+from .trust import TRUST_FAILURES, LinkTrust, OwnDataMonitor
 from .variables import Scope, Variable
 
 #: reasons a message can be rejected, content first, then timing (``stale``, ``future``,
@@ -69,7 +69,7 @@ class MessageGates:
         self._thresholds = {}
 
     def nis_threshold(self, n, confidence):
-        """:math:`\\chi^2_n(` ``confidence`` :math:`)` (cached)."""
+        """:math:`\\chi^2_n(` ``confidence`` :math:`)` (cached; also the trust checks' window tests)."""
         key = ("nis", n, confidence)
         t = self._thresholds.get(key)
         if t is None:
@@ -878,7 +878,7 @@ class Agent:
         trust = link.trust
         if trust is not None:
             conf = self.trust.window_confidence
-            if not trust.window_ok(chi, n, lambda m: chi2_quantile(conf, m)):
+            if not trust.window_ok(chi, n, lambda m: self.gates.nis_threshold(m, conf)):
                 self._distrust(sender, link, "inconsistent_window",
                                "the last %d messages together exceed the chi2 quantile (this one %.3g)"
                                % (self.trust.consistency_window, chi))
@@ -1077,8 +1077,8 @@ class Agent:
         return {"links": {nb: l.trust.snapshot(step) for nb, l in self.links.items()},
                 "reinitializations": self.reinitializations,
                 "reinitialized": [(k, list(names)) for k, names in self.reinitialized[-5:]],
-                "gated_share": {v.name: self.monitor.share(v) for v in self.scope if self.monitor.share(v) > 0},
-                "own_nis": self.monitor.nis_excess(lambda n: chi2_quantile(self.trust.window_confidence, n))}
+                "gated_share": {v.name: x for v, x in ((v, self.monitor.share(v)) for v in self.scope) if x > 0},
+                "own_nis": self.monitor.nis_excess(lambda n: self.gates.nis_threshold(n, self.trust.window_confidence))}
 
 
 def centralized(prior, dynamics, name="centralized", filter_options=None):

@@ -23,7 +23,6 @@ Nothing here imports anything but numpy and scipy.
 from collections import deque
 
 import numpy as np
-from scipy.stats import chi2
 
 from .errors import InputError
 from .linalg import potrf
@@ -275,14 +274,4 @@ class OwnDataMonitor:
         return float(sum(h)) / len(h) if h else 0.0
 
 
-def chi2_quantile(confidence, n, cache={}):   # noqa: B006 - a module-level cache on purpose
-    """:math:`\\chi^2_n(` ``confidence`` :math:`)`, cached."""
-    key = (confidence, n)
-    t = cache.get(key)
-    if t is None:
-        t = cache[key] = float(chi2.ppf(confidence, n))
-    return t
-
-
-__all__ = ["TRUST_FAILURES", "TrustSettings", "InformationCeiling", "LinkTrust", "OwnDataMonitor",
-           "chi2_quantile"]
+__all__ = ["TRUST_FAILURES", "TrustSettings", "InformationCeiling", "LinkTrust", "OwnDataMonitor"]

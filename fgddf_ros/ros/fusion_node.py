@@ -96,7 +96,7 @@ from ..msg import FusionMessage as FusionMsg
 from ..msg import Measurement as MeasurementMsg
 from ..runtime.clock import StepClock
 from ..runtime.robot import RobotRuntime
-from ..runtime.health import trust_health
+from ..runtime.health import growth, trust_health
 from ..runtime.settings import DIGEST, fusion_digest, settings_mismatch
 from ..runtime import auth
 from . import connections, convert, params
@@ -539,9 +539,7 @@ class FusionNode:
         out = []
 
         def increase(key, value):   # growth of a counter since the last period
-            before = self.diag_state.get(key, 0)
-            self.diag_state[key] = value
-            return value - before
+            return growth(self.diag_state, key, value)
 
         for nb, c in d["links_runtime"].items():
             unauth = c["rejected_reasons"].get("unauthenticated", 0) + c["ack_unauthenticated"]

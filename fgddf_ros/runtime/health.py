@@ -20,6 +20,14 @@ LOCKIN_ERROR_SHARE = 0.3
 STALE_WARN = 5
 
 
+def growth(state, key, value):
+    """How much counter ``key`` grew since the last call (``state`` keeps the last values, updated
+    in place): the per-period increase the diagnostics report."""
+    before = state.get(key, 0)
+    state[key] = value
+    return value - before
+
+
 def trust_health(d, dt, previous):
     """``(values, errors, warnings)`` of diagnostics ``d``: ``values`` key/value pairs, ``errors``
     texts, ``warnings`` ``(peer, text)`` pairs (``peer`` None: about the robot itself).
@@ -36,9 +44,7 @@ def trust_health(d, dt, previous):
     values, errors, warnings = [], [], []
 
     def increase(key, value):
-        before = previous.get(key, 0)
-        previous[key] = value
-        return value - before
+        return growth(previous, key, value)
 
     for nb, c in sorted(d.get("links_runtime", {}).items()):
         n = increase((nb, "duplicate"), c.get("duplicate", 0))
