@@ -389,9 +389,10 @@ def test_a_relaunched_robot_does_not_inherit_the_previous_parameters(ros_master,
     assert got[1]["rule"] == sc.rule and got[1]["success_prob"] == sc.success_prob, got[1]
 
 
-def _flood(rospy, n_each):
+def _flood(rospy, n_each, on_start=None):
     """``n_each`` malformed messages of each kind - fusion message, ack, measurement, pose - for
-    robot2, published at about 1000/s while the bag plays; returns what was sent, by expected reason."""
+    robot2, published at about 1000/s while the bag plays; ``on_start()`` is called just before the
+    first one. Returns what was sent, by expected reason."""
     from geometry_msgs.msg import PoseStamped
     from fgddf_ros.msg import FusionAck, Measurement
     from fgddf_ros.msg import FusionMessage as FusionMsg
@@ -461,6 +462,8 @@ def _flood(rospy, n_each):
                  "wrong_recipient", "unknown_sender"]
     m_reasons = ["rejected:non_finite", "rejected:unknown_sensor", "rejected:wrong_dims", "rejected:out_of_bounds",
                  "rejected:future_stamp", "stale"]
+    if on_start:
+        on_start()
     t0 = time.time()
     for i in range(n_each):
         r = f_reasons[i % len(f_reasons)]
@@ -512,7 +515,8 @@ def test_a_flood_of_garbage_is_counted_and_changes_nothing(two_runs, ros_master,
         # to hold a stamp against, so a far-future stamp cannot be told (docs/ros.md, "Integrity")
         wait_until(lambda: col.est["robot2"], 20, "robot2's first estimate")
         t["start"] = time.time()
-        sent.update(_flood(rospy_node, 2500))
+        sent.update(_flood(rospy_node, 2500, on_start=lambda: t.update(
+            step=max(e.step for r in ROBOTS for e in col.est[r]))))
         t["flood"] = time.time() - t["start"]
 
     col = run_on_mocap_bag(env, d, rospy_node, "flood", duration=14.0, during=during,
@@ -550,9 +554,17 @@ def test_a_flood_of_garbage_is_counted_and_changes_nothing(two_runs, ros_master,
     assert len(flood_run) >= 0.95 * len(clean_run), (len(flood_run), len(clean_run), len(common))
     assert all(flood_run[k] == clean_run[k] for k in common)
     same, differ = same_inputs_same_estimates(clean, col)
-    print("flood: the team's inputs were the same for %d steps; then %s" % (same, differ))
-    # half the run; after a timing difference the runs may differ legitimately
-    assert same >= 40, (same, "first step with other inputs (step, robot, inputs clean / flood):", differ)
+    print("flood: the team's inputs were the same for %d steps (the flood began after step %d); then %s"
+          % (same, t["step"], differ))
+    # the equal estimates reach past the flood's start: at least one step processed while the flood
+    # ran (from t["step"] + 1 on). After that the flood's load may delay a genuine measurement past
+    # its step (a timing difference, after which the runs may differ legitimately): the flood run
+    # then used only genuine measurements, and a subset of the clean run's
+    assert same >= t["step"] + 2, (same, t["step"], "first step with other inputs (step, robot, clean / flood):",
+                                   differ)
+    if differ is not None:
+        (m_clean, _, _), (m_flood, _, _) = differ[2]
+        assert None not in m_flood and set(m_flood) <= set(m_clean) | set(flood_run), differ
     assert not any(seq >= 10 ** 6 for e in col.est["robot2"] for seq in e.fused_seqs)
     print("flood: %d messages in %.1f s; robot2 counted %s" % (sum(sent.values()), t["flood"],
           {k: v for k, v in c.items() if "rejected" in k or k in ("unknown_sender", "robot1/late_ack")}))
