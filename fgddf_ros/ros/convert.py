@@ -43,8 +43,9 @@ def ack_fields(m):
     return auth.ack_bytes(m.sender, m.recipient, m.step, m.seq, m.fused, m.reason, stamp_ns(m.header))
 
 
-def fusion_to_msg(m, frame_id="world", key=None):
-    """An engine :class:`FusionMessage` as ``fgddf_ros/FusionMessage`` (signed with ``key`` if given)."""
+def fusion_to_msg(m, frame_id="world"):
+    """An engine :class:`FusionMessage` as ``fgddf_ros/FusionMessage``, ``auth`` empty (the node
+    signs it: :meth:`fgddf_ros.runtime.auth.Authenticator.sign` of :func:`fusion_fields`)."""
     out = FusionMsg()
     out.header = header(m.stamp, frame_id)
     out.sender, out.recipient = m.sender, m.recipient
@@ -60,7 +61,7 @@ def fusion_to_msg(m, frame_id="world", key=None):
         if h.prev_after is not None:
             out.prev_after_information_vector = np.asarray(h.prev_after[0], dtype=float).tolist()
             out.prev_after_information_matrix = np.asarray(h.prev_after[1], dtype=float).ravel().tolist()
-    out.auth = auth.sign(key, fusion_fields(out)) if key is not None else b""
+    out.auth = b""
     return out
 
 
@@ -69,18 +70,30 @@ def fusion_from_msg(msg, scope):
     return wire.decode_fusion(msg, scope)
 
 
-def ack_to_msg(a, frame_id="world", key=None):
-    """An :class:`~fgddf_ros.runtime.records.Ack` as ``fgddf_ros/FusionAck`` (signed with ``key`` if given)."""
+def ack_to_msg(a, frame_id="world"):
+    """An :class:`~fgddf_ros.runtime.records.Ack` as ``fgddf_ros/FusionAck``, ``auth`` empty (signed by
+    the node: :func:`ack_fields`)."""
     out = AckMsg()
     out.header = header(a.stamp, frame_id)
     out.sender, out.recipient, out.step, out.seq = a.sender, a.recipient, a.step, a.seq
     out.fused, out.reason = a.fused, a.reason
-    out.auth = auth.sign(key, ack_fields(out)) if key is not None else b""
+    out.auth = b""
     return out
 
 
 def ack_from_msg(m):
     return wire.decode_ack(m)
+
+
+def measurement_from_msg(m, robot):
+    """A ``fgddf_ros/Measurement`` as a :class:`~fgddf_ros.runtime.records.MeasurementRecord`
+    (the intake validates it)."""
+    return wire.decode_measurement(m, robot)
+
+
+def caller_id(m):
+    """The caller id of the node that published a received rospy message (None: unknown)."""
+    return getattr(m, "_connection_header", {}).get("callerid")
 
 
 def estimate_to_msg(rec, frame_id="world"):

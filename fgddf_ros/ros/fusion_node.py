@@ -83,7 +83,6 @@ import numpy as np
 import rospy
 import yaml
 import diagnostic_updater
-from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Point, PoseWithCovarianceStamped
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
@@ -96,7 +95,8 @@ from ..msg import FusionMessage as FusionMsg
 from ..msg import Measurement as MeasurementMsg
 from ..runtime.clock import StepClock
 from ..runtime.robot import RobotRuntime
-from ..runtime.health import growth, trust_health
+from ..runtime import health
+from ..runtime.health import HealthReport, RobotHealth
 from ..runtime.settings import DIGEST, fusion_digest, settings_mismatch
 from ..runtime import auth
 from . import connections, convert, params
@@ -139,8 +139,8 @@ class FusionNode:
         self.check_publisher = bool(params.get("check_publisher", True))
         self.publisher_pattern = str(params.get("publisher_pattern", "/{robot}/fusion"))
         self.throttle = ReasonThrottle(rospy.logwarn, 5.0)
-        self.diag_state = {}    # (link, counter) -> value at the last diagnostics; (link, "since") -> last fusion
-        self.trust_state = {}   # the same for runtime.health.trust_health
+        self.authn = auth.Authenticator(self.key, self.check_publisher, self.publisher_pattern)
+        self.health = RobotHealth(sc.dt)
         self.max_catchup = params.number("max_catchup", 30.0, sc.dt)
         self.max_start_wait = params.number("max_start_wait", 600.0, 0.0)
         self.grace = params.number("shutdown_grace", 0.3, 0.0, 5.0)
@@ -183,24 +183,25 @@ class FusionNode:
         # that rqt_robot_monitor and diagnostic_aggregator expect (config/diagnostics_analyzers.yaml)
         self.updater = diagnostic_updater.Updater()
         self.updater.setHardwareID(robot)
-        self._last = (DiagnosticStatus.OK, "starting", [], {nb: (DiagnosticStatus.OK, "starting", [])
-                                                             for nb in self.rt.agent.links})
-        self.updater.add("status", lambda st: self._fill(st, lambda: self._last[:3]))
-        for nb in sorted(self.rt.agent.links):
-            self.updater.add("link %s" % nb, lambda st, nb=nb: self._fill(st, lambda: self._last[3][nb]))
+        self._last = HealthReport(health.OK, "starting", [], {nb: (health.OK, "starting", [])
+                                                              for nb in self.rt.neighbours})
+        self.updater.add("status", lambda st: self._fill(st, lambda: (self._last.level, self._last.message,
+                                                                      self._last.values)))
+        for nb in sorted(self.rt.neighbours):
+            self.updater.add("link %s" % nb, lambda st, nb=nb: self._fill(st, lambda: self._last.link(nb)))
         rate = 1.0 / sc.dt
         self.step_rate = diagnostic_updater.FrequencyStatus(
             diagnostic_updater.FrequencyStatusParam({"min": rate, "max": rate}, 0.1, 10), "step rate")
         self.rate_checked = False   # the check starts with the first step (not while waiting for step 0)
         self.pub_local = rospy.Publisher("estimate_local", EstimateMsg, queue_size=50)
         self.pub_targets = {v: rospy.Publisher("targets/%s" % v.name, PoseWithCovarianceStamped, queue_size=5)
-                            for v in self.rt.agent.scope if v.kind.value == "target"}
+                            for v in self.rt.scope if v.kind.value == "target"}
         self.pub_fusion, self.pub_ack = {}, {}
         # queue sizes: measurements arrive at ~10-100 Hz; 2000 holds a 20 s stall at 100 Hz (rospy
         # trims a read batch to queue_size); fusion messages and acks: one per step and link
         self.subs = [rospy.Subscriber("measurements", MeasurementMsg, self.on_measurement, queue_size=2000,
                                       buff_size=1 << 20)]
-        for nb in self.rt.agent.links:
+        for nb in self.rt.neighbours:
             self.pub_fusion[nb] = rospy.Publisher("fusion/to_%s" % nb, FusionMsg, queue_size=10)
             self.pub_ack[nb] = rospy.Publisher("fusion/ack_to_%s" % nb, AckMsg, queue_size=10)
             # one message and one ack per step and link; rospy drops, uncounted, the oldest of a read batch
@@ -223,8 +224,8 @@ class FusionNode:
                          "scenario_yaml": yaml.safe_dump(sc.raw, sort_keys=False)}
         self.settings[DIGEST], self.settings[DIGEST + "_entries"] = fusion_digest(sc, rule, cons)
         # a neighbour whose team-wide settings differ cannot fuse with this robot: say which, by name
-        self.peer_mismatch = {nb: [] for nb in self.rt.agent.links}   # -> ["key: theirs, here ours", ...]
-        for nb in self.rt.agent.links:
+        self.peer_mismatch = {nb: [] for nb in self.rt.neighbours}   # -> ["key: theirs, here ours", ...]
+        for nb in self.rt.neighbours:
             self.subs.append(rospy.Subscriber("/%s/settings" % nb, String, self.on_peer_settings, callback_args=nb,
                                               queue_size=5))
         for sub in probes:
@@ -240,7 +241,7 @@ class FusionNode:
         rospy.loginfo("%s: scenario %s, rule %s, conservative %s, success_prob %.2f, seed %d, start_time %.3f,"
                       " dt %.3f, latency %.3f, late_margin %.3f, neighbours [%s]"
                       % (robot, sc.name, rule, cons, p, seed, start, sc.dt, latency, late,
-                         ", ".join(self.rt.agent.links)))
+                         ", ".join(self.rt.neighbours)))
 
     @staticmethod
     def _connect_neighbours(sc, robot, timeout):
@@ -283,7 +284,7 @@ class FusionNode:
                     if self.rt.finished or self.rt.ready(now):   # a closed window, or the next step's inputs
                         return now
                     # ready() needs t_k: inputs that came before it (a clock behind the sensors') wake nobody
-                    t_k = self.rt.step_time(self.rt.agent.step + 1)
+                    t_k = self.rt.step_time(self.rt.step + 1)
                 if now < t_k < t:
                     until = t_k
             # sim time may run faster than the wall: poll it at 100 Hz; wall time: sleep the rest
@@ -324,32 +325,24 @@ class FusionNode:
 
     # -- callbacks ---------------------------------------------------------------------------
     def on_measurement(self, m):
-        t = m.header.stamp.to_sec()
+        rec = convert.measurement_from_msg(m, self.robot)
         now = self.now()
         with self.lock:
-            status = self.rt.on_measurement(t, m.source, m.seq, m.sensor, list(m.variables), m.landmark,
-                                            list(m.value), list(m.covariance), now=now if now > 0 else None)
+            status = self.rt.on_measurement(rec, now=now if now > 0 else None)
         if status == "queued":
             self.wake.set()   # the step's measurements may be complete: the loop checks
         if status.startswith("rejected"):
             self.throttle.log("measurement " + status.split(":")[1].strip(),
                               "%s: measurement %s/%d %s (counted)" % (self.robot, m.source, m.seq, status))
 
-    def _publisher_ok(self, m, sender):
-        if not self.check_publisher:
-            return True
-        caller = getattr(m, "_connection_header", {}).get("callerid")
-        return caller == self.publisher_pattern.format(robot=sender)
-
     def on_peer_settings(self, m, nb):
         """A neighbour's latched settings: compare what the whole team must share
         (:data:`fgddf_ros.runtime.settings.TEAM_SETTINGS`); a difference is logged once, by key
         and both values, and shown in the diagnostics (``<peer>/settings_mismatch``, and the
         status message) until settings that agree come."""
-        if not self._publisher_ok(m, nb):
+        if not self.authn.publisher_ok(convert.caller_id(m), nb):
             self.throttle.log("foreign settings", "%s: settings for %s from %s ignored (not %s)" % (
-                self.robot, nb, getattr(m, "_connection_header", {}).get("callerid"),
-                self.publisher_pattern.format(robot=nb)))
+                self.robot, nb, convert.caller_id(m), self.authn.publisher_of(nb)))
             return
         try:
             theirs = yaml.safe_load(m.data)
@@ -369,19 +362,16 @@ class FusionNode:
 
     def on_fusion(self, m):
         now = self.now()
-        if not (self._publisher_ok(m, m.sender) and
-                (self.key is None or auth.verify(self.key, convert.fusion_fields(m), m.auth))):
+        if not self.authn.genuine(convert.caller_id(m), m.sender, lambda: convert.fusion_fields(m), m.auth):
             with self.lock:
                 self.rt.on_unauthenticated(m.sender)
             self.throttle.log("unauthenticated", "%s: fusion message claiming to be from %r failed authentication "
-                              "(publisher %s), ignored and counted" % (self.robot, m.sender,
-                                                                       getattr(m, "_connection_header", {})
-                                                                       .get("callerid")))
+                              "(publisher %s), ignored and counted" % (self.robot, m.sender, convert.caller_id(m)))
             return
         with self.lock:
-            heard = self.rt.protocol.heard.get(m.sender)
+            heard = self.rt.heard(m.sender)
             try:
-                em = convert.fusion_from_msg(m, self.rt.agent.scope)
+                em = convert.fusion_from_msg(m, self.rt.scope)
             except MessageError as e:
                 ack = self.rt.on_undecodable(m.sender, m.recipient, m.step, m.seq, e.reason, now)
                 detail = str(e)
@@ -389,7 +379,7 @@ class FusionNode:
                 ack = self.rt.on_fusion_message(em, now)
                 detail = ""
             # the neighbour's message may be the last input the next step waits for, or close the step
-            if self.rt.protocol.heard.get(m.sender) != heard or self.rt.finished:
+            if self.rt.heard(m.sender) != heard or self.rt.finished:
                 self.wake.set()
         if ack is None and m.sender not in self.pub_ack:
             self.throttle.log("unknown_sender", "%s: fusion message from unknown sender %r ignored (counted)"
@@ -400,15 +390,16 @@ class FusionNode:
         """Publish an ack; log rejections, throttled per reason (drops and stale are only counted)."""
         if ack is None or ack.recipient not in self.pub_ack:
             return
-        self.pub_ack[ack.recipient].publish(convert.ack_to_msg(ack, self.frame, self.key))
+        out = convert.ack_to_msg(ack, self.frame)
+        out.auth = self.authn.sign(lambda: convert.ack_fields(out))
+        self.pub_ack[ack.recipient].publish(out)
         if not ack.fused and ack.reason not in ("dropped", "stale", "late"):
             self.throttle.log(ack.reason, "%s: fusion message from %s rejected (%s), counted in diagnostics %s"
                               % (self.robot, ack.recipient, ack.reason, detail))
 
     def on_ack(self, m):
         now = self.now()
-        ok = self._publisher_ok(m, m.sender) and (self.key is None or auth.verify(self.key, convert.ack_fields(m),
-                                                                                   m.auth))
+        ok = self.authn.genuine(convert.caller_id(m), m.sender, lambda: convert.ack_fields(m), m.auth)
         with self.lock:
             status = self.rt.on_ack(convert.ack_from_msg(m), now, authenticated=ok)
         if status == "confirmed":
@@ -428,7 +419,7 @@ class FusionNode:
             return
         rec = records[-1]
         markers = MarkerArray()
-        for i, v in enumerate(self.rt.agent.scope):
+        for i, v in enumerate(self.rt.scope):
             if v.kind.value != "target":
                 continue
             s = rec.block(v.name)
@@ -459,58 +450,13 @@ class FusionNode:
         return m
 
     def _diagnostics(self):
-        """``(level, message, values, links)`` of the robot's status now, ``links`` the same per
-        neighbour (``{peer: (level, message, values)}``); runs once per period."""
+        """This period's :class:`~fgddf_ros.runtime.health.HealthReport` (the policy is
+        :class:`~fgddf_ros.runtime.health.RobotHealth`); runs once per period."""
         with self.lock:
             d = self.rt.diagnostics()
-        kv = [("step", d["step"]), ("rule", d["rule"]), ("conservative", d["conservative"]),
-              ("lambda", "%.6f" % d["lambda"]), ("unknown_sender", d["unknown_sender"]),
-              ("steps_without_fusion", d["steps_without_fusion"]), ("catchups", self.catchups),
-              ("early_steps", d["early_steps"])]
-        kv += [("catchup_ends/%s" % k, v) for k, v in self.drain_ends.items()]
-        kv += [("measurements/%s" % k, v) for k, v in sorted(d["measurements"].items())]
-        problems, error = self._problems(d), False
-        tvals, terrors, twarnings = trust_health(d, self.sc.dt, self.trust_state)
-        if terrors:
-            error = True
-        problems = [(None, e) for e in terrors] + problems + twarnings
-        per_link = {nb: [] for nb in d["links_runtime"]}
-        for k, v in tvals:   # trust values of a link ("<peer>/...") go with the link too
-            peer = k.split("/", 1)[0]
-            if peer in per_link:
-                per_link[peer].append((k, v))
-        for nb, c in d["links_runtime"].items():
-            lk = per_link[nb]
-            for k, v in c.items():
-                if k == "rejected_reasons":
-                    lk += [("%s/rejected/%s" % (nb, r), n) for r, n in sorted(v.items())]
-                elif k == "last_age":
-                    lk.append(("%s/last_age" % nb, "none" if v is None else "%.3f" % v))
-                else:
-                    lk.append(("%s/%s" % (nb, k), v))
-            om = d["links"][nb]["omega"]
-            lk.append(("%s/omega" % nb, "none" if om is None else "%.6f" % om))
-            lk.append(("%s/settings_mismatch" % nb, ", ".join(x.split(":")[0] for x in self.peer_mismatch.get(nb, []))
-                       or "none"))
-        for k, v in tvals:
-            if k.split("/", 1)[0] not in per_link:
-                kv.append((k, v))
-        for nb in sorted(per_link):
-            kv += per_link[nb]
-        with self.lock:
-            mu, cov = self.rt.agent.moments(copy=False)
-            finite = bool(np.isfinite(mu).all() and np.isfinite(cov).all())
-        if not finite:
-            problems.insert(0, (None, "non-finite estimate"))
-            error = True
-        texts = [t for _, t in problems]
-        level = DiagnosticStatus.ERROR if error else (DiagnosticStatus.WARN if problems else DiagnosticStatus.OK)
-        links = {}
-        for nb, lk in per_link.items():
-            mine = [t for peer, t in problems if peer == nb]
-            links[nb] = (DiagnosticStatus.WARN if mine else DiagnosticStatus.OK,
-                         "; ".join(mine) if mine else "step %d" % d["step"], lk)
-        return level, "step %d" % d["step"] + (": " + "; ".join(texts) if texts else ""), kv, links
+            finite = self.rt.estimate_finite()
+        return self.health.report(d, self.now(), catchups=self.catchups, catchup_ends=self.drain_ends,
+                                  peer_mismatch=self.peer_mismatch, finite=finite)
 
     def _fill(self, stat, part):
         """A diagnostic_updater task: the status ``part`` of the last :meth:`_diagnostics`."""
@@ -526,47 +472,6 @@ class FusionNode:
         neighbour) and ``<node>: step rate`` (the standard frequency check of the processed steps)."""
         self._last = self._diagnostics()
         self.updater.force_update()
-
-    #: rejections per diagnostics period above which the status is WARN
-    REJECTION_RATE_WARN = 5
-
-    def _problems(self, d):
-        """What is wrong since the last diagnostics: links that fused nothing for more than 1 s,
-        rejections above REJECTION_RATE_WARN per period, unauthenticated traffic, channel-filter
-        desyncs (a positive ack after its step), as ``(peer, text)`` (``peer`` None: the robot itself).
-        Runs once per period (publish_diagnostics)."""
-        now = self.now()
-        out = []
-
-        def increase(key, value):   # growth of a counter since the last period
-            return growth(self.diag_state, key, value)
-
-        for nb, c in d["links_runtime"].items():
-            unauth = c["rejected_reasons"].get("unauthenticated", 0) + c["ack_unauthenticated"]
-            if increase((nb, "fused"), c["fused"]) or (nb, "since") not in self.diag_state:
-                self.diag_state[(nb, "since")] = now
-            quiet = now - self.diag_state[(nb, "since")]
-            if self.rt.agent.rule.communicates and self.rt.agent.step > 0 and quiet > 1.0:
-                out.append((nb, "link %s fused nothing for %.1f s" % (nb, quiet)))
-            n = increase((nb, "rejected"), c["rejected"] - unauth)
-            if n > self.REJECTION_RATE_WARN:
-                out.append((nb, "%d rejected from %s" % (n, nb)))
-            n = increase((nb, "unauthenticated"), unauth)
-            if n > 0:
-                out.append((nb, "%d unauthenticated as %s" % (n, nb)))
-            n = increase((nb, "missing"), c["missing"])
-            if n > 0:
-                out.append((nb, "%d messages from %s missing (lost, or dropped by a full subscriber queue)" % (n, nb)))
-            n = increase((nb, "desync"), c["late_ack_fused"])
-            if n > 0:
-                out.append((nb, "%d positive acks from %s arrived after their step" % (n, nb)))
-        for nb, diff in sorted(self.peer_mismatch.items()):
-            if diff:
-                out.append((nb, "settings of %s differ: %s" % (nb, "; ".join(diff))))
-        n = increase("measurements_missing", d["measurements"].get("missing", 0))
-        if n > 0:
-            out.append((None, "%d measurements missing (lost, or dropped by a full subscriber queue)" % n))
-        return out
 
     # -- main loop -----------------------------------------------------------------------------
     def _drain(self):
@@ -604,7 +509,9 @@ class FusionNode:
 
     def _publish_tick(self, outgoing, acks, records, local):
         for msg in outgoing:
-            self.pub_fusion[msg.recipient].publish(convert.fusion_to_msg(msg, self.frame, self.key))
+            out = convert.fusion_to_msg(msg, self.frame)
+            out.auth = self.authn.sign(lambda: convert.fusion_fields(out))
+            self.pub_fusion[msg.recipient].publish(out)
         for rec in local:   # the step's estimate before fusion: nobody waits for the window
             self.pub_local.publish(convert.estimate_to_msg(rec, self.frame))
             self.step_rate.tick()
@@ -626,8 +533,8 @@ class FusionNode:
                 # under the same hold of the lock: the callbacks queued meanwhile (measurements, messages)
                 # cannot delay it into a catch-up
                 due = self.rt.due_step(now)
-                if due > self.rt.agent.step + 1:
-                    planned = self.rt.agent.step
+                if due > self.rt.step + 1:
+                    planned = self.rt.step
                     self.rt.start_at(due - 1)   # nothing ran yet: the lock kept every callback out
                     self.settings["start_step"] = due - 1
                     rospy.loginfo("%s: set-up took %d steps; starting from step %d instead of %d"
@@ -653,10 +560,10 @@ class FusionNode:
                 break
             last = now
             due = self.rt.due_step(now)
-            gap = (due - self.rt.agent.step) * self.rt.dt
+            gap = (due - self.rt.step) * self.rt.dt
             if gap > self.max_catchup:
                 rospy.logerr("%s: the clock (%s) jumped to %.3f, %.3g s past step %d, more than ~max_catchup = "
-                             "%.1f s; stopping" % (self.robot, self.clock_name(), now, gap, self.rt.agent.step,
+                             "%.1f s; stopping" % (self.robot, self.clock_name(), now, gap, self.rt.step,
                                                    self.max_catchup))
                 break
             # stalled: a wait chunk (<= 0.1 s) or the previous iteration's processing took over 0.5 s
@@ -664,7 +571,7 @@ class FusionNode:
             t_top = time.monotonic()
             stalled = self.overslept
             self.overslept = False
-            if stalled or due > self.rt.agent.step + 1:   # catching up: take the queued inputs first
+            if stalled or due > self.rt.step + 1:   # catching up: take the queued inputs first
                 self.catchups += 1
                 self._drain()
                 now = max(now, self.now())

@@ -87,3 +87,54 @@ def sign(key, data):
 def verify(key, data, tag):
     """Whether ``tag`` is the HMAC of ``data`` (constant-time comparison)."""
     return hmac.compare_digest(sign(key, data), bytes(tag))
+
+
+class Authenticator:
+    """A robot's verdict on who sent a fusion message, an ack or settings (no ROS).
+
+    Two checks, each optional:
+
+    * the publisher: with ``check_publisher``, a message claiming sender ``R`` counts only when
+      the node that published it (the connection header's caller id) is
+      ``publisher_pattern`` with ``R`` filled in (``/{robot}/fusion``: ``/robot1/fusion``);
+    * the team key: with ``key``, its HMAC (:func:`verify` of the message's canonical bytes).
+
+    Parameters
+    ----------
+    key : bytes or None
+        The team key (:func:`load_team_key`); None: messages are neither signed nor checked.
+    check_publisher : bool
+        Whether the publisher's caller id is checked.
+    publisher_pattern : str
+        The caller id of robot ``{robot}``'s fusion node.
+    """
+
+    def __init__(self, key=None, check_publisher=True, publisher_pattern="/{robot}/fusion"):
+        self.key = key
+        self.check_publisher = bool(check_publisher)
+        self.publisher_pattern = str(publisher_pattern)
+
+    def publisher_of(self, robot):
+        """The caller id expected of ``robot``'s fusion node."""
+        return self.publisher_pattern.format(robot=robot)
+
+    def publisher_ok(self, caller, sender):
+        """Whether caller id ``caller`` may speak for ``sender`` (always, without the check)."""
+        return not self.check_publisher or caller == self.publisher_of(sender)
+
+    def genuine(self, caller, sender, data, tag):
+        """Whether a message of canonical bytes ``data`` and HMAC ``tag``, published by ``caller``,
+        is ``sender``'s: the publisher check, then the team key's (``data`` may be a callable that
+        builds the bytes: they are built only when a key is set)."""
+        if not self.publisher_ok(caller, sender):
+            return False
+        if self.key is None:
+            return True
+        return verify(self.key, data() if callable(data) else data, tag)
+
+    def sign(self, data):
+        """The ``auth`` field of a message of canonical bytes ``data`` (empty without a key; ``data``
+        may be a callable, called only when a key is set)."""
+        if self.key is None:
+            return b""
+        return sign(self.key, data() if callable(data) else data)

@@ -1,4 +1,12 @@
-"""What the trust mechanisms say about a robot's health, for its diagnostics (no ROS).
+"""A robot's health, for its diagnostics (no ROS).
+
+:class:`RobotHealth` is the policy of the fusion node's statuses: from a runtime's diagnostics
+once per period, the robot's status and one per link, each a level (:data:`OK`, :data:`WARN`,
+:data:`ERROR`, the values of ``diagnostic_msgs/DiagnosticStatus``), a message and key/value
+pairs (docs/ros.md, "Diagnostics"). WARN for a link that fused nothing for more than
+:data:`QUIET_WARN` s, more than :data:`REJECTION_RATE_WARN` rejections of a link in a period,
+unauthenticated traffic, messages or measurements missing, positive acks after their step, a
+neighbour whose settings differ; ERROR for a non-finite estimate and the trust errors below.
 
 :func:`trust_health` turns a runtime's diagnostics (:meth:`.robot.RobotRuntime.diagnostics`)
 into key/value pairs and the problems a status must show:
@@ -18,6 +26,12 @@ into key/value pairs and the problems a status must show:
 LOCKIN_ERROR_SHARE = 0.3
 #: stale messages of one link per diagnostics period above which the status is WARN
 STALE_WARN = 5
+#: rejections of one link per diagnostics period above which the status is WARN
+REJECTION_RATE_WARN = 5
+#: seconds without a fused message of a link from which its status is WARN
+QUIET_WARN = 1.0
+#: status levels (``diagnostic_msgs/DiagnosticStatus``'s OK, WARN, ERROR)
+OK, WARN, ERROR = 0, 1, 2
 
 
 def growth(state, key, value):
@@ -122,3 +136,132 @@ def aggregator_config(robots):
             }}
     return {"analyzers": {"fgddf_ros": {"type": "diagnostic_aggregator/AnalyzerGroup", "path": "fgddf_ros",
                                         "analyzers": per_robot}}}
+
+
+class HealthReport:
+    """One period's statuses of a robot: ``level``, ``message`` and ``values`` (key/value pairs)
+    of the robot, and ``links`` ``{peer: (level, message, values)}``."""
+
+    __slots__ = ("level", "message", "values", "links")
+
+    def __init__(self, level, message, values, links):
+        self.level, self.message, self.values, self.links = level, message, values, links
+
+    def link(self, peer):
+        """``(level, message, values)`` of the link to ``peer``."""
+        return self.links[peer]
+
+
+class RobotHealth:
+    """The statuses of one robot from its runtime's diagnostics, period by period.
+
+    It keeps the counters' values of the last period (the growth per period is what the
+    statuses judge) and the time each link last fused.
+
+    Parameters
+    ----------
+    dt : float
+        The scenario's step period [s] (quarantine times are shown in seconds).
+    """
+
+    def __init__(self, dt):
+        self.dt = float(dt)
+        self._last = {}    # (link, counter) -> value at the last period; (link, "since") -> last fusion
+        self._trust = {}   # the same for trust_health
+
+    def report(self, d, now, catchups=0, catchup_ends=None, peer_mismatch=None, finite=True):
+        """This period's :class:`HealthReport`.
+
+        Parameters
+        ----------
+        d : dict
+            :meth:`~.robot.RobotRuntime.diagnostics`.
+        now : float
+            The robot's clock [s] (how long a link has been quiet).
+        catchups : int
+            Catch-ups after stalls (the node's loop).
+        catchup_ends : dict or None
+            ``{how: count}``: how each catch-up's wait for queued inputs ended.
+        peer_mismatch : dict or None
+            ``{peer: ["key: theirs ..., here ...", ...]}``: team-wide settings that differ.
+        finite : bool
+            Whether the robot's estimate is finite (ERROR if not).
+        """
+        peer_mismatch = peer_mismatch or {}
+        kv = [("step", d["step"]), ("rule", d["rule"]), ("conservative", d["conservative"]),
+              ("lambda", "%.6f" % d["lambda"]), ("unknown_sender", d["unknown_sender"]),
+              ("steps_without_fusion", d["steps_without_fusion"]), ("catchups", catchups),
+              ("early_steps", d["early_steps"])]
+        kv += [("catchup_ends/%s" % k, v) for k, v in (catchup_ends or {}).items()]
+        kv += [("measurements/%s" % k, v) for k, v in sorted(d["measurements"].items())]
+        problems = self._problems(d, now, peer_mismatch)
+        tvals, terrors, twarnings = trust_health(d, self.dt, self._trust)
+        error = bool(terrors)
+        problems = [(None, e) for e in terrors] + problems + twarnings
+        per_link = {nb: [] for nb in d["links_runtime"]}
+        for k, v in tvals:   # trust values of a link ("<peer>/...") go with the link too
+            peer = k.split("/", 1)[0]
+            if peer in per_link:
+                per_link[peer].append((k, v))
+        for nb, c in d["links_runtime"].items():
+            lk = per_link[nb]
+            for k, v in c.items():
+                if k == "rejected_reasons":
+                    lk += [("%s/rejected/%s" % (nb, r), n) for r, n in sorted(v.items())]
+                elif k == "last_age":
+                    lk.append(("%s/last_age" % nb, "none" if v is None else "%.3f" % v))
+                else:
+                    lk.append(("%s/%s" % (nb, k), v))
+            om = d["links"][nb]["omega"]
+            lk.append(("%s/omega" % nb, "none" if om is None else "%.6f" % om))
+            lk.append(("%s/settings_mismatch" % nb, ", ".join(x.split(":")[0] for x in peer_mismatch.get(nb, []))
+                       or "none"))
+        for k, v in tvals:
+            if k.split("/", 1)[0] not in per_link:
+                kv.append((k, v))
+        for nb in sorted(per_link):
+            kv += per_link[nb]
+        if not finite:
+            problems.insert(0, (None, "non-finite estimate"))
+            error = True
+        texts = [t for _, t in problems]
+        level = ERROR if error else (WARN if problems else OK)
+        links = {}
+        for nb, lk in per_link.items():
+            mine = [t for peer, t in problems if peer == nb]
+            links[nb] = (WARN if mine else OK, "; ".join(mine) if mine else "step %d" % d["step"], lk)
+        return HealthReport(level, "step %d" % d["step"] + (": " + "; ".join(texts) if texts else ""), kv, links)
+
+    def _problems(self, d, now, peer_mismatch):
+        """What is wrong since the last period, as ``(peer, text)`` (``peer`` None: the robot)."""
+        out = []
+
+        def increase(key, value):   # growth of a counter since the last period
+            return growth(self._last, key, value)
+
+        for nb, c in d["links_runtime"].items():
+            unauth = c["rejected_reasons"].get("unauthenticated", 0) + c["ack_unauthenticated"]
+            if increase((nb, "fused"), c["fused"]) or (nb, "since") not in self._last:
+                self._last[(nb, "since")] = now
+            quiet = now - self._last[(nb, "since")]
+            if d["communicates"] and d["step"] > 0 and quiet > QUIET_WARN:
+                out.append((nb, "link %s fused nothing for %.1f s" % (nb, quiet)))
+            n = increase((nb, "rejected"), c["rejected"] - unauth)
+            if n > REJECTION_RATE_WARN:
+                out.append((nb, "%d rejected from %s" % (n, nb)))
+            n = increase((nb, "unauthenticated"), unauth)
+            if n > 0:
+                out.append((nb, "%d unauthenticated as %s" % (n, nb)))
+            n = increase((nb, "missing"), c["missing"])
+            if n > 0:
+                out.append((nb, "%d messages from %s missing (lost, or dropped by a full subscriber queue)" % (n, nb)))
+            n = increase((nb, "desync"), c["late_ack_fused"])
+            if n > 0:
+                out.append((nb, "%d positive acks from %s arrived after their step" % (n, nb)))
+        for nb, diff in sorted(peer_mismatch.items()):
+            if diff:
+                out.append((nb, "settings of %s differ: %s" % (nb, "; ".join(diff))))
+        n = increase("measurements_missing", d["measurements"].get("missing", 0))
+        if n > 0:
+            out.append((None, "%d measurements missing (lost, or dropped by a full subscriber queue)" % n))
+        return out

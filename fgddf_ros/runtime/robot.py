@@ -16,6 +16,8 @@ soon as every message and ack of the step is in: :meth:`RobotRuntime.close_windo
 ``local`` (prediction and the step's measurements, before any fusion) is ready at once
 (:meth:`RobotRuntime.take_local`), so a consumer need not wait for the fusion window.
 """
+import numpy as np
+
 from ..engine.errors import FgddfError, InputError
 from .clock import TIME_EPS, StepClock
 from .counters import Counters
@@ -115,6 +117,31 @@ class RobotRuntime:
         """ROS time at which the next step is to be processed."""
         return self.clock.process_time(self.agent.step + 1)
 
+    # -- what the node needs of the engine (read-only) --------------------------------------
+    @property
+    def step(self):
+        """The last step processed (the prior's step before the first)."""
+        return self.agent.step
+
+    @property
+    def scope(self):
+        """The robot's :class:`~fgddf_ros.engine.Scope` (its variables, in state order)."""
+        return self.agent.scope
+
+    @property
+    def neighbours(self):
+        """The robot's neighbours' names, in the scenario's order."""
+        return list(self.agent.links)
+
+    def heard(self, sender):
+        """The last step of which a valid message came from ``sender`` (None: none yet)."""
+        return self.protocol.heard.get(sender)
+
+    def estimate_finite(self):
+        """Whether the robot's current mean and covariance are finite."""
+        mu, cov = self.agent.moments(copy=False)
+        return bool(np.isfinite(mu).all() and np.isfinite(cov).all())
+
     # -- counters (read-only views) ---------------------------------------------------------
     @property
     def links(self):
@@ -130,12 +157,14 @@ class RobotRuntime:
         """An engine measurement from message fields (see :meth:`MeasurementIntake.measurement`)."""
         return self.intake.measurement(sensor, variables, landmark, value, covariance)
 
-    def on_measurement(self, stamp, source, seq, sensor, variables, landmark, value, covariance, now=None):
-        """Queue a measurement for the step that contains ``stamp``; returns a status string.
+    def on_measurement(self, rec, now=None):
+        """Queue measurement ``rec`` (a :class:`~.records.MeasurementRecord`, as received) for the
+        step that contains its stamp; returns a status string (``"queued"``, ``"stale"`` or
+        ``"rejected: <reason>: ..."``).
 
         ``now`` (the clock) rejects stamps too far in the future (see :mod:`.intake`)."""
-        return self.intake.offer(stamp, source, seq, sensor, variables, landmark, value, covariance,
-                                 self.agent.step, now)
+        return self.intake.offer(rec.stamp, rec.source, rec.seq, rec.sensor, rec.variables, rec.landmark,
+                                 rec.value, rec.cov, self.agent.step, now)
 
     def queue_measurement(self, stamp, source, seq, m):
         """Queue an already built engine measurement (replay)."""
@@ -341,4 +370,5 @@ class RobotRuntime:
         d = self.agent.diagnostics()
         d.update(self.counters.snapshot(self.agent))
         d["early_steps"] = self.early_steps
+        d["communicates"] = self.agent.rule.communicates
         return d

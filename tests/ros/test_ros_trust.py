@@ -125,7 +125,9 @@ def test_a_key_holding_forger_costs_a_bounded_error_for_a_bounded_time(ros_maste
         hdr = Header(g.prev_mode, g.prev_clean, g.incarnation, g.peer_incarnation) if g is not None else Header()
         msg = FusionMessage("robot1", "robot2", e.step + 1, "hs_cf", (T3,), L.dot(mu), L, seq=10 ** 6 + e.step,
                             stamp=e.header.stamp.to_sec() + sc.dt, header=hdr)
-        pub.publish(convert.fusion_to_msg(msg, "world", key))
+        out = convert.fusion_to_msg(msg, "world")
+        out.auth = auth.Authenticator(key).sign(convert.fusion_fields(out))
+        pub.publish(out)
         sent[0] += 1
 
     subs = [rospy.Subscriber("/diagnostics", DiagnosticArray, diags.append, queue_size=200),

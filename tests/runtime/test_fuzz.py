@@ -16,7 +16,7 @@ import tracemalloc
 import numpy as np
 
 from fgddf_ros.engine import FusionMessage
-from fgddf_ros.runtime.records import Ack
+from fgddf_ros.runtime.records import Ack, MeasurementRecord
 from fgddf_ros.runtime.robot import RobotRuntime
 from fgddf_ros.scenario import load_scenario
 
@@ -132,7 +132,8 @@ def test_ten_to_the_five_bad_inputs_change_nothing_and_are_each_counted_once():
         else:
             kinds["measurement"] += 1
             stamp, sensor, names, value, R = fuzz_measurement(rng, rt, now)
-            rt.on_measurement(stamp, "fuzz", i, sensor, names, -1, value, R, now=now)
+            rt.on_measurement(MeasurementRecord(robot="robot1", stamp=stamp, source="fuzz", seq=i, sensor=sensor,
+                                                variables=names, landmark=-1, value=value, cov=R), now=now)
             fused = False
         assert total_counts(rt) == before + 1, i                      # counted once, under one reason
         if not fused:

@@ -1,11 +1,14 @@
-"""What the trust checks make a robot's status say (fgddf_ros.runtime.health), on the diagnostics
-of real runtimes: a replayed message, a quarantined neighbour, a lock-in."""
+"""What a robot's status says (fgddf_ros.runtime.health), on the diagnostics of real runtimes: the
+trust checks (a replayed message, a quarantined neighbour, a lock-in) and the node's status policy
+(RobotHealth: a quiet link, rejections above the rate, settings that differ, a non-finite
+estimate), with the thresholds as docs/ros.md "Diagnostics" states them."""
 import os
 
 import numpy as np
 
 from fgddf_ros.engine import FusionMessage
-from fgddf_ros.runtime.health import LOCKIN_ERROR_SHARE, trust_health
+from fgddf_ros.runtime import health
+from fgddf_ros.runtime.health import LOCKIN_ERROR_SHARE, RobotHealth, trust_health
 from fgddf_ros.runtime.robot import RobotRuntime
 from fgddf_ros.scenario.loader import load_scenario
 from fgddf_ros.sim.recording import simulate
@@ -92,3 +95,42 @@ def test_the_shipped_aggregator_config_is_the_generators_and_routes_per_robot_an
                        ("robot2/vicon: measurements", "Vicon")]:
         assert aggregator_leaves(shipped, name) == ["/fgddf_ros/robot2/" + leaf], name
     assert aggregator_leaves(shipped, "robot20/fusion: status") == []
+
+
+def test_the_status_policy_warns_per_link_and_per_period_and_a_non_finite_estimate_is_an_error():
+    sc = load_scenario(HW)
+    rts, last = _team(sc, 20)
+    rt = rts["robot2"]
+    h = RobotHealth(sc.dt)
+    now = rt.step_time(20) + rt.latency
+    r = h.report(rt.diagnostics(), now, catchups=2, catchup_ends={"caught_up": 2})
+    assert (r.level, r.message) == (health.OK, "step 20")
+    assert r.link("robot1") == (health.OK, "step 20", r.links["robot1"][2])
+    v = dict(r.values)
+    assert v["step"] == 20 and v["rule"] == rt.agent.rule.name and v["catchups"] == 2
+    assert v["catchup_ends/caught_up"] == 2 and v["robot1/fused"] == 20 and v["robot1/settings_mismatch"] == "none"
+    # robot1 falls silent: nothing fused for QUIET_WARN s is a WARN of the link, named
+    r = h.report(rt.diagnostics(), now + health.QUIET_WARN + 0.5)
+    assert r.level == health.WARN and "link robot1 fused nothing for 1.5 s" in r.message
+    assert r.link("robot1")[0] == health.WARN and r.link("robot1")[1] == "link robot1 fused nothing for 1.5 s"
+    # rejections: REJECTION_RATE_WARN in a period is fine, one more warns; counted per period
+    h = RobotHealth(sc.dt)
+    h.report(rt.diagnostics(), now)
+
+    def reject(n):
+        for i in range(n):
+            m = last["robot2"]
+            bad = FusionMessage(m.sender, m.recipient, 21, m.rule, m.variables, m.zeta * np.nan, m.Lambda,
+                                seq=10 ** 6 + i, stamp=m.stamp)
+            rt.on_fusion_message(bad, now)
+    reject(health.REJECTION_RATE_WARN)
+    assert h.report(rt.diagnostics(), now).level == health.OK
+    reject(health.REJECTION_RATE_WARN + 1)
+    r = h.report(rt.diagnostics(), now)
+    assert r.link("robot1")[:2] == (health.WARN, "%d rejected from robot1" % (health.REJECTION_RATE_WARN + 1))
+    assert h.report(rt.diagnostics(), now).level == health.OK   # nothing new in the next period
+    # a neighbour whose team-wide settings differ, and a non-finite estimate (ERROR)
+    r = h.report(rt.diagnostics(), now, peer_mismatch={"robot1": ["dt: theirs 0.2, here 0.1"]}, finite=False)
+    assert r.level == health.ERROR and r.message == ("step 20: non-finite estimate; settings of robot1 differ: "
+                                                     "dt: theirs 0.2, here 0.1")
+    assert r.link("robot1")[0] == health.WARN and dict(r.link("robot1")[2])["robot1/settings_mismatch"] == "dt"

@@ -5,6 +5,7 @@ import os
 import numpy as np
 import pytest
 
+from fgddf_ros.runtime.records import MeasurementRecord
 from fgddf_ros.runtime.robot import RobotRuntime
 from fgddf_ros.scenario.loader import load_scenario
 from fgddf_ros.sim.recording import simulate
@@ -25,8 +26,14 @@ def pair():
 def offer(rt, sc, robot, m, stamp, seq):
     """Offer one simulated measurement ``m`` as its message fields; returns the intake's status."""
     sensor = next(s for s in sc.robots[robot].sensors if m.model in s.models)
-    return rt.on_measurement(stamp, "sim", seq, sensor.kind, [v.name for v in m.model.variables], -1, m.value,
-                             m.model.R.ravel())
+    return rt.on_measurement(record(robot, stamp, "sim", seq, sensor.kind, [v.name for v in m.model.variables],
+                                    m.value, m.model.R.ravel()))
+
+
+def record(robot, stamp, source, seq, sensor, names, value, cov, landmark=-1):
+    """A measurement as the node receives it (fields as on the wire)."""
+    return MeasurementRecord(robot=robot, stamp=stamp, source=source, seq=seq, sensor=sensor, variables=tuple(names),
+                             landmark=landmark, value=value, cov=cov)
 
 
 def feed(rt, sc, rec, robot, k):
@@ -44,12 +51,12 @@ def test_steps_follow_the_shared_clock_and_measurement_windows(pair):
     assert a.agent.step == 1 and len(out) == 1 and out[0].step == 1 and acks == []
     assert [r.step for r in a.finished] == [0]
     # a measurement stamped at or before the processed step is stale, counted
-    assert a.on_measurement(a.step_time(1), "sim", 9, "bias", ["S1"], -1, [1.0, 2.0], np.diag([1.0, 10]).ravel()) \
-        == "stale"
+    assert a.on_measurement(record("robot1", a.step_time(1), "sim", 9, "bias", ["S1"], [1.0, 2.0],
+                                   np.diag([1.0, 10]).ravel())) == "stale"
     assert a.meas_counts["stale"] == 1
     # a bad covariance is rejected with its reason
-    assert a.on_measurement(a.step_time(2), "sim", 10, "bias", ["S1"], -1, [1.0, 2.0],
-                            [1.0, 2.0, 2.0, 1.0]).startswith("rejected")
+    assert a.on_measurement(record("robot1", a.step_time(2), "sim", 10, "bias", ["S1"], [1.0, 2.0],
+                                   [1.0, 2.0, 2.0, 1.0])).startswith("rejected")
     assert a.meas_counts["rejected:not_positive_definite"] == 1
     # three steps at once: the intermediate ones have no fusion phase
     out, _ = a.tick(a.step_time(4) + a.latency)
