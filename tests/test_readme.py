@@ -15,4 +15,4 @@ def test_the_readme_engine_snippet_runs_and_fuses(monkeypatch):
     env = {}
     exec(compile(code, "README.md (engine API)", "exec"), env)
     assert np.isfinite(env["mean"]).all() and np.all(np.linalg.eigvalsh(env["cov"]) > 0)
-    assert env["b"].links["robot1"].received == 1   # robot2 fused robot1's message
+    assert env["b"].links["robot1"].fused == 1   # robot2 fused robot1's message

@@ -166,7 +166,7 @@ class Link:
         self._open_step()
         self.sent = 0
         self.delivered = 0
-        self.received = 0
+        self.fused = 0            # messages fused into the estimate (less those undone); the runtime reads it
         self.fused_cf = 0
         self.fused_ci = 0
         self.fallback = dict.fromkeys(FALLBACK_REASONS, 0)
@@ -194,7 +194,7 @@ class Link:
             self.fused_cf -= 1
         elif self.mode == FUSED_CI:
             self.fused_ci -= 1
-        self.received -= 1
+        self.fused -= 1
         self._open_step()
 
     def close_step(self, step, clean, after=None):
@@ -236,7 +236,7 @@ class Link:
     def snapshot(self):
         """Counters as a plain dict."""
         return {"neighbour": self.neighbour, "common": list(self.common.names),
-                "sent": self.sent, "delivered": self.delivered, "received": self.received,
+                "sent": self.sent, "delivered": self.delivered, "fused": self.fused,
                 "fused_cf": self.fused_cf, "fused_ci": self.fused_ci, "fallback": dict(self.fallback),
                 "rejected": dict(self.rejected), "omega": self.omega,
                 "last_stamp": self.last_stamp}
@@ -1011,7 +1011,7 @@ class Agent:
                 link.fallback[info.pop("reason")] += 1
         self._fused_now.add(link.neighbour)
         link.received_step = self.step
-        link.received += 1
+        link.fused += 1
         link.last_stamp = msg.stamp
         if "omega" in info:
             link.omega = info["omega"]

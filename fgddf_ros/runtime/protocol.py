@@ -73,8 +73,7 @@ class MessageProtocol:
         """The counters of ``sender``'s link, or None (counted as unknown sender)."""
         c = self.counters.links.get(sender)
         if c is None:
-            self.counters.unknown_sender += 1
-            self.agent.reject(sender, "unknown_sender")
+            self.agent.reject(sender, "unknown_sender")   # counted there (Counters.snapshot reads it)
         return c
 
     def received(self, msg, now, authenticated=True):
@@ -184,7 +183,6 @@ class MessageProtocol:
                 c["duplicate"] += 1
                 return None
             return self._ack(msg, False, e.reason, now)
-        c["fused"] += 1
         self.on_fused(msg.sender, msg.seq, info.get("omega", float("nan")))
         return self._ack(msg, True, "", now)
 
@@ -193,7 +191,7 @@ class MessageProtocol:
         ``unauthenticated`` or ``unknown``."""
         c = self.counters.links.get(ack.sender)
         if c is None or ack.recipient != self.robot:
-            self.counters.unknown_sender += 1
+            self.counters.unknown_ack += 1
             return "unknown"
         if not authenticated:
             c["ack_unauthenticated"] += 1

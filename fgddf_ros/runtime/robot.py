@@ -145,12 +145,14 @@ class RobotRuntime:
     # -- counters (read-only views) ---------------------------------------------------------
     @property
     def links(self):
-        """Per-link counters (:data:`~.counters.LINK_COUNTERS`)."""
-        return self.counters.links
+        """Per-link counters (:data:`~.counters.LINK_COUNTERS`, with the engine's ``sent``, ``fused``
+        and rejections: :meth:`~.counters.Counters.snapshot`)."""
+        return self.counters.snapshot(self.agent)["links_runtime"]
 
     @property
     def meas_counts(self):
-        return self.counters.measurements
+        """Measurement outcomes by reason (with the engine's ``gated``)."""
+        return self.counters.snapshot(self.agent)["measurements"]
 
     # -- measurements -------------------------------------------------------------------------
     def measurement(self, sensor, variables, landmark, value, covariance):
@@ -187,8 +189,7 @@ class RobotRuntime:
         ``undone`` (and as a rejection, in the engine's store) and left out of the step's record
         if it is not published yet."""
         for nb, step in self.agent.take_undone():
-            self.counters.link(nb, "fused", -1)
-            self.counters.link(nb, "undone")
+            self.counters.link(nb, "undone")   # (the engine's link no longer counts it fused)
             rec = self.record
             if rec.step == step and nb in [s for s, _ in rec.fused]:
                 keep = [i for i, (s, _) in enumerate(rec.fused) if s != nb]
@@ -296,7 +297,6 @@ class RobotRuntime:
                 kept = self.agent.gate_measurements([p[3] for p in use], self.nis)
                 if len(kept) < len(use):
                     ids = set(map(id, kept))
-                    self.counters.measurement("gated", len(use) - len(kept))
                     use = [p for p in use if id(p[3]) in ids]
             if use:
                 try:
@@ -319,7 +319,6 @@ class RobotRuntime:
                 msg = self.agent.outgoing(nb, stamp=self.clock.step_time(due))
                 outgoing.append(msg)
                 self.record.sent.append((nb, msg.seq))
-                self.counters.link(nb, "sent")
         acks = self.protocol.buffered_due(due, now)
         self._apply_undone()
         self.close_window()   # a robot without neighbours: nothing to wait for

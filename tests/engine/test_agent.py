@@ -75,7 +75,7 @@ def test_bad_messages_are_rejected_counted_and_change_nothing(pair):
     with pytest.raises(MessageError) as e:
         a.receive(good)                               # ... once
     assert e.value.reason == "duplicate"
-    assert a.diagnostics()["links"]["robot2"]["received"] == 1
+    assert a.diagnostics()["links"]["robot2"]["fused"] == 1
 
 
 def test_phases_are_enforced(pair):

@@ -88,9 +88,9 @@ def fuzz_measurement(rng, rt, now):
 def total_counts(rt):
     """Inputs counted so far: measurement outcomes, unknown senders, fusion messages received
     and ack outcomes (each input adds exactly one)."""
-    c = rt.counters
-    n = sum(v for k, v in c.measurements.items() if k != "missing") + c.unknown_sender   # missing: a gap, not an input
-    for l in c.links.values():
+    d = rt.diagnostics()
+    n = sum(v for k, v in d["measurements"].items() if k != "missing") + d["unknown_sender"]   # missing: a gap
+    for l in d["links_runtime"].values():
         n += l["received"] + l["late_ack"] + l["acked_fused"] + l["acked_not_fused"] + l["ack_unauthenticated"]
     return n
 

@@ -608,7 +608,7 @@ def test_a_fusion_the_engine_undoes_is_no_longer_counted_or_recorded_as_fused():
     r1 = rts["robot1"]
     r1.flush()
     finished += r1.take_finished()
-    c = r1.counters.links["robot2"]
+    c = r1.links["robot2"]
     assert c["undone"] == 1 and c["fused"] == 4 - 1, c
     assert r1.agent.links["robot2"].rejected["not_positive_definite"] == 1
     by_step = {e.step: e for e in finished}

@@ -174,7 +174,7 @@ def test_the_consistency_gate_never_rejects_genuine_messages():
                 res = run_team(sc, rec, rule=rule, success_prob=p, consistency=sc.integrity.consistency)
                 for d in res.diagnostics.values():
                     for link in d["links"].values():
-                        received += link["received"]
+                        received += link["fused"]
                         rejected += link["rejected"]["inconsistent"]
     assert received > 10000 and rejected == 0, (received, rejected)
 
