@@ -217,6 +217,58 @@ class Bicycle(Dynamics):
         return "Bicycle(dt=%g, L=%g)" % (self.dt, self.L)
 
 
+class Unicycle(Dynamics):
+    """Discrete unicycle (skid-steer) model of a robot pose :math:`r=[x, y, \\theta]`, driven by
+    its body velocities, as a Jackal's odometry reports them.
+
+    .. math::
+        x^+ = x + v\\cos\\theta\\,dt,\\quad y^+ = y + v\\sin\\theta\\,dt,\\quad
+        \\theta^+ = \\theta + \\omega\\,dt
+
+    with control :math:`u=[v, \\omega]` (forward speed in m/s, yaw rate in rad/s: ``twist.linear.x``
+    and ``twist.angular.z`` of ``nav_msgs/Odometry``) and additive noise :math:`Q` (Euler
+    discretisation, as the bicycle; docs/theory.md §11.3). A skid-steer robot turns on the spot,
+    so :math:`\\omega` is not tied to :math:`v` as the bicycle's :math:`v\\tan\\phi/L` is.
+
+    .. math::
+        F = \\begin{bmatrix}1&0&-v\\sin\\theta\\,dt\\\\0&1&v\\cos\\theta\\,dt\\\\0&0&1\\end{bmatrix},\\qquad
+        G_u = \\begin{bmatrix}\\cos\\theta\\,dt&0\\\\\\sin\\theta\\,dt&0\\\\0&dt\\end{bmatrix}
+    """
+
+    dim = 3
+    control_dim = 2
+    linear = False
+    angle_indices = (2,)
+
+    def __init__(self, dt, Q, name="unicycle"):
+        self.dt = float(dt)
+        if not self.dt > 0:
+            raise ModelError("%s: dt must be positive" % name)
+        self.Q = check_psd(Q, 3, name + ": Q")
+        self.name = name
+
+    def propagate(self, x, u=None):
+        if u is None:
+            raise ModelError("%s needs a control input [v, omega]" % self.name)
+        v, w = float(u[0]), float(u[1])
+        th = float(x[2])
+        c, s = math.cos(th), math.sin(th)
+        dt = self.dt
+        fx = np.array([x[0] + v * c * dt, x[1] + v * s * dt, wrap_angle(th + w * dt)])
+        F = np.array([[1.0, 0.0, -v * s * dt], [0.0, 1.0, v * c * dt], [0.0, 0.0, 1.0]])
+        return fx, F
+
+    def control_jacobian(self, x, u):
+        """:math:`G_u=\\partial f/\\partial[v,\\omega]` (docs/theory.md §11.3): maps a control's
+        covariance (odometry's twist covariance) into the state's."""
+        th = float(x[2])
+        dt = self.dt
+        return np.array([[math.cos(th) * dt, 0.0], [math.sin(th) * dt, 0.0], [0.0, dt]])
+
+    def __repr__(self):
+        return "Unicycle(dt=%g)" % self.dt
+
+
 # ---------------------------------------------------------------------------
 # Measurements
 # ---------------------------------------------------------------------------

@@ -11,7 +11,7 @@ import os
 import numpy as np
 import yaml
 
-from ..engine import (Agent, Bicycle, InfoGaussian, Kind, LinearMeasurement, MessageGates, RangeBearing, Static,
+from ..engine import (Agent, Bicycle, Unicycle, InfoGaussian, Kind, LinearMeasurement, MessageGates, RangeBearing, Static,
                      Variable, centralized, constant_velocity, controlled_position, product_of)
 from ..engine.conservative import SCHEMES
 from ..engine.fusion import INTERSECTIONS, RULES
@@ -247,6 +247,9 @@ def _dynamics(node, dt, dim_hint):
         dim = 2
         model = controlled_position(matrix(node.raw("Q", required=True), 2, join(node.path, "Q"), psd=True),
                                     name=node.path)
+    elif t == "unicycle":
+        dim = 3
+        model = Unicycle(dt, matrix(node.raw("Q", required=True), 3, join(node.path, "Q"), psd=True), name=node.path)
     else:  # bicycle
         dim = 3
         L = node.number("wheelbase", required=True, low=0, low_open=True)
@@ -508,7 +511,9 @@ def _truth(root):
     rn, r = _optional(node, "robots"), RobotMotion
     robots = RobotMotion(speed=rn.number("speed", default=r.speed, low=0.0),
                          steer_amplitude=rn.number("steer_amplitude", default=r.steer_amplitude, low=0.0),
-                         steer_period=rn.number("steer_period", default=r.steer_period, low=0, low_open=True))
+                         steer_period=rn.number("steer_period", default=r.steer_period, low=0, low_open=True),
+                         turn_rate_amplitude=rn.number("turn_rate_amplitude", default=r.turn_rate_amplitude,
+                                                       low=0.0))
     rn.done()
     on, o = _optional(node, "outliers"), MeasurementOutliers
     outliers = MeasurementOutliers(prob=on.number("prob", default=o.prob, low=0.0, high=1.0),

@@ -35,6 +35,7 @@ DYNAMICS_TYPES = {d.name: d for d in (
     DynamicsType("constant_velocity", 4, (0, 2)),
     DynamicsType("controlled_position", 2, (0, 1)),
     DynamicsType("bicycle", 3, (0, 1), (2,)),
+    DynamicsType("unicycle", 3, (0, 1), (2,)),
 )}
 
 SENSOR_TYPES = ("biased_position", "bias", "range_bearing_landmarks", "range_bearing_target")
@@ -139,12 +140,14 @@ class TargetMotion:
 
 @dataclass(frozen=True)
 class RobotMotion:
-    """``truth.robots:``: simulated bicycle robots drive at ``speed`` with a sinusoidal steering
-    angle of ``steer_amplitude`` [rad] and period ``steer_period`` [s]."""
+    """``truth.robots:``: simulated robots drive at ``speed`` [m/s]; a bicycle with a sinusoidal
+    steering angle of ``steer_amplitude`` [rad], a unicycle with a sinusoidal yaw rate of
+    ``turn_rate_amplitude`` [rad/s], both of period ``steer_period`` [s]."""
 
     speed: float = 1.0
     steer_amplitude: float = 0.1
     steer_period: float = 20.0
+    turn_rate_amplitude: float = 0.2
 
 
 @dataclass(frozen=True)

@@ -171,9 +171,9 @@ def simulate(sc, seed, steps=None):
                 X[v][k + 1] = X[v][k]
                 continue
             u = None
-            if not m.linear:  # robot pose: [speed, steering angle]
-                steer = rcfg.steer_amplitude * math.sin(2 * math.pi * k * sc.dt / rcfg.steer_period + phase[v])
-                u = np.array([rcfg.speed, steer])
+            if not m.linear:  # robot pose: [speed, steering angle] (bicycle) or [speed, yaw rate] (unicycle)
+                amp = rcfg.turn_rate_amplitude if sc.specs[v].dynamics_type == "unicycle" else rcfg.steer_amplitude
+                u = np.array([rcfg.speed, amp * math.sin(2 * math.pi * k * sc.dt / rcfg.steer_period + phase[v])])
             elif v in heading:  # known target control: displacement per step
                 heading[v] += rng_t.normal(0.0, tcfg.turn_rate_std)
                 u = tcfg.speed * sc.dt * np.array([math.cos(heading[v]), math.sin(heading[v])])
