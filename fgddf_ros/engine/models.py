@@ -166,6 +166,17 @@ def controlled_position(Q, name="controlled position"):
     return LinearDynamics(np.eye(n), Q, np.eye(n), name=name)
 
 
+def _pose_step(x, v, rate, dt):
+    """One Euler step of a pose :math:`[x, y, \\theta]` moving at speed ``v`` and heading rate
+    ``rate``: :math:`(f, F)` of the bicycle (rate :math:`v\\tan\\phi/L`) and the unicycle
+    (rate :math:`\\omega`), docs/theory.md §11.2-11.3."""
+    th = float(x[2])
+    c, s = math.cos(th), math.sin(th)
+    fx = np.array([x[0] + v * c * dt, x[1] + v * s * dt, wrap_angle(th + rate * dt)])
+    F = np.array([[1.0, 0.0, -v * s * dt], [0.0, 1.0, v * c * dt], [0.0, 0.0, 1.0]])
+    return fx, F
+
+
 class Bicycle(Dynamics):
     """Discrete Dubins/bicycle model of a robot pose :math:`r=[x, y, \\theta]`.
 
@@ -197,13 +208,7 @@ class Bicycle(Dynamics):
         if u is None:
             raise ModelError("%s needs a control input [v, phi]" % self.name)
         v, phi = float(u[0]), float(u[1])
-        th = float(x[2])
-        c, s = math.cos(th), math.sin(th)
-        dt = self.dt
-        fx = np.array([x[0] + v * c * dt, x[1] + v * s * dt,
-                       wrap_angle(th + v / self.L * math.tan(phi) * dt)])
-        F = np.array([[1.0, 0.0, -v * s * dt], [0.0, 1.0, v * c * dt], [0.0, 0.0, 1.0]])
-        return fx, F
+        return _pose_step(x, v, v / self.L * math.tan(phi), self.dt)
 
     def control_jacobian(self, x, u):
         """:math:`G_u=\\partial f/\\partial[v,\\phi]` (docs/theory.md §11.2), for checks."""
@@ -250,13 +255,7 @@ class Unicycle(Dynamics):
     def propagate(self, x, u=None):
         if u is None:
             raise ModelError("%s needs a control input [v, omega]" % self.name)
-        v, w = float(u[0]), float(u[1])
-        th = float(x[2])
-        c, s = math.cos(th), math.sin(th)
-        dt = self.dt
-        fx = np.array([x[0] + v * c * dt, x[1] + v * s * dt, wrap_angle(th + w * dt)])
-        F = np.array([[1.0, 0.0, -v * s * dt], [0.0, 1.0, v * c * dt], [0.0, 0.0, 1.0]])
-        return fx, F
+        return _pose_step(x, float(u[0]), float(u[1]), self.dt)
 
     def control_jacobian(self, x, u):
         """:math:`G_u=\\partial f/\\partial[v,\\omega]` (docs/theory.md §11.3): maps a control's
