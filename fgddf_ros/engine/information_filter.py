@@ -36,11 +36,52 @@ from .models import Dynamics, Measurement, wrap_angle
 PLAN_CACHE = 64
 
 
+class Control:
+    """A control input with its noise: :math:`u` and the covariance :math:`M` of its error (an
+    odometry message's twist and twist covariance).
+
+    Where a plain array is a control known exactly (the simulated robots' commands), a
+    :class:`Control` adds its noise to the prediction through the control Jacobian:
+
+    .. math:: \\Sigma_{k+1} = F\\Sigma_kF^\\top + Q + G_u M G_u^\\top
+
+    (docs/theory.md §11.3; :math:`G_u` the model's ``control_jacobian``, or ``G`` of a linear one).
+
+    Parameters
+    ----------
+    value : array_like, (m,)
+    cov : array_like, (m, m)
+        Symmetric positive semi-definite (zeros: exact, as many drivers publish).
+    """
+
+    __slots__ = ("value", "cov")
+
+    def __init__(self, value, cov):
+        self.value = np.asarray(value, dtype=float)
+        self.cov = np.asarray(cov, dtype=float)
+
+    def __repr__(self):
+        return "Control(%s, cov diag %s)" % (self.value.tolist(), np.diag(self.cov).tolist())
+
+
 def _control(u, dim, label, v):
     """A control input checked for shape and finiteness (fast path for float arrays)."""
     if u.__class__ is np.ndarray and u.shape == (dim,) and u.dtype.kind == "f" and math.isfinite(u.sum()):
         return u
     return as_vector(u, dim, "%s: control of %s" % (label, v.name))
+
+
+def _control_noise(c, dim, label, v):
+    """The covariance of a :class:`Control`, checked: ``(dim, dim)``, finite, symmetric, PSD."""
+    M = c.cov
+    what = "%s: control noise of %s" % (label, v.name)
+    if M.shape != (dim, dim) or not np.isfinite(M).all():
+        raise ModelError("%s must be a finite %dx%d matrix" % (what, dim, dim))
+    if not np.array_equal(M, M.T):
+        raise ModelError("%s is not symmetric" % what)
+    if np.linalg.eigvalsh(M)[0] < 0:
+        raise ModelError("%s is not positive semi-definite" % what)
+    return M
 
 
 class Prediction:
@@ -240,10 +281,13 @@ class InformationFilter:
             team-wide broadcast is fine). Each is checked for shape and finiteness.
         """
         mu, cov = self.moments()
+        noise = []   # (block, G M G^T) of the controls that carry a noise (Control)
         if self._F_identity and not self._nonlinear:   # random walk / static: F = I
             mean = mu.copy()
-            self._add_controls(mean, controls)
+            self._add_controls(mean, controls, noise)
             pcov = cov + self._Q
+            for s, N in noise:
+                pcov[s, s] += N
             return Prediction(mu, cov, self._F_lin, self._Q, mean, pcov)
         if not self._nonlinear and not (controls and self._controlled):
             F = self._F_lin
@@ -256,27 +300,40 @@ class InformationFilter:
                 u = controls.get(v) if controls else None
                 if u is None and m.control_dim:
                     raise ModelError("%s: variable %r needs a control input" % (self.label, v.name))
+                M = None
+                if u.__class__ is Control:
+                    u, M = u.value, _control_noise(u, m.control_dim, self.label, v)
                 if u is not None:
                     u = _control(u, m.control_dim, self.label, v)
                 fx, Fv = m.propagate(pt[s], u)
+                if M is not None:   # G_u M G_u^T at the linearization point
+                    G = m.control_jacobian(pt[s], u)
+                    noise.append((s, G.dot(M).dot(G.T)))
                 if pt is not mu:   # linearized about the fixed point: f(p) + F_p (mu - p)
                     fx = fx + Fv.dot(mu[s] - pt[s])
                     for i in m.angle_indices:
                         fx[i] = wrap_angle(fx[i])
                 mean[s] = fx
                 F[s, s] = Fv
-            self._add_controls(mean, controls)
+            self._add_controls(mean, controls, noise)
         pcov = F.dot(cov).dot(F.T)
         pcov += self._Q
+        for s, N in noise:
+            pcov[s, s] += N
         return Prediction(mu, cov, F, self._Q, mean, pcov)
 
-    def _add_controls(self, mean, controls):
-        """``mean += G u`` for the linear models that take a control input (in place)."""
+    def _add_controls(self, mean, controls, noise):
+        """``mean += G u`` for the linear models that take a control input (in place); a
+        :class:`Control`'s ``G M G^T`` is appended to ``noise`` as ``(block, matrix)``."""
         if not controls:
             return
         for v, s, m in self._controlled:
             u = controls.get(v)
             if u is not None:
+                if u.__class__ is Control:
+                    M = _control_noise(u, m.control_dim, self.label, v)
+                    noise.append((s, m.G.dot(M).dot(m.G.T)))
+                    u = u.value
                 mean[s] += m.G.dot(_control(u, m.control_dim, self.label, v))
 
     def commit(self, prediction):

@@ -103,3 +103,51 @@ def test_a_scenario_of_unicycle_robots_loads_simulates_and_tracks(tmp_path):
             if v in robots:
                 err = np.linalg.norm(res.means[r][v][-1, :2] - rec.truth[v][-1, :2])
                 assert err < 1.0, (r, v.name, err)
+
+
+def test_a_noisy_control_adds_its_noise_through_the_control_jacobian():
+    """Prediction with a Control(u, M) against a covariance-form EKF step written here:
+    P+ = F P F^T + Q + G M G^T with F, G numerical derivatives of the Euler step."""
+    from fgddf_ros.engine import Control, InfoGaussian, InformationFilter, Kind, Static
+    from fgddf_ros.engine.errors import ModelError
+    from fgddf_ros.engine.variables import Scope, Variable
+    dt = 0.1
+    r, b = Variable("r1", 3, Kind.POSE), Variable("S1", 2, Kind.BIAS)
+    Q = np.diag([0.01, 0.02, 0.001])
+    m = Unicycle(dt, Q)
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(5, 5))
+    P0 = A.dot(A.T) + np.eye(5)
+    mu0 = np.array([1.0, 2.0, 0.4, 0.3, -0.2])
+    L0 = np.linalg.inv(P0)
+    sc = Scope([r, b])
+
+    def make():
+        return InformationFilter(InfoGaussian(sc, L0.dot(mu0), L0), {r: m, b: Static(2)}, label="robot1")
+    u = np.array([0.9, -0.3])
+    M = np.array([[0.04, 0.01], [0.01, 0.09]])
+
+    def step(x, uu):
+        th = x[2]
+        return np.array([x[0] + uu[0] * math.cos(th) * dt, x[1] + uu[0] * math.sin(th) * dt, th + uu[1] * dt])
+    F = numeric_jacobian(lambda x: step(x, u), mu0[:3])
+    G = numeric_jacobian(lambda w: step(mu0[:3], w), u)
+    P = P0.copy()
+    Fj = np.eye(5)
+    Fj[:3, :3] = F
+    P = Fj.dot(P0).dot(Fj.T)
+    P[:3, :3] += Q + G.dot(M).dot(G.T)
+    f = make()
+    p = f.propagate({r: Control(u, M)})
+    assert np.allclose(p.cov, P, rtol=1e-7, atol=1e-9)
+    assert np.allclose(p.mean[:3], step(mu0[:3], u), atol=1e-12)
+    # a zero noise is the exact control, bit for bit
+    assert np.array_equal(make().propagate({r: Control(u, np.zeros((2, 2)))}).cov, make().propagate({r: u}).cov)
+    # a noise that is not a covariance is an error naming the variable; the filter is unchanged
+    for bad in (np.array([[0.04, 0.02], [0.01, 0.09]]), np.diag([0.04, -0.01]), np.full((2, 2), np.nan),
+                np.eye(3)):
+        g = make()
+        before = (g.zeta.copy(), g.Lambda.copy())
+        with pytest.raises(ModelError, match="control noise of r1"):
+            g.propagate({r: Control(u, bad)})
+        assert np.array_equal(g.zeta, before[0]) and np.array_equal(g.Lambda, before[1])

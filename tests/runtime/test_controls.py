@@ -1,0 +1,99 @@
+"""The control intake (fgddf_ros.runtime.controls): odometry samples of a unicycle robot matched
+to steps by stamp, every bad input counted under its reason with nothing else changed, and the
+gap fallback; expected values computed here from the rules of the module docstring."""
+import math
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from fgddf_ros.engine import Control
+from fgddf_ros.runtime.clock import StepClock
+from fgddf_ros.runtime.controls import ControlIntake, ControlLimits, ControlRecord
+from fgddf_ros.scenario.loader import load_scenario
+
+from conftest import CONFIG
+
+T0, DT = 1765900000.037, 0.1
+
+
+@pytest.fixture(scope="module")
+def unicycles(tmp_path_factory):
+    """sim_5r6t with its bicycle robots as unicycles."""
+    with open(os.path.join(CONFIG, "sim_5r6t.yaml")) as f:
+        raw = yaml.safe_load(f)
+    for k, m in raw["models"].items():
+        if m.get("type") == "bicycle":
+            raw["models"][k] = {"type": "unicycle", "Q": m["Q"]}
+    p = tmp_path_factory.mktemp("uni") / "uni.yaml"
+    p.write_text(yaml.safe_dump(raw))
+    return load_scenario(str(p))
+
+
+def intake(sc, robot="robot1", **limits):
+    scope = sc.make_agent(robot).scope
+    dyn = {v: sc.specs[v].dynamics for v in scope}
+    return ControlIntake(scope, dyn, StepClock(T0, DT, 0.03, 0.0), sc.integrity.stamp_future,
+                         ControlLimits(**limits))
+
+
+def rec(stamp, value, cov=(0.01, 0.0, 0.0, 0.04), variable="r1", seq=0):
+    return ControlRecord("robot1", stamp, "odom", seq, variable, np.asarray(value, dtype=float),
+                         np.asarray(cov, dtype=float))
+
+
+def test_samples_of_a_step_are_averaged_and_a_gap_is_zero_velocity_with_its_noise(unicycles):
+    ci = intake(unicycles)
+    (r1, d), = ci.controlled.values()
+    assert r1.name == "r1" and d == 2
+    # 100 Hz odometry: stamps T0 + 0.01 .. T0 + 0.10 belong to step 1, T0 + 0.11 .. to step 2
+    vals = [(0.5 + 0.01 * i, 0.1 * math.sin(i)) for i in range(1, 16)]
+    covs = [np.diag([0.01 * i, 0.002 * i]) for i in range(1, 16)]
+    for i, (v, c) in enumerate(zip(vals, covs), start=1):
+        assert ci.offer(rec(T0 + 0.01 * i, v, c.ravel(), seq=i), 0, now=T0 + 0.2) == "queued"
+    u = ci.take(1)[r1]
+    assert isinstance(u, Control)
+    assert np.allclose(u.value, np.mean(vals[:10], axis=0), atol=1e-15)
+    assert np.allclose(u.cov, sum(covs[:10]) / 10, atol=1e-15)
+    u = ci.take(2)[r1]
+    assert np.allclose(u.value, np.mean(vals[10:], axis=0), atol=1e-15)
+    # step 3: nothing came; the fallback, counted
+    u = ci.take(3)[r1]
+    assert np.array_equal(u.value, [0.0, 0.0]) and np.array_equal(u.cov, np.diag([1.0, 1.0]))
+    assert dict(ci.counts) == {"accepted": 15, "gap": 1}
+
+
+def test_every_bad_sample_is_counted_once_under_its_reason_and_changes_nothing(unicycles):
+    good = [rec(T0 + 0.02, (0.4, 0.1), seq=1), rec(T0 + 0.07, (0.6, -0.1), seq=2)]
+    bad = {
+        "rejected:unknown_variable": rec(T0 + 0.05, (0.4, 0.1), variable="T1"),
+        "rejected:wrong_dims": rec(T0 + 0.05, (0.4, 0.1, 0.0)),
+        "rejected:non_finite": rec(T0 + 0.05, (float("nan"), 0.1)),
+        "rejected:out_of_bounds": rec(T0 + 0.05, (12.0, 0.1)),
+        "rejected:not_symmetric": rec(T0 + 0.05, (0.4, 0.1), (0.01, 0.002, 0.0, 0.04)),
+        "rejected:not_positive_semidefinite": rec(T0 + 0.05, (0.4, 0.1), (0.01, 0.0, 0.0, -0.04)),
+        "rejected:future_stamp": rec(T0 + 50.0, (0.4, 0.1)),
+    }
+    clean, ci = intake(unicycles), intake(unicycles)
+    for g in good:
+        assert clean.offer(g, 0, now=T0 + 0.08) == "queued"
+        assert ci.offer(g, 0, now=T0 + 0.08) == "queued"
+    for reason, r in bad.items():
+        status = ci.offer(r, 0, now=T0 + 0.08)
+        assert status.startswith(reason.replace("rejected:", "rejected: ")), (reason, status)
+    nan_stamp = rec(float("nan"), (0.4, 0.1))
+    assert ci.offer(nan_stamp, 0, now=T0 + 0.08).startswith("rejected: non_finite")
+    expected = dict({k: 1 for k in bad}, accepted=2)
+    expected["rejected:non_finite"] = 2
+    assert dict(ci.counts) == expected
+    a, b = clean.take(1), ci.take(1)
+    (v,) = a
+    assert np.array_equal(a[v].value, b[v].value) and np.array_equal(a[v].cov, b[v].cov)
+    # after step 1 was predicted, a sample stamped in it is stale
+    assert ci.offer(rec(T0 + 0.09, (0.4, 0.1)), 1, now=T0 + 0.2) == "stale" and ci.counts["stale"] == 1
+    # a flood beyond the queue's bound is counted, not stored
+    small = intake(unicycles, max_pending=3)
+    st = [small.offer(rec(T0 + 0.15, (0.1, 0.0), seq=i), 1, now=T0 + 0.2) for i in range(5)]
+    assert st[:3] == ["queued"] * 3 and all(s.startswith("rejected: queue_full") for s in st[3:])
+    assert len(small.pending) == 3
