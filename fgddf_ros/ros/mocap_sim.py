@@ -4,7 +4,8 @@ Publishes ``<topic_prefix>/<body>/pose`` (geometry_msgs/PoseStamped, frame
 ``vicon.frame_id``) for every target body and every robot's ``vicon_body``, at
 ``t_k = start_time + k dt`` (stamped exactly so), from the scenario's truth simulation
 (seeded; hardware targets drive straight, then turn right by a random angle). Robot
-bodies stand still at ``(3 i, -3)``. With ``truth.mocap_outliers.radius`` > 0 a target near a
+bodies stand still at ``(3 i, -3)``, but a robot with a pose variable (the nonlinear scenarios) moves with its
+simulated pose, yaw included. With ``truth.mocap_outliers.radius`` > 0 a target near a
 robot is sometimes published at the robot's position (:mod:`fgddf_ros.sim.mocap`), and the clean
 truth goes to ``/mocap_truth/<body>/pose`` for the evaluation.
 

@@ -73,3 +73,36 @@ def _run(sc):
 def test_bad_outlier_settings_name_the_key(tmp_path, block, key):
     with pytest.raises(ScenarioError, match=key):
         _with_outliers(tmp_path, block)
+
+
+def test_robots_with_a_pose_move_with_their_truth_and_a_target_near_one_is_confused_with_it(tmp_path):
+    """sim_5r6t with motion-capture bodies for its robots: each robot body is its simulated pose
+    (position and yaw) at every step, and a target's confusion takes the robot's position of that
+    step (the nearest body, found here from the truth)."""
+    import yaml
+    with open(os.path.join(CONFIG, "sim_5r6t.yaml")) as f:
+        raw = yaml.safe_load(f)
+    for i, r in enumerate(raw["robots"], start=1):
+        raw["robots"][r]["vicon_body"] = "jackal%d" % i
+    raw.setdefault("truth", {})["mocap_outliers"] = {"radius": 3.0, "prob": 1.0}
+    p = tmp_path / "moving.yaml"
+    p.write_text(yaml.safe_dump(raw))
+    sc = load_scenario(str(p))
+    rec = simulate(sc, 2, steps=200)
+    fr = mocap_frames(sc, rec)
+    poses = {"jackal%d" % i: sc.variable("r%d" % i) for i in range(1, 6)}
+    assert [b for b, _ in fr.robots] == sorted(poses)
+    for b, v in poses.items():
+        np.testing.assert_array_equal(fr.truth[b], rec.truth[v][:, :2])
+        np.testing.assert_array_equal(fr.yaw[b], rec.truth[v][:, 2])
+        assert np.ptp(fr.truth[b][:, 0]) > 1.0   # it drove
+    assert fr.outliers > 0
+    for b, v, pos in fr.targets:
+        xy = rec.truth[v][:, pos]
+        for k in np.flatnonzero(fr.outlier[b]):
+            d = {rb: np.hypot(*(xy[k] - rec.truth[pv][k, :2])) for rb, pv in poses.items()}
+            nearest = min(d, key=d.get)
+            assert d[nearest] <= 3.0
+            np.testing.assert_array_equal(fr.published[b][k], rec.truth[poses[nearest]][k, :2])
+        for k in np.flatnonzero(~fr.outlier[b]):
+            np.testing.assert_array_equal(fr.published[b][k], xy[k])
