@@ -105,7 +105,7 @@ def team_worst_directions(bag, raw, dt):
     for r in robots:
         for e in bag.estimates[r]:
             recs[r].setdefault(e.step, e)   # the shutdown flush repeats the current step
-    starts = {r: sorted(int(st["start_step"]) for st in bag.settings_history[r]) for r in robots}
+    starts = {r: sorted(st.start_step for st in bag.settings_history[r]) for r in robots}
     # steps each robot processed: from each run's start to the next run's start (or the end)
     last_seen = {r: max(list(recs[r]) + [m.step for (s, _), ms in bag.fusion.items() if s == r for m in ms])
                  for r in robots}
@@ -125,7 +125,7 @@ def team_worst_directions(bag, raw, dt):
 
     by_stamp = {}
     for r in robots:
-        t0 = bag.settings[r]["start_time"]
+        t0 = bag.settings[r].start_time
         for m in bag.measurements.get(r, []):
             # step k holds the stamps in (t_{k-1}, t_k] (the intake's rule)
             by_stamp.setdefault((r, int(math.ceil((m.stamp - t0) / dt - 1e-6))), []).append(m)

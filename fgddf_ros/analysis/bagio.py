@@ -12,6 +12,7 @@ import yaml
 from ..engine.errors import FgddfError
 from ..runtime import wire
 from ..runtime.health import status_key
+from ..runtime.node_settings import NodeSettings, SettingsError, field_default
 from ..scenario.spec import TRUTH_PREFIX
 
 FGDDF_TYPES = ("fgddf_ros/msg/Estimate", "fgddf_ros/msg/FusionMessage", "fgddf_ros/msg/FusionAck",
@@ -40,9 +41,11 @@ class BagData:
     mocap : dict body -> (stamps, xy) arrays (the motion-capture topics ``<prefix>/<body>/pose``)
     mocap_truth : dict body -> (stamps, xy) arrays: the simulator's clean truth
         (``/mocap_truth/<body>/pose``, recorded when it injects marker confusions; else empty)
-    settings : dict robot -> dict (the fusion node's latched settings; the last run's)
-    settings_history : dict robot -> list of dict, one per run of the node (incarnation) in the
-        order recorded: a robot that restarted has several (each with its ``start_step``)
+    settings : dict robot -> NodeSettings (the fusion node's latched settings; the last run's)
+    settings_history : dict robot -> list of NodeSettings, one per run of the node (incarnation) in
+        the order recorded: a robot that restarted has several (each with its ``start_step``)
+    settings_messages : dict robot -> dict, the last settings message as published: the settings
+        and what is not a setting of the node (``scenario_yaml``, the md5 sums, the fusion digest)
     diagnostics : dict status name -> dict key -> value (last message)
     diagnostic_levels : dict status name -> list of (stamp, level, message), every message in order
         (level 0 OK, 1 WARN, 2 ERROR)
@@ -59,6 +62,7 @@ class BagData:
         self.mocap_truth = {}
         self.diagnostic_levels = {}
         self.settings_history = {}
+        self.settings_messages = {}
         self.foreign = {}   # (sender, recipient) -> fusion messages and acks from another publisher
         self.topics = {}
 
@@ -69,9 +73,9 @@ class BagData:
     def runs(self, robot):
         """The settings of each run of ``robot``'s node (a restart is a new run), by start step:
         the settings history when it holds several runs, else the last settings ([] if none)."""
-        hist = [h for h in self.settings_history.get(robot, []) if "start_step" in h]
+        hist = self.settings_history.get(robot, [])
         if len(hist) > 1:
-            return sorted(hist, key=lambda h: h["start_step"])
+            return sorted(hist, key=lambda h: h.start_step)
         return [self.settings[robot]] if robot in self.settings else []
 
 
@@ -152,10 +156,12 @@ def _drop_foreign(out, publishers):
     ``check_publisher:=false`` keep everything (a team key's HMAC cannot be checked without it)."""
     bad = set()
     for rec, caller in publishers:
-        st = out.settings.get(rec.recipient, {})
-        if caller is None or not st.get("check_publisher", True):
+        st = out.settings.get(rec.recipient)   # none recorded: the defaults
+        check = field_default("check_publisher") if st is None else st.check_publisher
+        pattern = field_default("publisher_pattern") if st is None else st.publisher_pattern
+        if caller is None or not check:
             continue
-        if caller != st.get("publisher_pattern", "/{robot}/fusion").format(robot=rec.sender):
+        if caller != pattern.format(robot=rec.sender):
             bad.add(id(rec))
             key = (rec.sender, rec.recipient)
             out.foreign[key] = out.foreign.get(key, 0) + 1
@@ -189,9 +195,14 @@ def _collect(out, topic, msgtype, m, received=None):
             series.setdefault(parts[-2], []).append((stamp(m.header), m.pose.position.x, m.pose.position.y))
     elif msgtype == "std_msgs/msg/String" and topic.endswith("/settings"):
         robot = topic.strip("/").split("/")[0]
-        st = out.settings[robot] = yaml.safe_load(m.data)
+        message = yaml.safe_load(m.data)
+        try:
+            st = NodeSettings.from_message(message)
+        except SettingsError as e:
+            raise BagError("%s: %s" % (topic, e))
+        out.settings[robot], out.settings_messages[robot] = st, message
         hist = out.settings_history.setdefault(robot, [])
-        if not hist or hist[-1].get("incarnation") != st.get("incarnation"):
+        if not hist or hist[-1].incarnation != st.incarnation:
             hist.append(st)
     elif msgtype == "diagnostic_msgs/msg/DiagnosticArray":
         for st in m.status:   # by runtime.health.status_key: the same keys before and after diagnostic_updater

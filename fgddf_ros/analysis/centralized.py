@@ -51,13 +51,12 @@ def centralized_on_bag(bag, sc):
     for r in robots:
         for e in bag.estimates[r]:
             recs[r].setdefault(e.step, e)   # the shutdown flush repeats the current step
-    # the start step of each run of each node (older bags without one: the first recorded step)
-    starts = {r: sorted({int(st["start_step"]) for st in bag.runs(r) if "start_step" in st}) or [min(recs[r])]
-              for r in robots}
+    # the start step of each run of each node (no settings recorded: the first recorded step)
+    starts = {r: sorted({st.start_step for st in bag.runs(r)}) or [min(recs[r])] for r in robots}
     meas, stamped = {}, {}
     for r in robots:
         # its intake turns message fields into engine measurements; its clock assigns stamps to steps
-        rt = RobotRuntime(sc, r, start_time=float(bag.settings.get(r, {}).get("start_time", 0.0)))
+        rt = RobotRuntime(sc, r, settings=bag.settings.get(r))   # none recorded: the defaults
         build = (lambda m, rt=rt: rt.measurement(m.sensor, m.variables, m.landmark, m.value, m.cov))
         meas[r] = MeasurementIndex(bag.measurements.get(r, []), build)
         for m in bag.measurements.get(r, []):

@@ -24,8 +24,8 @@ from .truth import from_bag_data
 
 def scenario_of(bag):
     """The scenario recorded in the bag (the fusion nodes' latched settings)."""
-    for robot in sorted(bag.settings):
-        y = bag.settings[robot].get("scenario_yaml")
+    for robot in sorted(bag.settings_messages):
+        y = bag.settings_messages[robot].get("scenario_yaml")
         if y:
             import yaml
             return load_scenario(yaml.safe_load(y))
@@ -63,13 +63,13 @@ def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05, truth=None):
                "truth": truth.source, "no_truth": [], "truth_out_of_time": []}
     series = {}
     for robot, ests in sorted(estimates.items()):
-        st = settings.get(robot, {})
+        st = settings.get(robot)   # None: no settings recorded
         stamps = np.array([e.stamp for e in ests])
         names = ests[0].variables
         dims = ests[0].dims
         offs = np.concatenate([[0], np.cumsum(dims)])
-        rr = {"rule": st.get("rule", ests[0].rule), "success_prob": st.get("success_prob"),
-              "steps": len(ests), "lambda_mean": float(np.mean([e.deflation for e in ests])),
+        rr = {"rule": ests[0].rule if st is None else st.rule,
+              "success_prob": None if st is None else st.success_prob, "steps": len(ests), "lambda_mean": float(np.mean([e.deflation for e in ests])),
               "variables": {}}
         series[robot] = {"stamps": stamps, "lambda": np.array([e.deflation for e in ests]), "variables": {}}
         for i, name in enumerate(names):

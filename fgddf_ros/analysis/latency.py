@@ -27,8 +27,8 @@ def fusion_latencies(bag, dt):
         rs, ss = bag.settings.get(acker), bag.settings.get(sender)
         if rs is None or ss is None:
             continue
-        o_r, o_s = float(rs.get("clock_offset", 0.0)), float(ss.get("clock_offset", 0.0))
-        t0, lat = float(ss["start_time"]), float(ss["latency"])
+        o_r, o_s = rs.clock_offset, ss.clock_offset
+        t0, lat = ss.start_time, ss.latency
         sent = {e.step: e.processed for recs in (bag.estimates, bag.local_estimates)
                 for e in recs.get(sender, []) if e.processed}
 

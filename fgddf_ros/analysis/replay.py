@@ -7,6 +7,8 @@ and returns the estimates it then computes, to compare with the recorded ones (r
 equivalence). :func:`rerun` replays a whole team on the recorded measurements with
 another rule or success probability (see :mod:`fgddf_ros.programs.cli`).
 """
+from dataclasses import replace
+
 import numpy as np
 
 from .bagio import BagError
@@ -16,15 +18,11 @@ from ..runtime.robot import RobotRuntime
 
 
 def _settings(bag, robot):
-    st = bag.settings.get(robot)
-    if st is None:
+    """The :class:`~fgddf_ros.runtime.node_settings.NodeSettings` of each run of ``robot``'s node."""
+    runs = bag.runs(robot)
+    if not runs:
         raise BagError("bag %s has no settings of %s (topic /%s/settings)" % (bag.path, robot, robot))
-    return st
-
-
-def _fallback(settings):
-    """HS-CF's recorded fallback; bags recorded before the setting existed used CI."""
-    return settings.get("cf_fallback", "ci")
+    return runs
 
 
 def _measurement_index(bag, rt, robot):
@@ -129,20 +127,18 @@ def reconstruct(bag, sc, robot, check=None):
     estimate and every outgoing message the engine builds is compared with the recorded
     one into it (nothing is asserted here: see :func:`check_replay`).
     """
-    runs = bag.runs(robot) or [_settings(bag, robot)]   # (no settings: the error names the topic)
+    runs = _settings(bag, robot)
     out = []
     for i, st in enumerate(runs):
-        end = runs[i + 1].get("start_step", 0) if i + 1 < len(runs) else None
-        ests = [e for e in bag.estimates[robot]
-                if e.step >= st.get("start_step", 0) and (end is None or e.step < end)]
+        end = runs[i + 1].start_step if i + 1 < len(runs) else None
+        ests = [e for e in bag.estimates[robot] if e.step >= st.start_step and (end is None or e.step < end)]
         out += _reconstruct_run(bag, sc, robot, st, ests, check)
     return out
 
 
 def _reconstruct_run(bag, sc, robot, st, estimates, check):
     """:func:`reconstruct` for one run of the node (its settings ``st``, its ``estimates``)."""
-    rt = RobotRuntime(sc, robot, rule=st["rule"], conservative=st["conservative"], cf_fallback=_fallback(st),
-                      start_step=st.get("start_step", 0), incarnation=st.get("incarnation", 0))
+    rt = RobotRuntime(sc, robot, settings=st)
     agent = rt.agent
     meas = _measurement_index(bag, rt, robot)
     incoming = {nb: _fusion_index(bag, agent.scope, nb, robot) for nb in agent.links}
@@ -222,28 +218,27 @@ def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
     messages are delivered within the step, the success probability is drawn per
     message as online. Each run of a node (a restart is a new run, with its recorded start step
     and incarnation) is a new runtime from its start to its last recorded step; while a robot has
-    no run, messages to it are lost, as they were. Defaults: the recorded settings. Returns
-    ``(estimates, settings, diagnostics)``: :class:`~fgddf_ros.runtime.records.EstimateRecord`
-    lists shaped like :attr:`BagData.estimates`, settings like :attr:`BagData.settings` (each
+    no run, messages to it are lost, as they were. Defaults: the recorded settings; each step is
+    processed at its time (``sensor_min_period`` 0). Returns ``(estimates, settings, diagnostics)``:
+    :class:`~fgddf_ros.runtime.records.EstimateRecord` lists shaped like :attr:`BagData.estimates`,
+    :class:`~fgddf_ros.runtime.node_settings.NodeSettings` like :attr:`BagData.settings` (each
     robot's last run) and each robot's last run's diagnostics.
     """
     robots = [r for r in sc.robots if r in bag.estimates]
+    given = {"rule": rule or None, "conservative": conservative or None, "success_prob": success_prob, "seed": seed}
+    given = {k: v for k, v in given.items() if v is not None}   # the others: as recorded
     runs, settings = {}, {}
     for r in robots:
-        recorded = bag.runs(r) or [_settings(bag, r)]
+        recorded = _settings(bag, r)
         runs[r] = []
         for i, rec_st in enumerate(recorded):
-            st = dict(rec_st)
-            st["rule"] = rule or st["rule"]
-            st["conservative"] = conservative or st["conservative"]
-            st["success_prob"] = st["success_prob"] if success_prob is None else float(success_prob)
-            st["seed"] = st["seed"] if seed is None else int(seed)
-            start = st.get("start_step", 0)
-            end = recorded[i + 1].get("start_step", 0) if i + 1 < len(recorded) else None
+            st = replace(rec_st, sensor_min_period=0.0, **given)
+            start = st.start_step
+            end = recorded[i + 1].start_step if i + 1 < len(recorded) else None
             ests = [e for e in bag.estimates[r] if e.step > start and (end is None or e.step < end)]
             if ests:   # a run that recorded no step (killed during its set-up) is left out
                 runs[r].append((st, start, ests[-1].step, ests))
-        settings[r] = runs[r][-1][0] if runs[r] else dict(_settings(bag, r))
+        settings[r] = runs[r][-1][0] if runs[r] else bag.settings[r]
     robots = [r for r in robots if runs[r]]
     last = min(runs[r][-1][2] for r in robots)
     active = {r: None for r in robots}   # robot -> [runtime, measurements by step, last step, run index]
@@ -265,10 +260,7 @@ def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
                 active[r] = None
             if i is not None and active[r] is None:
                 st, start, end, ests = runs[r][i]
-                rt = RobotRuntime(sc, r, rule=st["rule"], conservative=st["conservative"],
-                                  success_prob=st["success_prob"], seed=st["seed"], start_time=st["start_time"],
-                                  latency=st.get("latency"), late_margin=st.get("late_margin"),
-                                  start_step=start, incarnation=st.get("incarnation", 0), cf_fallback=_fallback(st))
+                rt = RobotRuntime(sc, r, settings=st)
                 idx = _measurement_index(bag, rt, r)
                 active[r] = [rt, {rec.step: _used(idx, rec, r) for rec in ests}, end, i]
         outbox = []

@@ -102,6 +102,8 @@ class FusionMessage:
 #: stopping rule of the CI weight: a Newton step or bracket this small is at the resolution of
 #: doubles on [0, 1] (4 eps), so omega is solved to machine precision; see :func:`ci_weight`
 CI_WEIGHT_TOL = 4.0 * np.finfo(float).eps
+#: the criteria of the CI-type weights (``fusion.ci_criterion``)
+CI_CRITERIA = ("logdet", "trace")
 
 
 def ci_weight(La, Lb, criterion="logdet", tol=CI_WEIGHT_TOL):
@@ -143,8 +145,8 @@ def ci_weight(La, Lb, criterion="logdet", tol=CI_WEIGHT_TOL):
     float
         :math:`\\omega^*`, the weight of ``La``.
     """
-    if criterion not in ("logdet", "trace"):
-        raise InputError("unknown CI criterion %r (known: logdet, trace)" % (criterion,))
+    if criterion not in CI_CRITERIA:
+        raise InputError("unknown CI criterion %r (known: %s)" % (criterion, ", ".join(CI_CRITERIA)))
     w, Z, info = generalized_eigh(La, Lb, vectors=criterion == "trace")
     if info != 0:
         raise NotPositiveDefiniteError("CI: information of the received estimate")
@@ -261,8 +263,8 @@ def ici_weight(La, Lb, criterion="logdet", tol=CI_WEIGHT_TOL):
     Z : ndarray (n, n)
         Eigenvectors, :math:`Z^T\\Lambda_b Z = I`.
     """
-    if criterion not in ("logdet", "trace"):
-        raise InputError("unknown ICI criterion %r (known: logdet, trace)" % (criterion,))
+    if criterion not in CI_CRITERIA:
+        raise InputError("unknown ICI criterion %r (known: %s)" % (criterion, ", ".join(CI_CRITERIA)))
     mu, Z, info = generalized_eigh(La, Lb, vectors=True)
     if info != 0:
         raise NotPositiveDefiniteError("ICI: information of the received estimate")

@@ -7,19 +7,20 @@
 tests and replay drive it with plain objects and explicit times.
 
 A robot processes step ``k`` at ``t_k + latency`` (earlier once its inputs are in, with
-``early_window``: :meth:`RobotRuntime.ready`): it predicts, adds the measurements
+``sensor_min_period``: :meth:`RobotRuntime.ready`): it predicts, adds the measurements
 stamped in ``(t_{k-1}, t_k]``, publishes its fusion messages for step ``k`` and fuses its
 neighbours' step-``k`` messages until it processes step ``k + 1`` (less ``late_margin``). No robot waits for
 another: there is no barrier. Step ``k``'s :class:`~.records.EstimateRecord` is finished
-when step ``k + 1`` starts (or at shutdown, :meth:`RobotRuntime.flush`; with ``early_window``, as
+when step ``k + 1`` starts (or at shutdown, :meth:`RobotRuntime.flush`; with ``sensor_min_period``, as
 soon as every message and ack of the step is in: :meth:`RobotRuntime.close_window`); a record of phase
 ``local`` (prediction and the step's measurements, before any fusion) is ready at once
 (:meth:`RobotRuntime.take_local`), so a consumer need not wait for the fusion window.
 """
-from ..engine.errors import FgddfError, InputError
+from ..engine.errors import FgddfError
 from .clock import TIME_EPS, StepClock
 from .counters import Counters
 from .intake import MeasurementIntake
+from .node_settings import NodeSettings, SettingsError
 from .protocol import MessageProtocol, drop_generators
 from .records import EstimateRecord
 
@@ -31,52 +32,56 @@ class RobotRuntime:
     ----------
     scenario : Scenario
     robot : str
-    rule, conservative : str, optional
-        Default: the scenario's.
-    success_prob : float, optional
-        Probability that a received fusion message is kept. Default: the scenario's.
-    seed : int
-        Seeds the per-link drop draws.
-    start_time : float
-        ROS time [s] of step 0, shared by all robots.
-    latency, late_margin : float, optional
-        Seconds; default ``0.3 dt`` and 0 (see the module docstring).
-    early_window : float, optional
-        Seconds; 0 (default) processes every step at its time. Above 0, :meth:`tick` processes
-        the next step as soon as its inputs are final (:meth:`ready`): every sensor (but those
-        silent for :data:`~.intake.SILENT_STEPS` steps) has delivered a measurement stamped in :math:`(t_k - \\text{early\\_window}, t_k]` and every neighbour's
-        step-:math:`(k-1)` message is in. The result is the one of processing at :math:`t_k +`
-        latency with the same inputs; it comes earlier. A step's fused record is likewise
-        finished as soon as nothing can change it (:meth:`close_window`).
+    settings : NodeSettings, optional
+        The node's settings (:class:`~.node_settings.NodeSettings`, for ``robot``). Without them,
+        ``NodeSettings.for_robot(scenario, robot, **values)``: the fields given as keywords, the
+        defaults for the others.
     max_buffer : int
         Future messages kept per link.
-    start_step : int
-        The step of the team grid the robot starts from (its prior); the first step processed is
-        the next one. A robot that starts late (or restarts) joins at the grid step due.
-    incarnation : int
-        Random id of this run of the robot, carried by its fusion messages (0 offline).
+    **values
+        Fields of :class:`~.node_settings.NodeSettings` (only without ``settings``). Those the
+        runtime uses: ``rule``, ``conservative``, ``cf_fallback``, ``ci_criterion`` (the agent);
+        ``success_prob``, ``seed`` (the per-link drop draws); ``start_time``, ``latency``,
+        ``late_margin`` (the step clock, see the module docstring); ``sensor_min_period``: 0
+        processes every step at its time; above 0, :meth:`tick` processes the next step as soon
+        as its inputs are final (:meth:`ready`): every sensor (but those silent for
+        :data:`~.intake.SILENT_STEPS` steps) has delivered a measurement stamped in
+        :math:`(t_k - \\text{sensor\\_min\\_period}, t_k]` and every neighbour's
+        step-:math:`(k-1)` message is in. The result is the one of processing at :math:`t_k +`
+        latency with the same inputs; it comes earlier. A step's fused record is likewise
+        finished as soon as nothing can change it (:meth:`close_window`). ``start_step``: the
+        step of the team grid the robot starts from (its prior); the first step processed is the
+        next one (a robot that starts late, or restarts, joins at the grid step due).
+        ``incarnation``: random id of this run of the robot, carried by its fusion messages.
+
+    Raises
+    ------
+    SettingsError
+        A value is invalid, or ``settings`` are another robot's or for another dt than the scenario's (named).
     """
 
-    def __init__(self, scenario, robot, rule=None, conservative=None, success_prob=None, seed=0,
-                 start_time=0.0, latency=None, late_margin=None, max_buffer=10, start_step=0, incarnation=0,
-                 cf_fallback=None, early_window=0.0):
+    def __init__(self, scenario, robot, settings=None, max_buffer=10, **values):
+        if settings is None:
+            settings = NodeSettings.for_robot(scenario, robot, **values)
+        elif values:
+            raise TypeError("RobotRuntime: give settings or %s, not both" % ", ".join(sorted(values)))
+        if settings.robot != robot:
+            raise SettingsError("robot", "the settings are %s's, not %s's" % (settings.robot, robot))
+        if settings.dt != scenario.dt:
+            raise SettingsError("dt", "%r, the scenario's is %r" % (settings.dt, scenario.dt))
+        self.settings = settings
         self.sc = scenario
         self.robot = robot
-        self.agent = scenario.make_agent(robot, rule=rule, conservative=conservative, cf_fallback=cf_fallback,
-                                         incarnation=incarnation, start_step=start_step)
-        dt = scenario.dt
-        self.clock = StepClock(start_time, dt, 0.3 * dt if latency is None else latency,
-                               0.0 if late_margin is None else late_margin)
-        self.early_window = float(early_window)
+        self.agent = scenario.make_agent(robot, rule=settings.rule, conservative=settings.conservative,
+                                         ci_criterion=settings.ci_criterion, cf_fallback=settings.cf_fallback,
+                                         incarnation=settings.incarnation, start_step=settings.start_step)
+        self.clock = StepClock(settings.start_time, scenario.dt, settings.latency, settings.late_margin)
         self.early_steps = 0                   # steps processed before their time (ready)
-        self.success_prob = scenario.success_prob if success_prob is None else float(success_prob)
-        if not 0.0 <= self.success_prob <= 1.0:
-            raise InputError("success_prob must be in [0, 1], got %r" % (self.success_prob,))
         self.counters = Counters(self.agent.links)
         self.intake = MeasurementIntake(scenario, robot, self.clock, self.counters)
         self.intake.start_step = self.agent.step
-        self.protocol = MessageProtocol(self.agent, self.clock, self.counters, self.success_prob,
-                                        drop_generators(scenario, robot, self.agent.links, seed), max_buffer,
+        self.protocol = MessageProtocol(self.agent, self.clock, self.counters, settings.success_prob,
+                                        drop_generators(scenario, robot, self.agent.links, settings.seed), max_buffer,
                                         self._record_fused, scenario.integrity.future_steps,
                                         self._record_confirmed)
         self.nis = scenario.integrity.nis
@@ -86,7 +91,16 @@ class RobotRuntime:
         self.closed = False                    # the current step's record is finished (close_window)
         self.local = []                        # records of phase local, not yet taken
 
-    # -- clock (delegated) ------------------------------------------------------------------
+    # -- settings and clock (delegated) -----------------------------------------------------
+    @property
+    def success_prob(self):
+        return self.settings.success_prob
+
+    @property
+    def sensor_min_period(self):
+        """The early-processing window [s] (:attr:`NodeSettings.sensor_min_period`; 0: never early)."""
+        return self.settings.sensor_min_period
+
     @property
     def dt(self):
         return self.clock.dt
@@ -177,11 +191,11 @@ class RobotRuntime:
 
     def close_window(self):
         """Finish the current step's record before the next step starts, once nothing can change
-        it (with ``early_window`` > 0; returns whether it did): a valid message of the step came
+        it (with ``sensor_min_period`` > 0; returns whether it did): a valid message of the step came
         from every neighbour (:meth:`~.protocol.MessageProtocol.heard_all`) and every own message
         of the step was acked, so no fusion and no ack is left for it. The fused estimate then
         goes out without waiting for the next step."""
-        if self.early_window <= 0.0 or self.closed or self.record.processed is None:   # None: the prior
+        if self.sensor_min_period <= 0.0 or self.closed or self.record.processed is None:   # None: the prior
             return False
         k = self.agent.step
         if self.agent.rule.communicates:
@@ -222,25 +236,25 @@ class RobotRuntime:
 
     def ready(self, now):
         """Whether the next step :math:`k` may be processed at ``now``, before its time
-        :math:`t_k +` latency, with the result of processing it then: ``early_window`` > 0,
+        :math:`t_k +` latency, with the result of processing it then: ``sensor_min_period`` > 0,
         :math:`t_k` has come, every sensor's measurement set of step :math:`k` is final
         (:meth:`~.intake.MeasurementIntake.complete`) and a valid step-:math:`(k-1)` message of
         every neighbour is in (:meth:`~.protocol.MessageProtocol.heard_all`), so the fusion window
         of step :math:`k-1` has nothing left to wait for."""
-        if self.early_window <= 0.0:
+        if self.sensor_min_period <= 0.0:
             return False
         k = self.agent.step + 1
         if now + TIME_EPS < self.clock.step_time(k):
             return False
         if self.agent.rule.communicates and not self.protocol.heard_all(self.agent.step):
             return False
-        return self.intake.complete(k, self.early_window)
+        return self.intake.complete(k, self.sensor_min_period)
 
     def caught_up(self, now, idle_before=None):
         """After a stall: whether the measurements of every step due at ``now`` are in, by
         :meth:`~.intake.MeasurementIntake.caught_up` with the early window (dt when it is 0);
         sensors silent since the wall time ``idle_before`` are not waited for."""
-        window = self.early_window if self.early_window > 0.0 else self.clock.dt
+        window = self.sensor_min_period if self.sensor_min_period > 0.0 else self.clock.dt
         return self.intake.caught_up(self.clock.due_step(now), window, self.agent.step, idle_before)
 
     def tick(self, now):

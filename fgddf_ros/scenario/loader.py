@@ -14,11 +14,11 @@ import yaml
 from ..engine import (Agent, Bicycle, InfoGaussian, Kind, LinearMeasurement, MessageGates, RangeBearing, Static,
                      Variable, centralized, constant_velocity, controlled_position, product_of)
 from ..engine.conservative import SCHEMES
-from ..engine.fusion import INTERSECTIONS, RULES
+from ..engine.fusion import CI_CRITERIA, INTERSECTIONS, RULES
 from .ceiling import information_ceilings, trust_settings
 from .spec import (DYNAMICS_TYPES, SENSOR_TYPES, FilterSettings, FusionSettings, IntegritySettings,
-                   MeasurementOutliers, MocapOutliers, NetworkSettings, RobotMotion, ScenarioHead, TargetMotion,
-                   TruthSettings, VariableSpec, ViconSettings)
+                   MeasurementOutliers, MocapOutliers, NetworkSettings, ProbabilityError, RobotMotion, ScenarioHead,
+                   TargetMotion, TruthSettings, VariableSpec, ViconSettings, probability)
 from .yaml_nodes import Node, ScenarioError, join, matrix, vector
 
 class Sensor:
@@ -464,8 +464,12 @@ def _network(root, robots):
         if not set(robots[a].variables) & set(robots[b].variables):
             raise ScenarioError(p, "robots %s and %s share no variable" % (a, b))
         links.append((a, b))
-    out = NetworkSettings(links=tuple(links), success_prob=n.number("success_prob", default=NetworkSettings.success_prob,
-                                                                      low=0.0, high=1.0))
+    p = n.number("success_prob", default=NetworkSettings.success_prob)
+    try:
+        p = probability(p, "success_prob")
+    except ProbabilityError as e:
+        raise ScenarioError(join(n.path, "success_prob"), e.detail)
+    out = NetworkSettings(links=tuple(links), success_prob=p)
     n.done()
     return out
 
@@ -475,7 +479,7 @@ def _fusion(root):
     n, d = _optional(root, "fusion"), FusionSettings
     out = FusionSettings(rule=n.string("rule", default=d.rule, choices=RULES),
                          conservative=n.string("conservative", default=d.conservative, choices=SCHEMES),
-                         ci_criterion=n.string("ci_criterion", default=d.ci_criterion, choices=("logdet", "trace")),
+                         ci_criterion=n.string("ci_criterion", default=d.ci_criterion, choices=CI_CRITERIA),
                          cf_fallback=n.string("cf_fallback", default=d.cf_fallback, choices=INTERSECTIONS))
     n.done()
     return out

@@ -7,6 +7,8 @@ from typing import Mapping, Optional, Tuple
 
 import numpy as np
 
+from ..engine.errors import InputError
+
 
 @dataclass(frozen=True)
 class DynamicsType:
@@ -82,6 +84,32 @@ class ScenarioHead:
     dt: float
     steps: int = 200
     description: str = ""
+
+
+class ProbabilityError(InputError):
+    """A probability outside [0, 1]; :attr:`name` is the variable (a key path, a parameter or an
+    option), :attr:`detail` says why."""
+
+    reason = "invalid_probability"
+
+    def __init__(self, name, value):
+        self.name, self.value = name, value
+        self.detail = "%r is outside [0, 1]" % (value,)
+        super().__init__("%s: %s" % (name, self.detail))
+
+
+def probability(value, name):
+    """``value`` as a float when it is a number in [0, 1] (a success probability); the one check
+    of that range, for the scenario, the node's settings and the programs' options.
+
+    Raises
+    ------
+    ProbabilityError
+        Naming ``name``, when ``value`` is not a number in [0, 1] (NaN included).
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+        raise ProbabilityError(name, value)
+    return float(value)
 
 
 @dataclass(frozen=True)

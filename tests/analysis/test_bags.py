@@ -106,7 +106,7 @@ def test_regression_against_oracles(bag_case):
     path, bag, sc, summary, series, orc = bag_case
     for r, rr in summary["robots"].items():
         # under loss hs_cf fuses a lost step's successor by CI (docs/conservative.md): HS-CI's bound
-        f = FACTOR["hs_ci" if rr["rule"] == "hs_cf" and bag.settings[r]["success_prob"] < 1 else rr["rule"]]
+        f = FACTOR["hs_ci" if rr["rule"] == "hs_cf" and bag.settings[r].success_prob < 1 else rr["rule"]]
         for name, d in rr["variables"].items():
             iso, cen = orc[("isolated", r, name)], orc[("centralized", r, name)]
             if sc.variable(name).kind is Kind.TARGET:
@@ -171,7 +171,7 @@ def test_recorded_settings_and_drops_match_the_file_name(bag_case):
     rule = "hs_cf" if "hs_cf" in path else "hs_ci"
     p = 0.5 if "p0.5" in path else 1.0
     for robot, st in bag.settings.items():
-        assert st["rule"] == rule and st["success_prob"] == p and st["seed"] == 1
+        assert st.rule == rule and st.success_prob == p and st.seed == 1
     for link in summary["links"].values():
         frac = link["fused"] / link["messages"]
         # p = 1: all but possibly the last (the robots stop one after the other)

@@ -5,14 +5,20 @@ from types import SimpleNamespace
 import numpy as np
 
 from fgddf_ros.analysis.latency import fusion_latencies
+from fgddf_ros.runtime.node_settings import NodeSettings
 from fgddf_ros.runtime.records import Ack, EstimateRecord
 
 DT, T0 = 0.1, 1.8e9
 
 
+def _settings(robot, peer, clock_offset):
+    return NodeSettings(robot=robot, scenario_name="two", dt=DT, neighbours=(peer,), rule="hs_cf",
+                        conservative="none", cf_fallback="ici", success_prob=1.0, start_time=T0, latency=0.03,
+                        clock_offset=clock_offset)
+
+
 def _bag(processed):
-    settings = {"robot1": {"start_time": T0, "latency": 0.03, "clock_offset": 0.02},
-                "robot2": {"start_time": T0, "latency": 0.03, "clock_offset": -0.01}}
+    settings = {"robot1": _settings("robot1", "robot2", 0.02), "robot2": _settings("robot2", "robot1", -0.01)}
     est = [EstimateRecord(robot="robot1", step=k, stamp=T0 + k * DT, rule="hs_cf", variables=(), dims=(),
                           processed=processed(k)) for k in range(1, 6)]
     # robot2 fuses robot1's step-k message at true time T0 + k dt + 0.012 + 0.001 k; it reads -0.01 of it

@@ -330,7 +330,7 @@ def test_the_step_of_a_stamp_is_the_first_step_that_holds_it():
 
 
 def _early_pair(sc, early, success_prob=1.0):
-    kw = dict(start_time=T0, seed=5, early_window=0.5 * sc.dt if early else 0.0, success_prob=success_prob)
+    kw = dict(start_time=T0, seed=5, sensor_min_period=0.5 * sc.dt if early else 0.0, success_prob=success_prob)
     return RobotRuntime(sc, "robot1", **kw), RobotRuntime(sc, "robot2", **kw)
 
 
@@ -398,7 +398,7 @@ def test_a_step_waits_for_its_time_while_an_input_may_still_come(missing):
         if missing == "sensor" and i == 0:
             continue
         t = t2 - (0.6 * a.dt if missing == "old_stamp" and i == 0 else 0.0) \
-            - (a.early_window - 1e-6 if missing == "window_edge" else 0.0)   # ns stamps: within 1 us of it
+            - (a.sensor_min_period - 1e-6 if missing == "window_edge" else 0.0)   # ns stamps: within 1 us of it
         assert offer(a, sc, "robot1", m, t, 200 + i) == "queued"
     now = t2 - 1e-3 if missing == "before_t_k" else t2 + 1e-3
     assert not a.ready(now)
@@ -528,7 +528,7 @@ def test_after_a_stall_the_catch_up_waits_for_every_sensor_heard_before_it():
     from fgddf_ros.runtime.intake import SILENT_STEPS
     sc = load_scenario(HW)
     rec = simulate(sc, 11, steps=SILENT_STEPS + 20)
-    a = RobotRuntime(sc, "robot1", start_time=T0, seed=5, early_window=0.5 * sc.dt)
+    a = RobotRuntime(sc, "robot1", start_time=T0, seed=5, sensor_min_period=0.5 * sc.dt)
     silent = rec.measurements["robot1"][0][0].model      # heard at step 1 only
     k0 = SILENT_STEPS + 3
     for k in range(1, k0 + 1):

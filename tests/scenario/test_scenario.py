@@ -140,7 +140,9 @@ def test_link_between_robots_sharing_nothing(raw):
 
 def test_success_probability_out_of_range(raw):
     raw["network"]["success_prob"] = 1.5
-    expect(raw, "network.success_prob", ["<= 1.0"])
+    expect(raw, "network.success_prob", ["1.5 is outside [0, 1]"])
+    raw["network"]["success_prob"] = -0.1
+    expect(raw, "network.success_prob", ["-0.1 is outside [0, 1]"])
 
 
 def test_unknown_rule(raw):
