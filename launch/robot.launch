@@ -15,7 +15,9 @@
   <arg name="vicon" default="true" doc="run the Vicon measurement node"/>
   <arg name="vicon_prefix" default="/vrpn_client_node" doc="vrpn_client_ros topic prefix"/>
   <arg name="latency" default="-1" doc="seconds after a step's time at which it is processed (-1: 0.3 dt); more than the robot's clock is ahead of the sensors' stamps"/>
-  <arg name="min_period" default="-1" doc="seconds: the Vicon node sends a sensor's measurements at least this far apart, and the fusion node processes a step early once each sensor sent one stamped within this of the step's time (-1: 0.5 dt; 0: no rate limit, never early)"/>
+  <arg name="late_margin" default="0.0" doc="seconds before the next step at which a step's fusion window closes"/>
+  <arg name="sensor_min_period" default="-1" doc="seconds: the Vicon node sends a sensor's measurements at least this far apart, and the fusion node processes a step early once each sensor sent one stamped within this of the step's time (-1: 0.5 dt; 0: no rate limit, never early)"/>
+  <arg name="min_period" default="-1" doc="deprecated: the former name of sensor_min_period (passed on as the nodes' ~min_period, which they read with a warning)"/>
   <arg name="clock_offset" default="0.0" doc="seconds added to every ROS time the fusion node reads (emulates a robot's clock offset)"/>
   <arg name="output" default="screen"/>
 
@@ -37,7 +39,9 @@
       <param name="check_publisher" type="bool" value="$(arg check_publisher)"/>
       <param name="clock_offset" type="double" value="$(arg clock_offset)"/>
       <param name="latency" type="double" value="$(arg latency)" if="$(eval float(arg('latency')) != -1)"/>
-      <param name="sensor_min_period" type="double" value="$(arg min_period)" if="$(eval float(arg('min_period')) != -1)"/>
+      <param name="late_margin" type="double" value="$(arg late_margin)"/>
+      <param name="sensor_min_period" type="double" value="$(arg sensor_min_period)" if="$(eval float(arg('sensor_min_period')) != -1)"/>
+      <param name="min_period" type="double" value="$(arg min_period)" if="$(eval float(arg('min_period')) != -1)"/>
     </node>
     <node if="$(arg vicon)" pkg="fgddf_ros" type="vicon_measurement_node" name="vicon" output="$(arg output)"
           clear_params="true">
@@ -45,6 +49,7 @@
       <param name="robot" value="$(arg robot)"/>
       <param name="seed" type="int" value="$(arg seed)"/>
       <param name="topic_prefix" value="$(arg vicon_prefix)"/>
+      <param name="sensor_min_period" type="double" value="$(arg sensor_min_period)" if="$(eval float(arg('sensor_min_period')) != -1)"/>
       <param name="min_period" type="double" value="$(arg min_period)" if="$(eval float(arg('min_period')) != -1)"/>
     </node>
   </group>

@@ -69,8 +69,8 @@ def evaluate_estimates(bag, sc, estimates, settings, alpha=0.05, truth=None):
         dims = ests[0].dims
         offs = np.concatenate([[0], np.cumsum(dims)])
         rr = {"rule": ests[0].rule if st is None else st.rule,
-              "success_prob": None if st is None else st.success_prob, "steps": len(ests), "lambda_mean": float(np.mean([e.deflation for e in ests])),
-              "variables": {}}
+              "success_prob": None if st is None else st.success_prob, "steps": len(ests),
+              "lambda_mean": float(np.mean([e.deflation for e in ests])), "variables": {}}
         series[robot] = {"stamps": stamps, "lambda": np.array([e.deflation for e in ests]), "variables": {}}
         for i, name in enumerate(names):
             v = sc.variable(name)

@@ -32,6 +32,7 @@ from ..sim.montecarlo import BOUND, CENTRAL, REFERENCES, aggregate, run_once  # 
 from ..sim.losssweep import summarize, sweep_run  # noqa: E402
 from ..analysis.report import fmt, markdown_table, progress, text_table  # noqa: E402
 from ..scenario.loader import check_topology, load_scenario  # noqa: E402
+from ..scenario.spec import probability  # noqa: E402
 
 #: the paper's Table III (5 robots, mean RMSE +- spread [m]), for side-by-side reports
 PAPER_TABLE_III = {
@@ -328,8 +329,8 @@ def cmd_replay(a):
     from ..analysis.truth import from_bag_data
     bag = read_bag(a.bag)
     sc = scenario_of(bag)
-    if a.success_prob is not None and not 0.0 <= a.success_prob <= 1.0:
-        raise UsageError("--success-prob: %r is outside [0, 1]" % a.success_prob)
+    if a.success_prob is not None:
+        probability(a.success_prob, "--success-prob")
     if a.rule is not None and a.rule not in RULES:
         raise UsageError("--rule: unknown rule %r (known: %s)" % (a.rule, ", ".join(sorted(RULES))))
     same = a.rule is None and a.success_prob is None and a.seed is None and a.conservative is None

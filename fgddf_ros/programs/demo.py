@@ -21,6 +21,7 @@ from ..analysis.runkey import RunKey
 from ..sim.montecarlo import aggregate, run_once
 from ..analysis.report import fmt, per_state_rows, progress, text_table
 from ..scenario.loader import load_scenario
+from ..scenario.spec import ProbabilityError, probability
 
 
 def offline(args):
@@ -55,8 +56,11 @@ def main(argv=None):
     p.add_argument("--runs", type=int, default=20, help="offline: Monte Carlo runs (default: %(default)s)")
     p.add_argument("--conservative", default=None, help="none | uniform | conditional (default: the scenario's)")
     args = p.parse_args(argv)
-    if args.success_prob is not None and not 0.0 <= args.success_prob <= 1.0:
-        p.error("--success-prob must be in [0, 1]")
+    if args.success_prob is not None:
+        try:
+            probability(args.success_prob, "--success-prob")
+        except ProbabilityError as e:
+            p.error(str(e))
     if args.offline:   # the ROS demo's options would be ignored: say so instead
         ros_only = [opt for opt in ("rule", "duration", "warmup", "bag", "clock_offsets", "rviz", "launch_only", "out")
                     if getattr(args, opt) != p.get_default(opt)]

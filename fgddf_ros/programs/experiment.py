@@ -16,6 +16,7 @@ import time
 from ..analysis.report import progress
 from ..engine.errors import FgddfError
 from ..scenario.loader import load_scenario
+from ..scenario.spec import probability
 
 class ExperimentArgumentError(FgddfError, ValueError):
     """An experiment option is invalid (the message names it)."""
@@ -135,8 +136,8 @@ def run(config, out, rule=None, success_prob=None, duration=20.0, warmup=None, s
 def run_and_evaluate(a):
     """The ``fgddf experiment`` / ``make demo`` command on parsed arguments."""
     from ..analysis.evaluate import evaluate
-    if a.success_prob is not None and not 0.0 <= a.success_prob <= 1.0:
-        raise ExperimentArgumentError("--success-prob: %r is outside [0, 1]" % a.success_prob)
+    if a.success_prob is not None:
+        probability(a.success_prob, "--success-prob")
     sc = load_scenario(a.config)
     offsets = parse_offsets(getattr(a, "clock_offsets", None), sc)
     if getattr(a, "launch_only", False):

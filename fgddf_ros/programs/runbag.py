@@ -35,6 +35,7 @@ import xmlrpc.client
 from ..engine import Kind
 from ..engine.errors import FgddfError
 from ..scenario.loader import load_scenario
+from ..scenario.spec import probability
 from . import experiment
 
 
@@ -241,8 +242,8 @@ def print_arguments(a):
 def run_and_evaluate(a):
     """The ``fgddf run-bag`` command on parsed arguments."""
     from ..analysis.evaluate import evaluate
-    if a.success_prob is not None and not 0.0 <= a.success_prob <= 1.0:
-        raise RunBagError("--success-prob: %r is outside [0, 1]" % a.success_prob)
+    if a.success_prob is not None:
+        probability(a.success_prob, "--success-prob")
     if not os.path.exists(a.mocap):
         raise RunBagError("bag %s does not exist" % a.mocap)
     if a.print:

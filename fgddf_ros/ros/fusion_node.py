@@ -1,6 +1,8 @@
 """The per-robot fusion node: runs the robot's filter at the scenario's dt on ROS time.
 
-Private parameters (``~name``, type, default):
+Private parameters (``~name``, type, default). Those that are settings of the node (published on
+``settings``) are the fields of :class:`~fgddf_ros.runtime.node_settings.NodeSettings`, which
+holds their defaults and validates them (:func:`fgddf_ros.ros.params.node_settings` reads them):
 
 * ``~scenario`` (str, required): scenario YAML path.
 * ``~robot`` (str, required): this robot's name in the scenario (also its namespace).
@@ -20,10 +22,12 @@ Private parameters (``~name``, type, default):
   delivered a measurement stamped in ``(t_k - sensor_min_period, t_k]`` (sensors silent for 10
   steps are not waited for) and a valid message of step k-1 came from every neighbour. It must
   not exceed the measurement producer's rate limit
-  (the Vicon node's ``~min_period``, 0.5 dt by default): a producer that sends a sensor's
+  (the Vicon node's ``~sensor_min_period``, 0.5 dt by default): a producer that sends a sensor's
   measurements closer together than this may have one for step k after the step was processed
   (counted ``stale``). The estimate is the one of processing at ``t_k + latency`` with the same
   inputs; it is published earlier (``early_steps`` in the diagnostics counts such steps).
+  ``~min_period``, robot.launch's former name of it, is read when ``~sensor_min_period`` is not
+  set, with a deprecation warning.
 * ``~late_margin`` (float s, 0): fusion messages of step k are fused until
   ``t_{k+1} + latency - late_margin``, i.e. until the node processes step k+1. Acks change no
   estimate (HS-CF reconciles from the accounts the messages carry), so the window runs to the
@@ -78,6 +82,7 @@ import os
 import signal
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 import rospy
@@ -117,40 +122,35 @@ class FusionNode:
 
     def __init__(self):
         sc, robot = params.common()
-        rule, cons, p = params.fusion_settings(sc)
         for v in sc.robots[robot].variables:
             m = sc.specs[v].dynamics
             if m.control_dim and not m.linear:
                 raise params.ParamError("parameter %s: variable %s needs a control input, which the ROS "
                                         "node does not take (use the offline tools for this scenario)"
                                         % (rospy.resolve_name("~scenario"), v.name))
-        seed = int(params.number("seed", 0))
         self.frame = params.get("frame_id", "world")
-        start = params.number("start_time", 0.0, low=0.0)
-        latency = params.number("latency", 0.3 * sc.dt, 0.0, sc.dt)
-        late = params.number("late_margin", 0.0, 0.0, sc.dt)
-        early = params.number("sensor_min_period", 0.5 * sc.dt, 0.0, sc.dt)
-        self.diag_period = params.number("diagnostics_period", 1.0, 0.01)
         key_file = params.get("team_key_file", "")
         try:
             self.key = auth.load_team_key(key_file) if key_file else None
         except auth.TeamKeyError as e:
             raise params.ParamError("parameter %s: %s" % (rospy.resolve_name("~team_key_file"), e))
-        self.check_publisher = bool(params.get("check_publisher", True))
-        self.publisher_pattern = str(params.get("publisher_pattern", "/{robot}/fusion"))
+        # the start step and incarnation are set below, once the clock is known
+        st = params.node_settings(sc, robot, team_key=self.key is not None)
+        self.diag_period = params.number("diagnostics_period", 1.0, 0.01)
+        self.check_publisher, self.publisher_pattern = st.check_publisher, st.publisher_pattern
         self.throttle = ReasonThrottle(rospy.logwarn, 5.0)
         self.diag_state = {}    # (link, counter) -> value at the last diagnostics; (link, "since") -> last fusion
         self.trust_state = {}   # the same for runtime.health.trust_health
         self.max_catchup = params.number("max_catchup", 30.0, sc.dt)
         self.max_start_wait = params.number("max_start_wait", 600.0, 0.0)
         self.grace = params.number("shutdown_grace", 0.3, 0.0, 5.0)
-        self.start_param = start
+        self.start_param = start = st.start_time
         self.stop = threading.Event()
         self.wake = threading.Event()   # set by the callbacks: an input came (the step may be ready)
         self.catchups = 0           # times the loop caught up several steps (stall, late start)
         self.drain_ends = dict.fromkeys(("caught_up", "silent_sensor", "timeout"), 0)   # _drain
         self.overslept = False      # a wait chunk took far longer than asked (stopped, swapped out)
-        self.clock_offset = params.number("clock_offset", 0.0, -10.0, 10.0)
+        self.clock_offset = st.clock_offset
         connect_wait = params.number("connect_wait", 2.0, 0.0)
         if start and not rospy.get_rostime().to_sec() > 0:
             now = start   # sim time before /clock, start time set: nothing waits (topics come up first)
@@ -165,13 +165,12 @@ class FusionNode:
             # Before a future start time there is nothing to wait for: the connections form meanwhile.
             probes = self._connect_neighbours(sc, robot, connect_wait)
             now = self.now()
-        first = max(0, StepClock(start, sc.dt, latency, late).due_step(now))   # the grid step due now
+        first = max(0, StepClock(start, sc.dt, st.latency, st.late_margin).due_step(now))   # the grid step due
         # a random id of this run: a neighbour that sees it change resets the link (docs/conservative.md)
         self.incarnation = int.from_bytes(os.urandom(4), "little") or 1
         self.sc, self.robot = sc, robot
-        self.rt = RobotRuntime(sc, robot, rule=rule, conservative=cons, success_prob=p, seed=seed,
-                               start_time=start, latency=latency, late_margin=late, start_step=first,
-                               incarnation=self.incarnation, early_window=early)
+        self.settings = replace(st, start_step=first, incarnation=self.incarnation)
+        self.rt = RobotRuntime(sc, robot, settings=self.settings)
         self.lock = threading.Lock()
         if self.joining:
             # held until spin() has fixed the start step: a message that arrives meanwhile waits in its
@@ -211,17 +210,8 @@ class FusionNode:
                                               queue_size=FUSION_QUEUE))
             self.subs.append(rospy.Subscriber("/%s/fusion/ack_to_%s" % (nb, robot), AckMsg, self.on_ack,
                                               queue_size=FUSION_QUEUE))
-        self.settings = {"robot": robot, "scenario_name": sc.name, "rule": rule, "conservative": cons,
-                         "cf_fallback": sc.fusion.cf_fallback, "ci_criterion": sc.ci_criterion,
-                         "success_prob": p, "seed": seed, "start_time": start, "dt": sc.dt,
-                         "start_step": first, "incarnation": self.incarnation, "clock_offset": self.clock_offset,
-                         "latency": latency, "late_margin": late, "sensor_min_period": early,
-                         "neighbours": list(self.rt.agent.links),
-                         "check_publisher": self.check_publisher, "publisher_pattern": self.publisher_pattern,
-                         "team_key": self.key is not None,
-                         "fusion_message_md5": FusionMsg._md5sum, "fusion_ack_md5": AckMsg._md5sum,
-                         "scenario_yaml": yaml.safe_dump(sc.raw, sort_keys=False)}
-        self.settings[DIGEST], self.settings[DIGEST + "_entries"] = fusion_digest(sc, rule, cons)
+        self.digest = fusion_digest(sc, st.rule, st.conservative)
+        self.settings_message = self._settings_message()
         # a neighbour whose team-wide settings differ cannot fuse with this robot: say which, by name
         self.peer_mismatch = {nb: [] for nb in self.rt.agent.links}   # -> ["key: theirs, here ours", ...]
         for nb in self.rt.agent.links:
@@ -239,8 +229,17 @@ class FusionNode:
                                              connect_wait)
         rospy.loginfo("%s: scenario %s, rule %s, conservative %s, success_prob %.2f, seed %d, start_time %.3f,"
                       " dt %.3f, latency %.3f, late_margin %.3f, neighbours [%s]"
-                      % (robot, sc.name, rule, cons, p, seed, start, sc.dt, latency, late,
-                         ", ".join(self.rt.agent.links)))
+                      % (robot, sc.name, st.rule, st.conservative, st.success_prob, st.seed, start, sc.dt,
+                         st.latency, st.late_margin, ", ".join(self.rt.agent.links)))
+
+    def _settings_message(self):
+        """What the ``settings`` topic carries: :attr:`settings` (:meth:`NodeSettings.to_dict`), the
+        message definitions' md5 sums, the scenario's YAML and the fusion digest with its entries."""
+        out = self.settings.to_dict()
+        out.update({"fusion_message_md5": FusionMsg._md5sum, "fusion_ack_md5": AckMsg._md5sum,
+                    "scenario_yaml": yaml.safe_dump(self.sc.raw, sort_keys=False)})
+        out[DIGEST], out[DIGEST + "_entries"] = self.digest
+        return out
 
     @staticmethod
     def _connect_neighbours(sc, robot, timeout):
@@ -359,7 +358,7 @@ class FusionNode:
             self.throttle.log("undecodable settings",
                               "%s: the settings of %s are not a YAML mapping" % (self.robot, nb))
             return
-        diff = settings_mismatch(self.settings, theirs, nb)
+        diff = settings_mismatch(self.settings_message, theirs, nb)
         if diff and diff != self.peer_mismatch.get(nb):
             rospy.logerr("%s: %s cannot fuse with this robot, its settings differ: %s"
                          % (self.robot, nb, "; ".join(diff)))
@@ -629,7 +628,8 @@ class FusionNode:
                 if due > self.rt.agent.step + 1:
                     planned = self.rt.agent.step
                     self.rt.start_at(due - 1)   # nothing ran yet: the lock kept every callback out
-                    self.settings["start_step"] = due - 1
+                    self.settings = replace(self.settings, start_step=due - 1)
+                    self.settings_message = self._settings_message()
                     rospy.loginfo("%s: set-up took %d steps; starting from step %d instead of %d"
                                   % (self.robot, due - 1 - planned, due - 1, planned))
                 self._wait_until(self.rt.next_tick())
@@ -639,7 +639,7 @@ class FusionNode:
                 self.lock.release()
         if not self._running():
             return self.shutdown()
-        self.pub_settings.publish(String(yaml.safe_dump(self.settings, sort_keys=False)))
+        self.pub_settings.publish(String(yaml.safe_dump(self.settings_message, sort_keys=False)))
         self.check_start(now)
         if first is not None:
             self._publish_tick(*first)

@@ -3,8 +3,7 @@ import sys
 
 import rospy
 
-from ..engine.conservative import SCHEMES
-from ..engine.fusion import RULES
+from ..runtime.node_settings import PARAMETERS, NodeSettings, SettingsError
 from ..scenario.yaml_nodes import ScenarioError
 from ..scenario.loader import load_scenario
 
@@ -22,8 +21,9 @@ def get(name, default=None, required=False):
     return rospy.get_param(key)
 
 
-def number(name, default=None, low=None, high=None, required=False):
-    v = get(name, default, required)
+def number(name, default=None, low=None, high=None, required=False, old=None):
+    """``~name`` as a float in [low, high]; ``old``: its deprecated former name (see :func:`renamed`)."""
+    v = renamed(name, old, default) if old else get(name, default, required)
     if v is None:
         return None
     if isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -53,17 +53,40 @@ def common():
     return sc, robot
 
 
-def fusion_settings(sc):
-    rule = get("rule", sc.rule)
-    if rule not in RULES:
-        raise ParamError("parameter %s = %r is not a fusion rule (known: %s)"
-                         % (rospy.resolve_name("~rule"), rule, ", ".join(sorted(RULES))))
-    cons = get("conservative", sc.conservative)
-    if cons not in SCHEMES:
-        raise ParamError("parameter %s = %r is unknown (known: %s)"
-                         % (rospy.resolve_name("~conservative"), cons, ", ".join(sorted(SCHEMES))))
-    p = number("success_prob", sc.success_prob, 0.0, 1.0)
-    return rule, cons, p
+def renamed(name, old, default=None):
+    """``~name``, or its deprecated former name ``~old`` (logged) when only that is set."""
+    if rospy.has_param("~" + old):
+        if rospy.has_param("~" + name):
+            raise ParamError("parameter %s is set together with its deprecated name %s: set %s only"
+                             % (rospy.resolve_name("~" + name), rospy.resolve_name("~" + old),
+                                rospy.resolve_name("~" + name)))
+        rospy.logwarn("parameter %s is deprecated: set %s instead" % (rospy.resolve_name("~" + old),
+                                                                       rospy.resolve_name("~" + name)))
+        return rospy.get_param("~" + old)
+    return get(name, default)
+
+
+#: fusion-node parameters with a deprecated former name: {name: old name}
+RENAMED = {"sensor_min_period": "min_period"}
+
+
+def node_settings(sc, robot, **values):
+    """The :class:`~fgddf_ros.runtime.node_settings.NodeSettings` of ``robot`` from the node's
+    private parameters: ``~<field>`` for each field in
+    :data:`~fgddf_ros.runtime.node_settings.PARAMETERS` that is set (the others: the defaults),
+    and ``values`` for the fields the node sets itself. An invalid value is a
+    :class:`ParamError` naming the parameter."""
+    given = dict(values)
+    for name in PARAMETERS:
+        v = renamed(name, RENAMED[name]) if name in RENAMED else get(name)
+        if v is not None:
+            given[name] = v
+    try:
+        return NodeSettings.for_robot(sc, robot, **given)
+    except SettingsError as e:
+        if e.field in PARAMETERS:
+            raise ParamError("parameter %s: %s" % (rospy.resolve_name("~" + e.field), e.detail))
+        raise ParamError("setting %s: %s" % (e.field, e.detail))
 
 
 def fail(node, err):

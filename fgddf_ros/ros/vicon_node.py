@@ -17,8 +17,10 @@ seed give the same value for the same sensor and stamp whatever the order in whi
 subscriber threads run, and whichever poses the rate limit skipped.
 
 Private parameters: ``~scenario`` (required), ``~robot`` (required), ``~seed`` (int, 0),
-``~topic_prefix`` (scenario's ``vicon.topic_prefix``), ``~min_period`` (float s, 0.5 dt:
-per sensor, poses closer than this to the previous measurement are skipped), ``~connect_wait``
+``~topic_prefix`` (scenario's ``vicon.topic_prefix``), ``~sensor_min_period`` (float s, 0.5 dt:
+per sensor, poses closer than this to the previous measurement are skipped; the fusion node's
+parameter of the same name must not exceed it; ``~min_period``, its former name, is read with a
+deprecation warning), ``~connect_wait``
 (float s, 2.0: before it takes the first pose, the node waits at most this long (wall) for the
 subscribers of ``measurements`` that the master already lists - the fusion node, a recorder - to
 connect, so that a robot started after the recorder has its first measurements in the bag; a
@@ -39,6 +41,7 @@ from geometry_msgs.msg import PoseStamped
 
 from ..engine.errors import FgddfError
 from ..msg import Measurement as MeasurementMsg
+from ..runtime.node_settings import SENSOR_MIN_PERIOD_SHARE
 from . import connections, convert, params
 from .throttle import ReasonThrottle
 
@@ -51,7 +54,9 @@ class ViconNode:
         self.sc, self.robot = sc, robot
         seed = int(params.number("seed", 0))
         prefix = params.get("topic_prefix", sc.vicon.topic_prefix)
-        self.min_period = params.number("min_period", 0.5 * sc.dt, 0.0)
+        # the fusion node's early-processing window has the same name and default (NodeSettings)
+        self.min_period = params.number("sensor_min_period", SENSOR_MIN_PERIOD_SHARE * sc.dt, 0.0,
+                                        old="min_period")
         self.frame = sc.vicon.frame_id
         self.seed, self.robot_index = seed, list(sc.robots).index(robot)
         # queue: ~20-100 measurements/s; 1000 keeps 10 s of them for a subscriber that stalls

@@ -143,7 +143,7 @@ def test_replay_equivalence_hs_cf(hs_cf_bag):
         assert all(local[e.step].phase == "local" and e.phase == "fused" for e in both)
         # a step is processed at its time at the earliest and t_k + latency at the latest (plus the
         # scheduling delay of a loaded machine), earlier than that when its inputs were in
-        lat = float(bag.settings[robot]["latency"])
+        lat = bag.settings[robot].latency
         early = [e.processed - e.stamp for e in bag.local_estimates[robot] if e.processed]
         assert len(early) >= 40 and min(early) >= -1e-4 and max(early) <= lat + 0.5, (min(early), max(early))
         assert all(local[e.step].processed == e.processed for e in both)
@@ -290,7 +290,7 @@ def test_fusion_node_runs_on_sim_time_from_a_played_bag(ros_master, rospy_node):
     env, d = ros_master
     src = [b for b in glob.glob(os.path.join(ROOT, "bags", "*.bag")) if "hs_cf_p1.0" in b][0]
     bag = read_bag(src)
-    start = bag.settings["robot1"]["start_time"]
+    start = bag.settings["robot1"].start_time
     master = rosgraph.Master("/fgddf_tests")
     ests = []
     sub = rospy.Subscriber("/robot1/estimate", Estimate, ests.append)

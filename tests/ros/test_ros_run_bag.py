@@ -172,7 +172,7 @@ def test_fgddf_run_bag_runs_the_team_and_evaluates_against_the_bag(tmp_path):
     assert "T3" in res.stdout and "against the centralized filter" in res.stdout
     # evaluated with the bag's motion capture as truth: every target has an RMSE
     assert evaluated_targets(res.stdout) == TARGETS, res.stdout[-3000:]
-    assert bag.settings["robot1"]["rule"] == "hs_cf"
+    assert bag.settings["robot1"].rule == "hs_cf"
 
 
 def test_a_body_the_bag_lacks_and_an_unknown_name_are_errors_naming_them(tmp_path):

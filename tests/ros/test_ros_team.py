@@ -80,7 +80,7 @@ def team4(request, tmp_path_factory):
     out = str(tmp_path_factory.mktemp("team4_%s" % request.param))
     bag = experiment.run(HW4, out, rule=request.param, success_prob=1.0, duration=20.0, seed=2)
     data = read_bag(bag)
-    assert {st["rule"] for st in data.settings.values()} == {request.param}
+    assert {st.rule for st in data.settings.values()} == {request.param}
     return data, bag
 
 
@@ -267,7 +267,7 @@ def test_robots_started_in_any_order_with_nothing_else_join_within_two_steps(rej
     assert _steps_until_fused(r2[0], "robot1", s1) <= 2
     # the grid is the absolute one: both nodes' step k is at k dt of ROS time
     st = bag.settings["robot1"]
-    assert st["start_time"] == 0.0 and abs(r1[0][0].stamp - s1 * 0.1) < 1e-6
+    assert st.start_time == 0.0 and abs(r1[0][0].stamp - s1 * 0.1) < 1e-6
 
 
 def test_a_killed_and_restarted_robot_rejoins_within_two_steps(rejoin):
