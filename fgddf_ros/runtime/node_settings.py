@@ -13,7 +13,6 @@ What a team must share, and the digest of its scenario, are compared on the publ
 message (:mod:`.settings`); the message also carries the scenario's YAML and the message
 definitions' md5 sums, which are not settings of the node and so not fields here.
 """
-import math
 from dataclasses import MISSING, asdict, dataclass, field, fields
 from typing import Optional, Tuple
 
@@ -21,6 +20,7 @@ from ..engine.conservative import SCHEMES
 from ..engine.errors import InputError
 from ..engine.fusion import CI_CRITERIA, INTERSECTIONS, RULES
 from ..scenario.spec import ProbabilityError, probability
+from ..scenario.yaml_nodes import range_problem
 
 #: the default ``latency``, as a share of dt
 LATENCY_SHARE = 0.3
@@ -265,12 +265,9 @@ def _number(name, v, low=None, high=None, low_open=False):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise SettingsError(name, "expected a number, got %r" % (v,))
     v = float(v)
-    if not math.isfinite(v):
-        raise SettingsError(name, "must be finite, got %r" % (v,))
-    if low is not None and (v < low or (low_open and v == low)):
-        raise SettingsError(name, "must be %s %r, got %r" % (">" if low_open else ">=", low, v))
-    if high is not None and v > high:
-        raise SettingsError(name, "must be <= %r, got %r" % (high, v))
+    problem = range_problem(v, low, high, low_open)
+    if problem:
+        raise SettingsError(name, problem)
     return v
 
 

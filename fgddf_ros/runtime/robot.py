@@ -91,16 +91,7 @@ class RobotRuntime:
         self.closed = False                    # the current step's record is finished (close_window)
         self.local = []                        # records of phase local, not yet taken
 
-    # -- settings and clock (delegated) -----------------------------------------------------
-    @property
-    def success_prob(self):
-        return self.settings.success_prob
-
-    @property
-    def sensor_min_period(self):
-        """The early-processing window [s] (:attr:`NodeSettings.sensor_min_period`; 0: never early)."""
-        return self.settings.sensor_min_period
-
+    # -- clock (delegated) ------------------------------------------------------------------
     @property
     def dt(self):
         return self.clock.dt
@@ -195,7 +186,7 @@ class RobotRuntime:
         from every neighbour (:meth:`~.protocol.MessageProtocol.heard_all`) and every own message
         of the step was acked, so no fusion and no ack is left for it. The fused estimate then
         goes out without waiting for the next step."""
-        if self.sensor_min_period <= 0.0 or self.closed or self.record.processed is None:   # None: the prior
+        if self.settings.sensor_min_period <= 0.0 or self.closed or self.record.processed is None:   # the prior
             return False
         k = self.agent.step
         if self.agent.rule.communicates:
@@ -241,20 +232,20 @@ class RobotRuntime:
         (:meth:`~.intake.MeasurementIntake.complete`) and a valid step-:math:`(k-1)` message of
         every neighbour is in (:meth:`~.protocol.MessageProtocol.heard_all`), so the fusion window
         of step :math:`k-1` has nothing left to wait for."""
-        if self.sensor_min_period <= 0.0:
+        if self.settings.sensor_min_period <= 0.0:
             return False
         k = self.agent.step + 1
         if now + TIME_EPS < self.clock.step_time(k):
             return False
         if self.agent.rule.communicates and not self.protocol.heard_all(self.agent.step):
             return False
-        return self.intake.complete(k, self.sensor_min_period)
+        return self.intake.complete(k, self.settings.sensor_min_period)
 
     def caught_up(self, now, idle_before=None):
         """After a stall: whether the measurements of every step due at ``now`` are in, by
         :meth:`~.intake.MeasurementIntake.caught_up` with the early window (dt when it is 0);
         sensors silent since the wall time ``idle_before`` are not waited for."""
-        window = self.sensor_min_period if self.sensor_min_period > 0.0 else self.clock.dt
+        window = self.settings.sensor_min_period or self.clock.dt
         return self.intake.caught_up(self.clock.due_step(now), window, self.agent.step, idle_before)
 
     def tick(self, now):

@@ -15,6 +15,18 @@ class ScenarioError(FgddfError, ValueError):
         super().__init__("%s: %s" % (path or "<root>", message))
 
 
+def range_problem(v, low=None, high=None, low_open=False):
+    """Why the number ``v`` is not finite or outside ``[low, high]`` (``(low, high]`` with
+    ``low_open``), or None: the range check of scenario keys and node settings."""
+    if not np.isfinite(v):
+        return "must be finite, got %r" % (v,)
+    if low is not None and (v < low or (low_open and v == low)):
+        return "must be %s %r, got %r" % (">" if low_open else ">=", low, v)
+    if high is not None and v > high:
+        return "must be <= %r, got %r" % (high, v)
+    return None
+
+
 def join(path, key):
     """Key path of ``key`` under ``path`` (``a.b``, ``a[3]``)."""
     if isinstance(key, int):
@@ -87,12 +99,9 @@ class Node:
             raise ScenarioError(p, "expected a number, got %r%s" % (v, hint))
         if integer and int(v) != v:
             raise ScenarioError(p, "expected an integer, got %r" % (v,))
-        if not np.isfinite(v):
-            raise ScenarioError(p, "must be finite, got %r" % (v,))
-        if low is not None and (v < low or (low_open and v == low)):
-            raise ScenarioError(p, "must be %s %r, got %r" % (">" if low_open else ">=", low, v))
-        if high is not None and v > high:
-            raise ScenarioError(p, "must be <= %r, got %r" % (high, v))
+        problem = range_problem(v, low, high, low_open)
+        if problem:
+            raise ScenarioError(p, problem)
         return int(v) if integer else float(v)
 
     def boolean(self, key, default=None):

@@ -325,7 +325,7 @@ def test_a_bag_with_a_late_start_and_a_restart_reruns_with_another_rule(rejoin):
     down = set(range(new[0][-1].step + 1, new[1][0].step))
     assert not any(s == "robot2" for e in est["robot1"] if e.step in down for s, _ in e.fused)
     assert _steps_until_fused(_runs(bag, "robot1", est)[0], "robot2", new[1][0].step) <= 2
-    assert all(st["rule"] == "hs_ci" for st in settings.values())
+    assert all(st.rule == "hs_ci" for st in settings.values())
     cen = compare_to_centralized(bag, sc, estimates=est)
     for r in ("robot1", "robot2"):
         assert cen[r]["steps"] >= len(est[r]) - 2 and cen[r]["worst_direction_max"] <= 1 + WD_TOL, (r, cen[r])

@@ -173,7 +173,7 @@ def test_the_runtime_takes_the_record(sc):
     st = NodeSettings.for_robot(sc, "robot1", success_prob=0.5, seed=4, start_time=10.0, latency=0.05,
                                 late_margin=0.01, sensor_min_period=0.02, start_step=3, incarnation=9)
     rt = RobotRuntime(sc, "robot1", settings=st)
-    assert rt.settings is st and rt.success_prob == 0.5 and rt.sensor_min_period == 0.02
+    assert rt.settings is st and rt.protocol.success_prob == 0.5
     assert (rt.start_time, rt.latency, rt.late_margin, rt.agent.step) == (10.0, 0.05, 0.01, 3)
     assert rt.agent.incarnation == 9
     # keyword construction builds the same record

@@ -398,7 +398,7 @@ def test_a_step_waits_for_its_time_while_an_input_may_still_come(missing):
         if missing == "sensor" and i == 0:
             continue
         t = t2 - (0.6 * a.dt if missing == "old_stamp" and i == 0 else 0.0) \
-            - (a.sensor_min_period - 1e-6 if missing == "window_edge" else 0.0)   # ns stamps: within 1 us of it
+            - (a.settings.sensor_min_period - 1e-6 if missing == "window_edge" else 0.0)   # ns stamps: within 1 us of it
         assert offer(a, sc, "robot1", m, t, 200 + i) == "queued"
     now = t2 - 1e-3 if missing == "before_t_k" else t2 + 1e-3
     assert not a.ready(now)
