@@ -118,7 +118,7 @@ integrity:
   nis: 0.999999             # NIS gate of each measurement in the fusion node (0: off)
   # bounded trust in teammates (docs/theory.md section 12):
   ceiling_margin: 1.5       # a message claiming more than this times the team's information ceiling: over_ceiling (0: off)
-  ceiling_rate: 2.0         # measurements per sensor and step the ceiling allows for (Vicon ~min_period 0.5 dt)
+  ceiling_rate: 2.0         # measurements per sensor and step the ceiling allows for (Vicon ~sensor_min_period 0.5 dt)
   ceiling_min_range: 0.5    # smallest range of a range-bearing measurement the ceiling allows for [m]
   consistency_window: 10    # the last this many messages of a link tested together: inconsistent_window (0: off)
   trust_failures: 3         # this many over_ceiling/inconsistent/inconsistent_window rejections ...

@@ -175,7 +175,7 @@ class MeasurementIntake:
         silent sensor that resumes may lose its first measurement (counted ``stale``).
 
         A producer that delivers each sensor's measurements in order and at least ``window``
-        apart (the Vicon node's rate limit ``~min_period``, 0.5 dt by default) sends no other
+        apart (the Vicon node's rate limit ``~sensor_min_period``, 0.5 dt by default) sends no other
         measurement of that sensor stamped in step ``k`` after such a one, so the step's
         measurement set is final. One stamped exactly :math:`t_k - \\text{window}` does not
         count: the next one may be stamped :math:`t_k`."""

@@ -266,7 +266,7 @@ class IntegritySettings:
         ceiling (docs/theory.md §12.1) by more than this factor is rejected ``over_ceiling``;
         None or 0 turns the check off.
     ceiling_rate : float
-        Measurements per sensor and step the ceiling allows for (the Vicon node's ``~min_period``
+        Measurements per sensor and step the ceiling allows for (the Vicon node's ``~sensor_min_period``
         of 0.5 dt lets 2 through).
     ceiling_min_range : float
         Smallest range [m] of a range-bearing measurement the ceiling allows for.
