@@ -55,8 +55,8 @@ class ViconNode:
         seed = int(params.number("seed", 0))
         prefix = params.get("topic_prefix", sc.vicon.topic_prefix)
         # the fusion node's early-processing window has the same name and default (NodeSettings)
-        self.min_period = params.number("sensor_min_period", SENSOR_MIN_PERIOD_SHARE * sc.dt, 0.0,
-                                        old="min_period")
+        self.sensor_min_period = params.number("sensor_min_period", SENSOR_MIN_PERIOD_SHARE * sc.dt, 0.0,
+                                               old="min_period")
         self.frame = sc.vicon.frame_id
         self.seed, self.robot_index = seed, list(sc.robots).index(robot)
         # queue: ~20-100 measurements/s; 1000 keeps 10 s of them for a subscriber that stalls
@@ -150,7 +150,7 @@ class ViconNode:
         """True if a measurement of sensor ``key`` is due at ``stamp`` (rate limit), else None."""
         with self.lock:
             last = self.last.get(key)
-            if last is not None and stamp - last < self.min_period - 1e-9:
+            if last is not None and stamp - last < self.sensor_min_period - 1e-9:
                 return None
             self.last[key] = stamp
             return True
