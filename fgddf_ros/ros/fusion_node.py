@@ -210,7 +210,11 @@ class FusionNode:
                                               queue_size=FUSION_QUEUE))
             self.subs.append(rospy.Subscriber("/%s/fusion/ack_to_%s" % (nb, robot), AckMsg, self.on_ack,
                                               queue_size=FUSION_QUEUE))
-        self.digest = fusion_digest(sc, st.rule, st.conservative)
+        # what the settings message carries besides the settings (fixed: made once)
+        self.message_extras = {"fusion_message_md5": FusionMsg._md5sum, "fusion_ack_md5": AckMsg._md5sum,
+                               "scenario_yaml": yaml.safe_dump(sc.raw, sort_keys=False)}
+        self.message_extras[DIGEST], self.message_extras[DIGEST + "_entries"] = fusion_digest(sc, st.rule,
+                                                                                              st.conservative)
         self.settings_message = self._settings_message()
         # a neighbour whose team-wide settings differ cannot fuse with this robot: say which, by name
         self.peer_mismatch = {nb: [] for nb in self.rt.agent.links}   # -> ["key: theirs, here ours", ...]
@@ -236,9 +240,7 @@ class FusionNode:
         """What the ``settings`` topic carries: :attr:`settings` (:meth:`NodeSettings.to_dict`), the
         message definitions' md5 sums, the scenario's YAML and the fusion digest with its entries."""
         out = self.settings.to_dict()
-        out.update({"fusion_message_md5": FusionMsg._md5sum, "fusion_ack_md5": AckMsg._md5sum,
-                    "scenario_yaml": yaml.safe_dump(self.sc.raw, sort_keys=False)})
-        out[DIGEST], out[DIGEST + "_entries"] = self.digest
+        out.update(self.message_extras)
         return out
 
     @staticmethod
