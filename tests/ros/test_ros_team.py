@@ -80,7 +80,7 @@ def team4(request, tmp_path_factory):
     out = str(tmp_path_factory.mktemp("team4_%s" % request.param))
     bag = experiment.run(HW4, out, rule=request.param, success_prob=1.0, duration=20.0, seed=2)
     data = read_bag(bag)
-    assert {st["rule"] for st in data.settings.values()} == {request.param}
+    assert {st.rule for st in data.settings.values()} == {request.param}
     return data, bag
 
 
@@ -267,7 +267,7 @@ def test_robots_started_in_any_order_with_nothing_else_join_within_two_steps(rej
     assert _steps_until_fused(r2[0], "robot1", s1) <= 2
     # the grid is the absolute one: both nodes' step k is at k dt of ROS time
     st = bag.settings["robot1"]
-    assert st["start_time"] == 0.0 and abs(r1[0][0].stamp - s1 * 0.1) < 1e-6
+    assert st.start_time == 0.0 and abs(r1[0][0].stamp - s1 * 0.1) < 1e-6
 
 
 def test_a_killed_and_restarted_robot_rejoins_within_two_steps(rejoin):
@@ -325,7 +325,7 @@ def test_a_bag_with_a_late_start_and_a_restart_reruns_with_another_rule(rejoin):
     down = set(range(new[0][-1].step + 1, new[1][0].step))
     assert not any(s == "robot2" for e in est["robot1"] if e.step in down for s, _ in e.fused)
     assert _steps_until_fused(_runs(bag, "robot1", est)[0], "robot2", new[1][0].step) <= 2
-    assert all(st["rule"] == "hs_ci" for st in settings.values())
+    assert all(st.rule == "hs_ci" for st in settings.values())
     cen = compare_to_centralized(bag, sc, estimates=est)
     for r in ("robot1", "robot2"):
         assert cen[r]["steps"] >= len(est[r]) - 2 and cen[r]["worst_direction_max"] <= 1 + WD_TOL, (r, cen[r])
