@@ -19,6 +19,7 @@ from .measurements import MeasurementIndex
 from ..engine import Measurement
 from ..engine.models import LinearMeasurement
 from .metrics import worst_direction
+from ..runtime.records import EstimateRecord
 from ..runtime.robot import RobotRuntime
 
 
@@ -43,7 +44,8 @@ def centralized_on_bag(bag, sc):
     Returns
     -------
     (scope, dict)
-        The centralized scope and ``{step: (mean, cov)}`` for every step from the first start to
+        The centralized scope and ``{step: EstimateRecord}`` (robot and rule ``centralized``, the
+        scope's variables, stamped on the team's step grid) for every step from the first start to
         the last recorded step.
     """
     robots = [r for r in sc.robots if bag.estimates.get(r)]
@@ -74,7 +76,14 @@ def centralized_on_bag(bag, sc):
     c = sc.make_centralized()
     first = min(min(s) for s in starts.values()) if starts else 0
     last = max((max(recs[r]) for r in robots), default=first)
-    out = {first: c.moments()}
+    t0 = next((st.start_time for r in robots for st in bag.runs(r)), 0.0)   # the team's step grid
+    names, dims = tuple(v.name for v in c.scope), tuple(v.dim for v in c.scope)
+
+    def record(k):
+        mean, cov = c.moments()
+        return EstimateRecord(robot="centralized", step=k, stamp=t0 + k * sc.dt, rule="centralized",
+                              variables=names, dims=dims, mean=mean, cov=cov)
+    out = {first: record(first)}
     for k in range(first + 1, last + 1):
         c.predict()
         ms = []
@@ -95,7 +104,7 @@ def centralized_on_bag(bag, sc):
                 ms += [meas[r].build(m) for m in stamped.get((r, k), [])]
         if ms:
             c.update(ms)
-        out[k] = c.moments()
+        out[k] = record(k)
     return c.scope, out
 
 
@@ -120,7 +129,7 @@ def compare_to_centralized(bag, sc, truth=None, estimates=None):
                 continue
             order = [sc.variable(n) for n in e.variables]
             idx = scope.indices(order)
-            mu_c, P_c = cen[e.step]
+            mu_c, P_c = cen[e.step].mean, cen[e.step].cov
             wd.append(worst_direction(e.cov, P_c[np.ix_(idx, idx)]))
             if truth is None:
                 continue

@@ -122,8 +122,8 @@ def reconstruct(bag, sc, robot, check=None):
     recorded acks), and the neighbours' messages it fused. Each run of the node (a restart is a
     new run, with its own recorded settings) is replayed from its own start step.
 
-    Returns a list of ``(recorded, offline_mean, offline_cov)`` in the scope order of the
-    recorded estimate, one per recorded step. When a :class:`ReplayCheck` is given, every
+    Returns one :class:`~fgddf_ros.runtime.records.EstimateRecord` per recorded step: the recorded
+    one with the offline mean and covariance (in its variable order) and phase ``replayed``. When a :class:`ReplayCheck` is given, every
     estimate and every outgoing message the engine builds is compared with the recorded
     one into it (nothing is asserted here: see :func:`check_replay`).
     """
@@ -197,7 +197,7 @@ def _reconstruct_run(bag, sc, robot, st, estimates, check):
             check.steps += 1
             check.compare("estimate", k, "mean", mu, rec.mean)
             check.compare("estimate", k, "covariance", cov, rec.cov)
-        out.append((rec, mu, cov))
+        out.append(replace(rec, mean=mu, cov=cov, phase="replayed", received=None))
     return out
 
 
