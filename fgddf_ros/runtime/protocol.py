@@ -56,7 +56,7 @@ class MessageProtocol:
         self.clock = clock
         self.counters = counters
         self.success_prob = success_prob
-        self.drop_rngs = drop_rngs
+        self.drops = DropDraw(success_prob, drop_rngs)
         self.max_buffer = int(max_buffer)
         self.future_steps = int(future_steps)
         self.on_fused = on_fused
@@ -107,7 +107,7 @@ class MessageProtocol:
             self._track_seq(c, msg.sender, msg.seq)
             if msg.step > self.heard.get(msg.sender, msg.step - 1):
                 self.heard[msg.sender] = msg.step   # its message of this step is in (see heard_all)
-        if self.success_prob < 1.0 and not self.drop_rngs[msg.sender].random() < self.success_prob:
+        if not self.drops.kept(msg.sender):
             c["dropped"] += 1
             return self._ack(msg, False, "dropped", now)
         if msg.step > step + self.future_steps:
@@ -206,6 +206,30 @@ class MessageProtocol:
         if ack.fused:
             c["late_ack_fused"] += 1
         return "late"
+
+
+class DropDraw:
+    """The seeded drop draw of one recipient's links: the one draw the fusion node, the replay and the
+    offline team runner (:class:`~fgddf_ros.runtime.delivery.SeededDelivery`) apply.
+
+    Parameters
+    ----------
+    success_prob : float
+        Probability that a message is kept, in [0, 1]; at 1 nothing is drawn.
+    rngs : dict sender -> numpy Generator
+        One stream per link (:func:`drop_generators`); one number per message of the link.
+    """
+
+    __slots__ = ("success_prob", "rngs")
+
+    def __init__(self, success_prob, rngs):
+        self.success_prob = float(success_prob)
+        self.rngs = rngs
+
+    def kept(self, sender):
+        """Whether the next message of ``sender``'s link is kept (draws one number when
+        ``success_prob`` < 1). Raises KeyError for a sender without a stream."""
+        return self.success_prob >= 1.0 or bool(self.rngs[sender].random() < self.success_prob)
 
 
 def drop_generators(scenario, robot, neighbours, seed):

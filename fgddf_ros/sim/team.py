@@ -1,14 +1,18 @@
 """Run a team of agents (or the centralized estimator) over a recorded or simulated run.
 
-This is the offline driver shared by the demo, the Monte Carlo study and the tests;
-it calls exactly the :class:`~fgddf_ros.engine.Agent` API the ROS node calls.
+This is the offline runner shared by the demo, the Monte Carlo study and the tests: the team
+driver (:mod:`fgddf_ros.runtime.team`) over engine agents with the seeded drop draw of the ROS
+nodes; it calls exactly the :class:`~fgddf_ros.engine.Agent` API the ROS node calls.
 """
 import time
 
 import numpy as np
 
 from ..engine import MessageError
-from ..runtime.protocol import ack_drop_generators, drop_generators
+from ..runtime.delivery import SeededDelivery
+from ..runtime.team import AgentMember, TeamDriver, linearizes_at_truth, predict_step
+
+__all__ = ["RunResult", "run_team", "run_centralized", "run_rule", "linearizes_at_truth", "predict_step"]
 
 
 class RunResult:
@@ -70,13 +74,46 @@ def _store(res, name, agent, k):
     res.lam[name][k] = agent.lam
 
 
+class _RunMember(AgentMember):
+    """An :class:`~fgddf_ros.runtime.team.AgentMember` that writes its steps into a :class:`RunResult`:
+    messages and numbers sent, the fusion weights, the joint after each step (the step's pending
+    replays are done in :meth:`finish`, part of the step's cost)."""
+
+    def __init__(self, agent, rec, res, **kw):
+        AgentMember.__init__(self, agent, rec, **kw)
+        self.res = res
+        self.omega = res.omega[self.name]
+
+    def step(self, k):
+        msgs = AgentMember.step(self, k)
+        if msgs:
+            res, r = self.res, self.name
+            for m in msgs:
+                res.floats_sent[r] += m.floats
+            res.messages_sent[r] += len(msgs)
+        return msgs
+
+    def receive(self, msg, k):
+        info = AgentMember.receive(self, msg, k)
+        if "omega" in info:
+            self.omega[msg.sender][k] = info["omega"]
+        return info
+
+    def finish(self, k):
+        self.agent.settle()
+
+    def record(self, k):
+        _store(self.res, self.name, self.agent, k)
+
+
 def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None, ci_criterion=None,
              robots=None, nis=None, consistency=None, ack_loss=0.0, linearize="mean", trust=None, forge=None):
     """Run every robot of ``sc`` with ``rule`` on recording ``rec``.
 
-    Message delivery is drawn by the recipient, per link, with probability ``success_prob``
-    (default: scenario's), from the same seeded generators the ROS node uses
-    (:func:`~fgddf_ros.runtime.protocol.drop_generators` of ``seed``, default the recording's
+    The team is stepped by the one team driver (:class:`~fgddf_ros.runtime.team.TeamDriver`) over
+    the engine agents. Message delivery is drawn by the recipient, per link, with probability
+    ``success_prob`` (default: scenario's), from the same seeded generators the ROS node uses
+    (:class:`~fgddf_ros.runtime.delivery.SeededDelivery` of ``seed``, default the recording's
     seed): one seed gives one drop pattern offline and over ROS. The sender is told whether
     its message was delivered (:meth:`Agent.confirm`) unless the ack is lost (probability
     ``ack_loss``, drawn per link from :func:`~fgddf_ros.runtime.protocol.ack_drop_generators`).
@@ -93,8 +130,6 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
     p = sc.success_prob if success_prob is None else float(success_prob)
     seed = rec.seed if seed is None else seed
     names = list(robots or sc.robots)
-    drops = {r: drop_generators(sc, r, sc.neighbours(r), seed) for r in names}
-    ack_drops = {r: ack_drop_generators(sc, r, sc.neighbours(r), seed) for r in names}
     agents = {r: sc.make_agent(r, rule=rule, conservative=conservative, ci_criterion=ci_criterion,
                                consistency=consistency, trust=trust)
               for r in names}
@@ -103,78 +138,25 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
     for r, a in agents.items():
         res.allocate(r, a.scope, steps)
         res.omega[r] = {nb: np.full(steps, np.nan) for nb in a.links}
-    clock = time.perf_counter
     at_truth = linearizes_at_truth(linearize)
     guarded = bool(consistency or trust or forge is not None)
-    for k in range(steps):
-        outbox = []
-        for r, a in agents.items():
-            t0 = clock()
-            predict_step(a, rec, k, at_truth)
-            ms = rec.measurements[r][k]
-            a.update(a.gate_measurements(ms, nis) if nis else ms)
-            if a.rule.communicates:
-                for msg in a.outgoing_all(stamp=(k + 1) * sc.dt):
-                    outbox.append(msg)
-                    res.floats_sent[r] += msg.floats
-                    res.messages_sent[r] += 1
-            res.step_time[r][k] += clock() - t0
-        if forge is not None:
-            for msg in forge(k, agents):
-                try:
-                    agents[msg.recipient].receive(msg)
-                except MessageError:
-                    pass   # counted by the recipient
-        for msg in outbox:
-            rcv_drops = drops.get(msg.recipient)
-            delivered = p >= 1.0 or (rcv_drops is not None and bool(rcv_drops[msg.sender].random() < p))
-            link = (msg.sender, msg.recipient)
-            if link not in res.delivery:
-                res.delivery[link] = np.zeros(steps, dtype=bool)
-            res.delivery[link][k] = delivered
-            sender = agents[msg.sender]
-            t0 = clock()
-            if not (ack_loss > 0.0 and ack_drops[msg.sender][msg.recipient].random() < ack_loss):
-                sender.confirm(msg, delivered)
-            res.step_time[msg.sender][k] += clock() - t0
-            if delivered and msg.recipient in agents:
-                rcv = agents[msg.recipient]
-                t0 = clock()
-                try:
-                    info = rcv.receive(msg)
-                except MessageError:
-                    if not guarded:   # without gates, trust checks or forgeries no message may fail
-                        raise
-                    info = {}         # rejected: counted by the recipient, as in the fusion node
-                res.step_time[msg.recipient][k] += clock() - t0
-                if "omega" in info:
-                    res.omega[msg.recipient][msg.sender][k] = info["omega"]
-        for r, a in agents.items():
-            t0 = clock()
-            a.settle()   # the step's pending replays (hs_cf), part of the step's cost
-            res.step_time[r][k] += clock() - t0
-            _store(res, r, a, k)
+    members = [_RunMember(a, rec, res, at_truth=at_truth, nis=nis, guarded=guarded, dt=sc.dt)
+               for a in agents.values()]
+
+    def forged(k):
+        for msg in forge(k, agents):
+            try:
+                agents[msg.recipient].receive(msg)
+            except MessageError:
+                pass   # counted by the recipient
+
+    driver = TeamDriver(members, SeededDelivery(sc, names, p, seed, ack_loss), steps,
+                        before_delivery=forged if forge is not None else None)
+    res.step_time, res.delivery = driver.step_time, driver.delivered
+    driver.run(steps)
     for r, a in agents.items():
         res.diagnostics[r] = a.diagnostics()
     return res
-
-
-def predict_step(agent, rec, k, at_truth):
-    """Predict ``agent`` over step ``k`` of ``rec`` (its controls); with ``at_truth``, its nonlinear
-    models linearized at the recorded truth: the transition at step k, then the measurements (the
-    update that follows) at step k + 1."""
-    if at_truth:
-        agent.linearize_at(rec.truth_at(k))
-    agent.predict(controls=rec.controls[k])
-    if at_truth:
-        agent.linearize_at(rec.truth_at(k + 1))
-
-
-def linearizes_at_truth(linearize):
-    """True for ``"truth"``, False for ``"mean"``; raises naming the value otherwise."""
-    if linearize not in ("mean", "truth"):
-        raise ValueError("linearize: %r is neither 'mean' nor 'truth'" % (linearize,))
-    return linearize == "truth"
 
 
 def run_centralized(sc, rec, linearize="mean"):
