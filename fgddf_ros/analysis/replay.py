@@ -5,14 +5,17 @@ at each step - the measurements listed in each ``Estimate`` message, its own fus
 messages with the neighbours' acks, and the neighbours' messages it fused, in order -
 and returns the estimates it then computes, to compare with the recorded ones (replay
 equivalence). :func:`rerun` replays a whole team on the recorded measurements with
-another rule or success probability (see :mod:`fgddf_ros.programs.cli`).
+another rule or success probability (see :mod:`fgddf_ros.programs.cli`), stepped by the team driver
+(:mod:`fgddf_ros.runtime.team`) with a bag's record as the delivery policy.
 """
 import numpy as np
 
 from .bagio import BagError
 from .measurements import MeasurementIndex
 from ..engine import FusionMessage
+from ..runtime.delivery import RecordedDelivery
 from ..runtime.robot import RobotRuntime
+from ..runtime.team import TeamDriver, TeamMember
 
 
 def _settings(bag, robot):
@@ -214,15 +217,85 @@ def check_replay(bag, sc):
     return checks
 
 
+class _RecordedRobot(TeamMember):
+    """One robot of a bag in :func:`rerun`: at each step, the :class:`RobotRuntime` of the recorded
+    run of its node that covers the step (a new runtime when a run starts, the old one finished
+    and its records kept when it ends), fed the measurements the node used at that step, on an
+    ideal network clock (everything at ``t_k`` + latency).
+
+    Parameters
+    ----------
+    bag : BagData
+    sc : Scenario
+    name : str
+    runs : list of (settings, start, end, estimates)
+        The robot's runs: settings, the start step, the last recorded step and the recorded estimates.
+    """
+
+    def __init__(self, bag, sc, name, runs):
+        self.bag, self.sc, self.name, self.runs = bag, sc, name, runs
+        self.active = None   # [runtime, measurements by step, run index]
+        self.estimates = []
+        self.diagnostics = None   # of the last run finished
+
+    def _switch(self, k):
+        i = next((j for j, run in enumerate(self.runs) if run[1] < k <= run[2]), None)
+        if self.active is not None and self.active[2] != i:
+            self.close()
+        if i is not None and self.active is None:
+            st, start, end, ests = self.runs[i]
+            rt = RobotRuntime(self.sc, self.name, rule=st["rule"], conservative=st["conservative"],
+                              success_prob=st["success_prob"], seed=st["seed"], start_time=st["start_time"],
+                              latency=st.get("latency"), late_margin=st.get("late_margin"),
+                              start_step=start, incarnation=st.get("incarnation", 0), cf_fallback=_fallback(st))
+            idx = _measurement_index(self.bag, rt, self.name)
+            self.active = [rt, {rec.step: _used(idx, rec, self.name) for rec in ests}, i]
+
+    def close(self):
+        """Finish the current run (its last step's record, its diagnostics)."""
+        if self.active is None:
+            return
+        rt = self.active[0]
+        rt.flush()
+        self.estimates += rt.take_finished()
+        self.diagnostics = rt.diagnostics()
+        self.active = None
+
+    def step(self, k):
+        self._switch(k)
+        if self.active is None or self.active[0].agent.step >= k:
+            return []
+        rt, meas = self.active[0], self.active[1]
+        for key, m in meas.get(k, []):
+            rt.queue_measurement(rt.step_time(k), key[0], key[1], m)
+        msgs, _ = rt.tick(rt.step_time(k) + rt.latency)
+        self.estimates += rt.take_finished()
+        return msgs
+
+    def receive(self, msg, k):
+        """The runtime's :class:`~fgddf_ros.runtime.records.Ack` (or None); the node's own drop draw."""
+        if self.active is None:
+            return None
+        rt = self.active[0]
+        return rt.on_fusion_message(msg, rt.step_time(k) + rt.latency)
+
+    def acknowledge(self, msg, arrived, reply, k):
+        if reply is not None and self.active is not None:
+            rt = self.active[0]
+            rt.on_ack(reply, rt.step_time(k) + rt.latency)
+
+
 def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
     """Replay the whole team on the bag's recorded measurements through the same
     :class:`~fgddf_ros.runtime.robot.RobotRuntime` the nodes use, on an ideal network clock.
 
-    Each robot gets, at each step, the measurements its node used at that step; fusion
-    messages are delivered within the step, the success probability is drawn per
-    message as online. Each run of a node (a restart is a new run, with its recorded start step
+    The team driver (:class:`~fgddf_ros.runtime.team.TeamDriver`) steps the robots: each robot
+    gets, at each step, the measurements its node used at that step; fusion messages are
+    delivered within the step, the success probability is drawn per message by the recipient's
+    runtime as online. Each run of a node (a restart is a new run, with its recorded start step
     and incarnation) is a new runtime from its start to its last recorded step; while a robot has
-    no run, messages to it are lost, as they were. Defaults: the recorded settings. Returns
+    no run, messages to it are lost, as they were (the delivery policy
+    :class:`~fgddf_ros.runtime.delivery.RecordedDelivery`). Defaults: the recorded settings. Returns
     ``(estimates, settings, diagnostics)``: :class:`~fgddf_ros.runtime.records.EstimateRecord`
     lists shaped like :attr:`BagData.estimates`, settings like :attr:`BagData.settings` (each
     robot's last run) and each robot's last run's diagnostics.
@@ -246,52 +319,12 @@ def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
         settings[r] = runs[r][-1][0] if runs[r] else dict(_settings(bag, r))
     robots = [r for r in robots if runs[r]]
     last = min(runs[r][-1][2] for r in robots)
-    active = {r: None for r in robots}   # robot -> [runtime, measurements by step, last step, run index]
-    out = {r: [] for r in robots}
-
-    def _retire(r):
-        rt = active[r][0]
-        rt.flush()
-        out[r] += rt.take_finished()
-
-    diagnostics = {}
-    for k in range(min(runs[r][0][1] for r in robots) + 1, last + 1):
-        for r in robots:   # the run of each robot that covers step k, if any: started, or ended
-            i = next((j for j, run in enumerate(runs[r]) if run[1] < k <= run[2]), None)
-            cur = active[r]
-            if cur is not None and cur[3] != i:
-                _retire(r)
-                diagnostics[r] = cur[0].diagnostics()
-                active[r] = None
-            if i is not None and active[r] is None:
-                st, start, end, ests = runs[r][i]
-                rt = RobotRuntime(sc, r, rule=st["rule"], conservative=st["conservative"],
-                                  success_prob=st["success_prob"], seed=st["seed"], start_time=st["start_time"],
-                                  latency=st.get("latency"), late_margin=st.get("late_margin"),
-                                  start_step=start, incarnation=st.get("incarnation", 0), cf_fallback=_fallback(st))
-                idx = _measurement_index(bag, rt, r)
-                active[r] = [rt, {rec.step: _used(idx, rec, r) for rec in ests}, end, i]
-        outbox = []
-        for r in robots:
-            if active[r] is None or active[r][0].agent.step >= k:
-                continue
-            rt, meas = active[r][0], active[r][1]
-            now = rt.step_time(k) + rt.latency
-            for key, m in meas.get(k, []):
-                rt.queue_measurement(rt.step_time(k), key[0], key[1], m)
-            msgs, _ = rt.tick(now)
-            out[r] += rt.take_finished()
-            outbox += msgs
-        for m in outbox:
-            if active.get(m.recipient) is None:   # not in the team, or down: lost
-                continue
-            rcv = active[m.recipient][0]
-            ack = rcv.on_fusion_message(m, rcv.step_time(k) + rcv.latency)
-            if ack is not None and active.get(m.sender) is not None:
-                snd = active[m.sender][0]
-                snd.on_ack(ack, snd.step_time(k) + snd.latency)
-    for r in robots:
-        if active[r] is not None:
-            _retire(r)
-            diagnostics[r] = active[r][0].diagnostics()
+    members = [_RecordedRobot(bag, sc, r, runs[r]) for r in robots]
+    up = RecordedDelivery({r: [(run[1], run[2]) for run in runs[r]] for r in robots})
+    driver = TeamDriver(members, up, last + 1)
+    driver.run(last + 1, start=min(runs[r][0][1] for r in robots) + 1)
+    for m in members:
+        m.close()
+    out = {m.name: m.estimates for m in members}
+    diagnostics = {m.name: m.diagnostics for m in members if m.diagnostics is not None}
     return out, settings, diagnostics

@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 from fgddf_ros.analysis.metrics import worst_direction
+from fgddf_ros.runtime.delivery import LostMessages
+from fgddf_ros.runtime.team import AgentMember, TeamDriver
 from fgddf_ros.scenario.loader import load_scenario
 from fgddf_ros.sim.bound import information_sets, run_bound
 from fgddf_ros.sim.montecarlo import CENTRAL
@@ -46,23 +48,11 @@ def _pattern(links, steps, lost=()):
     return d
 
 
-def _team_step(agents, rec, k, delivery=None, keep=None, after=None):
-    """Step ``k`` of a team driven by hand: each robot predicts and updates, then every message
-    is received (with ``delivery``, only those marked delivered at step k; with ``keep``, only
-    those for which ``keep(msg)`` is true); ``after(agent, msg)`` runs after each receive."""
-    outbox = []
-    for r, a in agents.items():
-        a.predict(controls=rec.controls[k])
-        a.update(rec.measurements[r][k])
-        outbox += a.outgoing_all()
-    for msg in outbox:
-        if delivery is not None and not delivery[(msg.sender, msg.recipient)][k]:
-            continue
-        if keep is not None and not keep(msg):
-            continue
-        agents[msg.recipient].receive(msg)
-        if after is not None:
-            after(agents[msg.recipient], msg)
+def _team(agents, rec, lost=(), member=AgentMember):
+    """The team driver over ``agents`` on ``rec``: each robot predicts, updates and sends, then every
+    message is received but those ``lost`` (``((sender, recipient), step)``; no settling at the end
+    of a step: pending replays wait until the joint is read)."""
+    return TeamDriver([member(a, rec) for a in agents.values()], LostMessages(lost), rec.steps)
 
 
 def test_information_sets_on_a_chain_follow_the_delivered_messages():
@@ -138,8 +128,9 @@ def test_hs_cf_on_a_static_homogeneous_chain_reaches_the_bound(tmp_path, lost):
     links = [(a, b) for a in sc.robots for b in sc.neighbours(a)]
     delivery = _pattern(links, rec.steps, lost)
     info = {r: [] for r in agents}
+    team = _team(agents, rec, lost)
     for k in range(rec.steps):
-        _team_step(agents, rec, k, delivery)
+        team.step(k)
         for r, a in agents.items():
             info[r].append(a.moments()[1])
     bnd = run_bound(sc, rec, delivery)
@@ -198,8 +189,7 @@ def test_a_replay_with_no_extra_information_gives_the_state_back():
     sc = load_scenario(os.path.join(CONFIG, "hardware_4r7t.yaml"))
     rec = simulate(sc, 2, steps=6)
     agents = {r: sc.make_agent(r, rule="hs_cf") for r in sc.robots}
-    for k in range(rec.steps):
-        _team_step(agents, rec, k)
+    _team(agents, rec).run(rec.steps)
     a = agents["robot2"]
     link = a.links["robot3"]
     n = link.common.dim
@@ -257,10 +247,18 @@ def test_a_fusion_whose_replay_and_union_rule_both_fail_is_undone_as_a_rejected_
                     return (None, "not_positive_definite") if len(calls) <= 2 else real(z, L, what)
                 a._checked = checked
 
+        class Sabotaged(AgentMember):
+            def receive(self, msg, k):
+                info = AgentMember.receive(self, msg, k)
+                sabotage(self.agent, msg, k)
+                return info
+
+        # the oracle loses the messages under test; the other run receives and sabotages them
+        lost = [] if undo else [((nb, robot), k_bad) for nb in sc.neighbours(robot)
+                                if fail == "everything" or nb == sender]
+        team = _team(agents, rec, lost, member=Sabotaged)
         for k in range(rec.steps):
-            # the oracle loses the messages under test; the other run receives and sabotages them
-            _team_step(agents, rec, k, keep=lambda msg: undo or not bad(msg, k),
-                       after=lambda a, msg: sabotage(a, msg, k))
+            team.step(k)
             if k == k_bad and undo:
                 a = agents[robot]
                 fused = sorted(a._fused_now)
@@ -305,8 +303,9 @@ def test_a_replay_that_cannot_be_done_keeps_the_union_rules_fusion(monkeypatch):
                 for link in a.links.values():
                     link.can_replay = False
         out = {r: [] for r in agents}
+        team = _team(agents, rec)
         for k in range(rec.steps):
-            _team_step(agents, rec, k)
+            team.step(k)
             for r, a in agents.items():
                 out[r].append(a.information())
         return out, agents
