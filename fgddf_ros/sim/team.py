@@ -10,6 +10,7 @@ import numpy as np
 
 from ..engine import MessageError
 from ..runtime.delivery import SeededDelivery
+from ..runtime.records import EstimateRecord
 from ..runtime.team import AgentMember, TeamDriver, linearizes_at_truth, predict_step
 
 __all__ = ["RunResult", "run_team", "run_centralized", "run_rule", "linearizes_at_truth", "predict_step"]
@@ -65,6 +66,21 @@ class RunResult:
         self.step_time[name] = np.zeros(steps)
         self.floats_sent[name] = 0
         self.messages_sent[name] = 0
+
+    def records(self, name, dt=0.0):
+        """Filter ``name``'s estimates as :class:`~fgddf_ros.runtime.records.EstimateRecord` objects,
+        one per step (row ``k`` is step ``k + 1``, stamped ``(k + 1) dt``), whose ``mean`` and ``cov``
+        are views of the rows (no copy; inputs unknown: ``sent``, ``confirmed`` None).
+
+        The arrays stay the store: every consumer of a run (the Monte Carlo metrics, the bound, the
+        loss sweep, the bench) reads them vectorised over steps, which records would have to be
+        stacked into (a copy per read); this gives the record view to code that reads estimates."""
+        scope = self.scopes[name]
+        names, dims = tuple(scope.names), tuple(v.dim for v in scope)
+        M, C, lam = self.joint_mean[name], self.joint_cov[name], self.lam[name]
+        return [EstimateRecord(robot=name, step=k + 1, stamp=(k + 1) * dt, rule=self.rule, variables=names,
+                               dims=dims, mean=M[k], cov=C[k], deflation=float(lam[k]), confirmed=None, sent=None)
+                for k in range(M.shape[0])]
 
 
 def _store(res, name, agent, k):

@@ -197,3 +197,53 @@ def test_recorded_delivery_follows_the_runs_of_each_robot():
 def test_the_driver_needs_no_more_of_a_member_than_the_interface():
     with pytest.raises(NotImplementedError):
         TeamDriver([TeamMember()], LostMessages(), 1).step(0)
+
+
+class RuntimeMember(TeamMember):
+    """A fusion node's RobotRuntime fed a simulated recording: step k's measurements (row k) stamped
+    t_{k+1}, processed at t_{k+1} + latency; its protocol applies the drop draw."""
+
+    def __init__(self, rt, rec):
+        self.rt, self.name, self.rec, self.records = rt, rt.robot, rec, []
+
+    def step(self, k):
+        rt = self.rt
+        for i, m in enumerate(self.rec.measurements[self.name][k]):
+            rt.queue_measurement(rt.step_time(k + 1), "sim", 100 * k + i, m)
+        return rt.tick(rt.step_time(k + 1) + rt.latency)[0]
+
+    def receive(self, msg, k):
+        return self.rt.on_fusion_message(msg, self.rt.step_time(k + 1) + self.rt.latency)
+
+    def acknowledge(self, msg, arrived, reply, k):
+        if reply is not None:
+            self.rt.on_ack(reply, self.rt.step_time(k + 1) + self.rt.latency)
+
+    def record(self, k):
+        self.records += self.rt.take_finished()
+
+
+@pytest.mark.parametrize("rule", ["hs_cf", "hs_ci"])
+def test_the_driver_over_fusion_node_runtimes_equals_the_offline_runner(rule):
+    """The same loop over RobotRuntime members (the node's protocol drawing with the seed) and over
+    engine agents (run_team, SeededDelivery with the seed): the same estimates, bit for bit, and
+    the same messages dropped."""
+    sc = load_scenario(CHAIN)   # no control inputs: the runtime predicts without them
+    rec = simulate(sc, 6, steps=30)
+    res = run_team(sc, rec, rule=rule, success_prob=0.5, seed=6)
+    members = [RuntimeMember(RobotRuntime(sc, r, rule=rule, success_prob=0.5, seed=6), rec) for r in sc.robots]
+    TeamDriver(members, LostMessages(), rec.steps).run(rec.steps)
+    for m in members:
+        m.rt.flush()
+        m.records += m.rt.take_finished()
+        offline = res.records(m.name, sc.dt)
+        online = [e for e in m.records if e.step >= 1]
+        assert np.shares_memory(offline[3].cov, res.joint_cov[m.name])   # a view of the run's arrays
+        assert [e.step for e in online] == [e.step for e in offline] == list(range(1, rec.steps + 1))
+        for a, b in zip(online, offline):
+            assert a.variables == b.variables
+            np.testing.assert_array_equal(a.mean, b.mean, err_msg="%s %d" % (m.name, a.step))
+            np.testing.assert_array_equal(a.cov, b.cov, err_msg="%s %d" % (m.name, a.step))
+            assert a.deflation == b.deflation
+        for nb in m.rt.agent.links:
+            assert m.rt.links[nb]["dropped"] == rec.steps - int(res.delivery[(nb, m.name)].sum())
