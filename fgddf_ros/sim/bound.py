@@ -37,7 +37,8 @@ which only loosens the bound.
 """
 import numpy as np
 
-from .team import RunResult, linearizes_at_truth, predict_step
+from ..runtime.team import linearizes_at_truth, predict_step
+from .team import RunResult
 
 
 def information_sets(delivery, robots, steps):

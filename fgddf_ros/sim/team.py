@@ -13,8 +13,6 @@ from ..runtime.delivery import SeededDelivery
 from ..runtime.records import EstimateRecord
 from ..runtime.team import AgentMember, TeamDriver, linearizes_at_truth, predict_step
 
-__all__ = ["RunResult", "run_team", "run_centralized", "run_rule", "linearizes_at_truth", "predict_step"]
-
 
 class RunResult:
     """Estimates and diagnostics of one run of one rule.
