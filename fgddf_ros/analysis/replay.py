@@ -321,8 +321,8 @@ def rerun(bag, sc, rule=None, success_prob=None, seed=None, conservative=None):
     last = min(runs[r][-1][2] for r in robots)
     members = [_RecordedRobot(bag, sc, r, runs[r]) for r in robots]
     up = RecordedDelivery({r: [(run[1], run[2]) for run in runs[r]] for r in robots})
-    driver = TeamDriver(members, up, last + 1)
-    driver.run(last + 1, start=min(runs[r][0][1] for r in robots) + 1)
+    first = min(runs[r][0][1] for r in robots) + 1
+    TeamDriver(members, up, last + 1 - first, first=first).run()
     for m in members:
         m.close()
     out = {m.name: m.estimates for m in members}

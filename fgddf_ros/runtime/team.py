@@ -153,7 +153,9 @@ class TeamDriver:
     delivery : policy
         ``arrives(msg, k)`` and ``ack_arrives(msg, k)`` (:mod:`.delivery`).
     steps : int
-        Length of the per-step arrays (steps ``0 .. steps - 1``).
+        Steps the team is driven through: ``first .. first + steps - 1``.
+    first : int
+        The first step (a bag's steps count on the team's time grid, far from 0).
     before_delivery : callable(k), optional
         Called after every member stepped, before the first message is delivered.
     clock : callable
@@ -162,34 +164,39 @@ class TeamDriver:
     Attributes
     ----------
     delivered : dict (sender, recipient) -> ndarray of bool (steps,)
-        Whether the link's message of each step arrived (the policy's verdict; links in the
-        order their first message was sent).
+        Whether the link's message of step ``first + i`` arrived, in entry ``i`` (the policy's
+        verdict; links in the order their first message was sent).
     step_time : dict robot -> ndarray (steps,)
-        Wall time of each member's step [s].
+        Wall time of each member's step ``first + i`` [s].
     """
 
-    def __init__(self, members, delivery, steps, before_delivery=None, clock=time.perf_counter):
+    def __init__(self, members, delivery, steps, first=0, before_delivery=None, clock=time.perf_counter):
         self.members = {m.name: m for m in members}
         self.delivery = delivery
         self.steps = int(steps)
+        self.first = int(first)
         self.before_delivery = before_delivery
         self.clock = clock
         self.delivered = {}
         self.step_time = {name: np.zeros(self.steps) for name in self.members}
 
-    def run(self, end, start=0):
-        """Steps ``start .. end - 1``."""
-        for k in range(start, end):
+    def run(self):
+        """Every step, ``first .. first + steps - 1``."""
+        for k in range(self.first, self.first + self.steps):
             self.step(k)
 
     def step(self, k):
         """Step ``k`` of the whole team (see the module docstring)."""
         clock, members, times, delivery = self.clock, self.members, self.step_time, self.delivery
+        i = k - self.first
+        if not 0 <= i < self.steps:
+            raise IndexError("step %d is outside the driver's steps %d .. %d"
+                             % (k, self.first, self.first + self.steps - 1))
         outbox = []
         for name, m in members.items():
             t0 = clock()
             outbox += m.step(k)
-            times[name][k] += clock() - t0
+            times[name][i] += clock() - t0
         if self.before_delivery is not None:
             self.before_delivery(k)
         for msg in outbox:
@@ -198,19 +205,19 @@ class TeamDriver:
             pattern = self.delivered.get(link)
             if pattern is None:
                 pattern = self.delivered[link] = np.zeros(self.steps, dtype=bool)
-            pattern[k] = arrived
+            pattern[i] = arrived
             reply = None
             rcv = members.get(msg.recipient) if arrived else None
             if rcv is not None:
                 t0 = clock()
                 reply = rcv.receive(msg, k)
-                times[msg.recipient][k] += clock() - t0
+                times[msg.recipient][i] += clock() - t0
             if delivery.ack_arrives(msg, k):
                 t0 = clock()
                 members[msg.sender].acknowledge(msg, arrived, reply, k)
-                times[msg.sender][k] += clock() - t0
+                times[msg.sender][i] += clock() - t0
         for name, m in members.items():
             t0 = clock()
             m.finish(k)
-            times[name][k] += clock() - t0
+            times[name][i] += clock() - t0
             m.record(k)

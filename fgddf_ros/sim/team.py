@@ -167,7 +167,7 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
     driver = TeamDriver(members, SeededDelivery(sc, names, p, seed, ack_loss), steps,
                         before_delivery=forged if forge is not None else None)
     res.step_time, res.delivery = driver.step_time, driver.delivered
-    driver.run(steps)
+    driver.run()
     for r, a in agents.items():
         res.diagnostics[r] = a.diagnostics()
     return res

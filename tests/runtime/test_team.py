@@ -232,7 +232,7 @@ def test_the_driver_over_fusion_node_runtimes_equals_the_offline_runner(rule):
     rec = simulate(sc, 6, steps=30)
     res = run_team(sc, rec, rule=rule, success_prob=0.5, seed=6)
     members = [RuntimeMember(RobotRuntime(sc, r, rule=rule, success_prob=0.5, seed=6), rec) for r in sc.robots]
-    TeamDriver(members, LostMessages(), rec.steps).run(rec.steps)
+    TeamDriver(members, LostMessages(), rec.steps).run()
     for m in members:
         m.rt.flush()
         m.records += m.rt.take_finished()
@@ -247,3 +247,16 @@ def test_the_driver_over_fusion_node_runtimes_equals_the_offline_runner(rule):
             assert a.deflation == b.deflation
         for nb in m.rt.agent.links:
             assert m.rt.links[nb]["dropped"] == rec.steps - int(res.delivery[(nb, m.name)].sum())
+
+
+def test_steps_far_from_zero_are_indexed_from_the_first():
+    """A bag's steps count on the team's time grid (1.8e10 for an epoch start): the arrays hold only
+    the steps driven."""
+    log = []
+    drv = TeamDriver([Logged("a", ["b"], log), Logged("b", ["a"], log)], LostMessages([(("a", "b"), 18 * 10 ** 9 + 1)]),
+                     2, first=18 * 10 ** 9)
+    drv.run()
+    assert drv.delivered[("a", "b")].tolist() == [True, False] and drv.step_time["a"].shape == (2,)
+    assert [e[2] for e in log if e[0] == "step" and e[1] == "a"] == [18 * 10 ** 9, 18 * 10 ** 9 + 1]
+    with pytest.raises(IndexError):
+        drv.step(18 * 10 ** 9 + 2)

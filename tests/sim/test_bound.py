@@ -189,7 +189,7 @@ def test_a_replay_with_no_extra_information_gives_the_state_back():
     sc = load_scenario(os.path.join(CONFIG, "hardware_4r7t.yaml"))
     rec = simulate(sc, 2, steps=6)
     agents = {r: sc.make_agent(r, rule="hs_cf") for r in sc.robots}
-    _team(agents, rec).run(rec.steps)
+    _team(agents, rec).run()
     a = agents["robot2"]
     link = a.links["robot3"]
     n = link.common.dim
