@@ -19,11 +19,13 @@ Why the per-robot stepping sits behind :class:`TeamMember`: the same loop drives
 :class:`~fgddf_ros.engine.Agent` objects directly (:class:`AgentMember`: the offline team runner,
 :func:`fgddf_ros.sim.team.run_team`, the Monte Carlo study, hand-driven tests) and the fusion
 node's :class:`~.robot.RobotRuntime` (the replay of a bag, :func:`fgddf_ros.analysis.replay.rerun`).
-Driving the Monte Carlo through ``RobotRuntime`` measured 2.0-2.4x the CPU of driving the agents
-(hardware_4r7t, 200 steps, HS-CF and HS-CI, identical estimates: the runtime's records, intake
-queue, counters, protocol checks and local-phase copies of the joint at every step), and the
+Driving the team through ``RobotRuntime`` measured 2.0-2.4x the CPU of driving the agents
+(hardware_4r7t, 2 runs of 200 steps, HS-CF and HS-CI, p = 0.5; the same estimates bit for bit,
+tests/runtime/test_team.py). Not profiled further; per step the runtime adds two copies of the
+joint (the fused and the local record), its intake queue, counters and protocol checks. And the
 runtime predicts without control inputs, which the simulated scenarios' controlled robots need.
-So the loop and the delivery policies exist once, and each layer steps its robots its own way.
+The Monte Carlo must not get slower, so the loop and the delivery policies exist once, and
+each layer steps its robots its own way.
 """
 import time
 
