@@ -49,10 +49,10 @@ class SeededDelivery:
         self.ack_drops = {r: ack_drop_generators(scenario, r, scenario.neighbours(r), seed) for r in robots}
 
     def arrives(self, msg, k):
+        if self.success_prob >= 1.0:   # nothing to draw (the common case of a study: no lookups)
+            return True
         d = self.drops.get(msg.recipient)
-        if d is None:
-            return self.success_prob >= 1.0
-        return d.kept(msg.sender)
+        return d is not None and d.kept(msg.sender)
 
     def ack_arrives(self, msg, k):
         return not (self.ack_loss > 0.0 and self.ack_drops[msg.sender][msg.recipient].random() < self.ack_loss)
