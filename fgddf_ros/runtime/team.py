@@ -108,12 +108,14 @@ class AgentMember(TeamMember):
         the step goes on; False (default) lets the error through (no message may fail).
     dt : float
         The stamp of a step-``k`` message is ``(k + 1) dt``.
+    omega : dict neighbour -> ndarray, optional
+        Where to write the fusion weight of each message fused (``omega[sender][k]``; CI-type rules).
 
     Nothing is done at :meth:`finish`: the pending replays of the step are done when the joint
     is next read, or at the next prediction.
     """
 
-    def __init__(self, agent, recording, at_truth=False, nis=None, guarded=False, dt=0.0):
+    def __init__(self, agent, recording, at_truth=False, nis=None, guarded=False, dt=0.0, omega=None):
         self.agent = agent
         self.name = agent.name
         self.rec = recording
@@ -121,6 +123,7 @@ class AgentMember(TeamMember):
         self.nis = nis
         self.guarded = bool(guarded)
         self.dt = float(dt)
+        self.omega = omega
         self.measurements = recording.measurements[agent.name]
 
     def step(self, k):
@@ -135,11 +138,14 @@ class AgentMember(TeamMember):
     def receive(self, msg, k):
         """The agent's fusion info (``omega`` etc.; ``{}`` for a rejected message when guarded)."""
         try:
-            return self.agent.receive(msg)
+            info = self.agent.receive(msg)
         except MessageError:
             if not self.guarded:
                 raise
             return {}   # rejected: counted by the agent, as in the fusion node
+        if self.omega is not None and "omega" in info:
+            self.omega[msg.sender][k] = info["omega"]
+        return info
 
     def acknowledge(self, msg, arrived, reply, k):
         self.agent.confirm(msg, arrived)
@@ -163,13 +169,8 @@ class TeamDriver:
     clock : callable
         Wall clock of :attr:`step_time` (default ``time.perf_counter``).
 
-    Attributes
-    ----------
-    delivered : dict (sender, recipient) -> ndarray of bool (steps,)
-        Whether the link's message of step ``first + i`` arrived, in entry ``i`` (the policy's
-        verdict; links in the order their first message was sent).
-    step_time : dict robot -> ndarray (steps,)
-        Wall time of each member's step ``first + i`` [s].
+    The loop keeps its figures in Python lists (cheaper per entry than numpy element access) and
+    hands out arrays when read (:attr:`delivered`, :attr:`step_time`).
     """
 
     def __init__(self, members, delivery, steps, first=0, before_delivery=None, clock=time.perf_counter):
@@ -179,8 +180,21 @@ class TeamDriver:
         self.first = int(first)
         self.before_delivery = before_delivery
         self.clock = clock
-        self.delivered = {}
-        self.step_time = {name: np.zeros(self.steps) for name in self.members}
+        self._delivered = {}
+        self._times = {name: [0.0] * self.steps for name in self.members}
+
+    @property
+    def delivered(self):
+        """dict (sender, recipient) -> ndarray of bool (steps,): whether the link's message of step
+        ``first + i`` arrived, in entry ``i`` (the policy's verdict; links in the order their first
+        message was sent). A new array per read."""
+        return {link: np.array(p, dtype=bool) for link, p in self._delivered.items()}
+
+    @property
+    def step_time(self):
+        """dict robot -> ndarray (steps,): wall time of each member's step ``first + i`` [s]. A new
+        array per read."""
+        return {name: np.array(t) for name, t in self._times.items()}
 
     def run(self):
         """Every step, ``first .. first + steps - 1``."""
@@ -189,7 +203,7 @@ class TeamDriver:
 
     def step(self, k):
         """Step ``k`` of the whole team (see the module docstring)."""
-        clock, members, times, delivery = self.clock, self.members, self.step_time, self.delivery
+        clock, members, times, delivery = self.clock, self.members, self._times, self.delivery
         i = k - self.first
         if not 0 <= i < self.steps:
             raise IndexError("step %d is outside the driver's steps %d .. %d"
@@ -204,9 +218,9 @@ class TeamDriver:
         for msg in outbox:
             arrived = delivery.arrives(msg, k)
             link = (msg.sender, msg.recipient)
-            pattern = self.delivered.get(link)
+            pattern = self._delivered.get(link)
             if pattern is None:
-                pattern = self.delivered[link] = np.zeros(self.steps, dtype=bool)
+                pattern = self._delivered[link] = [False] * self.steps
             pattern[i] = arrived
             reply = None
             rcv = members.get(msg.recipient) if arrived else None

@@ -90,13 +90,12 @@ def _store(res, name, agent, k):
 
 class _RunMember(AgentMember):
     """An :class:`~fgddf_ros.runtime.team.AgentMember` that writes its steps into a :class:`RunResult`:
-    messages and numbers sent, the fusion weights, the joint after each step (the step's pending
-    replays are done in :meth:`finish`, part of the step's cost)."""
+    messages and numbers sent, the fusion weights (the member's ``omega`` store), the joint after
+    each step (the step's pending replays are done in :meth:`finish`, part of the step's cost)."""
 
     def __init__(self, agent, rec, res, **kw):
-        AgentMember.__init__(self, agent, rec, **kw)
+        AgentMember.__init__(self, agent, rec, omega=res.omega[agent.name], **kw)
         self.res = res
-        self.omega = res.omega[self.name]
 
     def step(self, k):
         msgs = AgentMember.step(self, k)
@@ -106,12 +105,6 @@ class _RunMember(AgentMember):
                 res.floats_sent[r] += m.floats
             res.messages_sent[r] += len(msgs)
         return msgs
-
-    def receive(self, msg, k):
-        info = AgentMember.receive(self, msg, k)
-        if "omega" in info:
-            self.omega[msg.sender][k] = info["omega"]
-        return info
 
     def finish(self, k):
         self.agent.settle()
@@ -166,8 +159,8 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
 
     driver = TeamDriver(members, SeededDelivery(sc, names, p, seed, ack_loss), steps,
                         before_delivery=forged if forge is not None else None)
-    res.step_time, res.delivery = driver.step_time, driver.delivered
     driver.run()
+    res.step_time, res.delivery = driver.step_time, driver.delivered
     for r, a in agents.items():
         res.diagnostics[r] = a.diagnostics()
     return res
