@@ -149,8 +149,8 @@ def test_replay_equivalence_hs_cf(hs_cf_bag):
         assert all(local[e.step].processed == e.processed for e in both)
         assert sum(1 for d in early if d < lat - 1e-3) >= 1, sorted(early)[:5]
         assert publish_delays(bag)[robot]["processed"]["n"] == len(early)
-        fused += sum(len(rec.fused) for rec, _, _ in res)
-        assert sum(1 for rec, _, _ in res if rec.measurements) >= 30
+        fused += sum(len(rec.fused) for rec in res)
+        assert sum(1 for rec in res if rec.measurements) >= 30
     assert fused >= 60
     # a recorder that connected late misses a robot's first messages: the replay still follows the
     # node (each Estimate says what it sent and which acks it applied) and equals the recording
