@@ -52,6 +52,10 @@ class BagData:
     foreign : dict (sender, recipient) -> int
         Fusion messages and acks recorded from a publisher that was not the sender's node
         (removed from ``fusion`` and ``acks``).
+    settings_rejected : dict robot -> int
+        Messages on ``/<robot>/settings`` that are not valid settings (garbled YAML, another
+        node's string, a field out of range): left out, the robot's last valid settings kept;
+        ``settings_errors`` says why the first of them was not.
     """
 
     def __init__(self, path):
@@ -64,6 +68,8 @@ class BagData:
         self.settings_history = {}
         self.settings_messages = {}
         self.foreign = {}   # (sender, recipient) -> fusion messages and acks from another publisher
+        self.settings_rejected = {}   # robot -> settings messages that are not valid settings
+        self.settings_errors = {}     # robot -> why the first of them was not
         self.topics = {}
 
     @property
@@ -195,11 +201,15 @@ def _collect(out, topic, msgtype, m, received=None):
             series.setdefault(parts[-2], []).append((stamp(m.header), m.pose.position.x, m.pose.position.y))
     elif msgtype == "std_msgs/msg/String" and topic.endswith("/settings"):
         robot = topic.strip("/").split("/")[0]
-        message = yaml.safe_load(m.data)
         try:
+            message = yaml.safe_load(m.data)
             st = NodeSettings.from_message(message)
-        except SettingsError as e:
-            raise BagError("%s: %s" % (topic, e))
+        except (yaml.YAMLError, SettingsError, TypeError, AttributeError) as e:
+            # a foreign or garbled settings message (the topic is not publisher-checked): counted,
+            # and the robot's last valid settings stay
+            out.settings_rejected[robot] = out.settings_rejected.get(robot, 0) + 1
+            out.settings_errors.setdefault(robot, str(e))
+            return
         out.settings[robot], out.settings_messages[robot] = st, message
         hist = out.settings_history.setdefault(robot, [])
         if not hist or hist[-1].incarnation != st.incarnation:

@@ -29,7 +29,7 @@ import numpy as np
 
 from .errors import ModelError, UnknownVariableError
 from .gaussian import InfoGaussian
-from .linalg import as_vector, cholesky, eye, potrs, symmetrize
+from .linalg import as_vector, cholesky, eye, is_psd_spectrum, potrs, symmetrize
 from .models import Dynamics, Measurement, wrap_angle
 
 #: update plans kept per filter (least recently used first out)
@@ -79,7 +79,7 @@ def _control_noise(c, dim, label, v):
         raise ModelError("%s must be a finite %dx%d matrix" % (what, dim, dim))
     if not np.array_equal(M, M.T):
         raise ModelError("%s is not symmetric" % what)
-    if np.linalg.eigvalsh(M)[0] < 0:
+    if not is_psd_spectrum(np.linalg.eigvalsh(M)):   # up to round-off (a rank-1 M has eigenvalues ~ -1e-19)
         raise ModelError("%s is not positive semi-definite" % what)
     return M
 
@@ -94,7 +94,8 @@ class Prediction:
     F, Q : ndarray
         Block-diagonal transition Jacobian and process noise of the whole scope.
     mean, cov : ndarray
-        :math:`\\mu_{k+1} = f(\\mu_k,u)`, :math:`\\Sigma_{k+1} = F\\Sigma_kF^T+Q` (exact for
+        :math:`\\mu_{k+1} = f(\\mu_k,u)`, :math:`\\Sigma_{k+1} = F\\Sigma_kF^T+Q` (:math:`+\\,G_uMG_u^T` for a
+        :class:`Control` with its noise; exact for
         the robot's own data). Conservative schemes may replace ``cov``.
     """
 

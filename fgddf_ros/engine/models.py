@@ -211,7 +211,8 @@ class Bicycle(Dynamics):
         return _pose_step(x, v, v / self.L * math.tan(phi), self.dt)
 
     def control_jacobian(self, x, u):
-        """:math:`G_u=\\partial f/\\partial[v,\\phi]` (docs/theory.md §11.2), for checks."""
+        """:math:`G_u=\\partial f/\\partial[v,\\phi]` (docs/theory.md §11.2): maps a control's
+        covariance into the state's (:class:`~.information_filter.Control`)."""
         v, phi = float(u[0]), float(u[1])
         th = float(x[2])
         dt = self.dt

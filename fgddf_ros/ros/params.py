@@ -85,7 +85,9 @@ def node_settings(sc, robot, **values):
         return NodeSettings.for_robot(sc, robot, **given)
     except SettingsError as e:
         if e.field in PARAMETERS:
-            raise ParamError("parameter %s: %s" % (rospy.resolve_name("~" + e.field), e.detail))
+            old = RENAMED.get(e.field)   # the value came from the deprecated name: name that one
+            name = old if old is not None and rospy.has_param("~" + old) else e.field
+            raise ParamError("parameter %s: %s" % (rospy.resolve_name("~" + name), e.detail))
         raise ParamError("setting %s: %s" % (e.field, e.detail))
 
 

@@ -1,14 +1,16 @@
 """Control intake: a robot's odometry in, the control input of each prediction out.
 
-A robot whose pose moves by a model with a control input (the unicycle of docs/theory.md
-§11.3, or the bicycle) predicts step :math:`k-1 \\to k` with its body velocities over
-:math:`(t_{k-1}, t_k]`. Over ROS these come from its own odometry (``nav_msgs/Odometry``:
+A robot whose pose moves by a nonlinear model with a control input predicts step
+:math:`k-1 \\to k` with that control over :math:`(t_{k-1}, t_k]`: for the unicycle of
+docs/theory.md §11.3 its body velocities :math:`[v, \\omega]` (for the bicycle the second entry
+is the steering angle, and :attr:`ControlLimits.rate_max` bounds it). Over ROS these come
+from its own odometry (``nav_msgs/Odometry``:
 ``twist.twist.linear.x``, ``twist.twist.angular.z`` and the matching entries of
 ``twist.covariance``). Each sample arrives as a :class:`ControlRecord` and is checked like a
 measurement, content first, then timing (each counted once, under one reason):
 
 * ``unknown_variable``: the variable is not one of the robot's controlled variables;
-* ``wrong_dims``, ``non_finite``;
+* ``wrong_dims``, ``non_finite`` (also a value, covariance or stamp that is not a number);
 * ``out_of_bounds``: a speed above :attr:`ControlLimits.speed_max` or a yaw rate above
   :attr:`ControlLimits.rate_max` (a driver's garbage, not a Jackal), or a variance above
   :attr:`ControlLimits.variance_max`;
@@ -33,6 +35,7 @@ import numpy as np
 
 from ..engine import Control
 from ..engine.errors import InputError
+from ..engine.linalg import is_psd_spectrum
 from .clock import TIME_EPS
 
 
@@ -101,6 +104,7 @@ class ControlIntake:
         self.clock = clock
         self.stamp_future = float(stamp_future)
         self.limits = limits
+        # the robot's variables with a nonlinear model that takes a control (its pose)
         self.controlled = {v.name: (v, dynamics[v].control_dim) for v in scope
                            if getattr(dynamics[v], "control_dim", 0) and not dynamics[v].linear}
         self.pending = []              # (stamp, variable name, value, cov)
@@ -113,7 +117,10 @@ class ControlIntake:
             raise ControlRejected("unknown_variable", "%r is not a controlled variable of this robot (%s)"
                                   % (rec.variable, ", ".join(sorted(self.controlled)) or "none"))
         v, d = entry
-        u, M = np.asarray(rec.value, dtype=float), np.asarray(rec.cov, dtype=float)
+        try:
+            u, M = np.asarray(rec.value, dtype=float), np.asarray(rec.cov, dtype=float)
+        except (TypeError, ValueError):
+            raise ControlRejected("non_finite", "control of %s is not numeric" % v.name)
         if u.shape != (d,) or M.size != d * d:
             raise ControlRejected("wrong_dims", "%d values and %d covariance entries for a %d-D control of %s"
                                   % (u.size, M.size, d, v.name))
@@ -126,7 +133,7 @@ class ControlIntake:
                                   "variances <= %g)" % (v.name, u.tolist(), g.speed_max, g.rate_max, g.variance_max))
         if not np.array_equal(M, M.T):
             raise ControlRejected("not_symmetric", "control covariance of %s" % v.name)
-        if np.linalg.eigvalsh(M)[0] < -1e-12 * max(1.0, np.abs(M).max()):
+        if not is_psd_spectrum(np.linalg.eigvalsh(M)):   # the engine's round-off rule (engine.Control)
             raise ControlRejected("not_positive_semidefinite", "control covariance of %s" % v.name)
         return v, u, M
 
@@ -137,7 +144,10 @@ class ControlIntake:
         the clock (None: future stamps are not checked)."""
         try:
             v, u, M = self.sample(rec)
-            stamp = float(rec.stamp)
+            try:
+                stamp = float(rec.stamp)
+            except (TypeError, ValueError):
+                stamp = float("nan")
             if not np.isfinite(stamp):
                 raise ControlRejected("non_finite", "stamp %r" % (stamp,))
         except ControlRejected as e:
@@ -168,6 +178,8 @@ class ControlIntake:
                 keep.append(p)
             elif p[0] > lo:
                 window[p[1]].append(p)
+            else:   # of a step predicted without it (catching up after a stall): too late
+                self.counts["stale"] += 1
         self.pending = keep
         out = {}
         g = self.limits

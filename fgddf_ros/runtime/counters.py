@@ -33,7 +33,7 @@ class Counters:
     measurements : dict str -> int
         ``accepted``, ``stale`` and ``rejected:<reason>`` of measurement messages.
     unknown_ack : int
-        Acks from robots that are not neighbours.
+        Acks from robots that are not neighbours, or addressed to another robot.
     steps_without_fusion : int
         Steps caught up after a stall, processed without a fusion phase.
     """

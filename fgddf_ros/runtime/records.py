@@ -39,7 +39,8 @@ class EstimateRecord:
     phase : str
         ``"fused"`` (after the step's fusion window; ``/<robot>/estimate``) or ``"local"``
         (prediction and the step's measurements, published as soon as they are in, before any
-        fusion; ``/<robot>/estimate_local``).
+        fusion; ``/<robot>/estimate_local``); ``"replayed"``: a recorded record with the offline
+        recomputation's mean and covariance (:func:`fgddf_ros.analysis.replay.reconstruct`).
     received : float or None
         When a recorder received it (bag time), if known.
     processed : float or None

@@ -16,6 +16,9 @@ soon as every message and ack of the step is in: :meth:`RobotRuntime.close_windo
 ``local`` (prediction and the step's measurements, before any fusion) is ready at once
 (:meth:`RobotRuntime.take_local`), so a consumer need not wait for the fusion window.
 """
+from collections import defaultdict
+from dataclasses import replace
+
 import numpy as np
 
 from ..engine.errors import FgddfError
@@ -63,7 +66,8 @@ class RobotRuntime:
     """
 
     def __init__(self, scenario, robot, settings=None, max_buffer=10, **values):
-        if settings is None:
+        if settings is None:   # the offline tools: each step processed at its time, unless asked
+            values.setdefault("sensor_min_period", 0.0)
             settings = NodeSettings.for_robot(scenario, robot, **values)
         elif values:
             raise TypeError("RobotRuntime: give settings or %s, not both" % ", ".join(sorted(values)))
@@ -151,13 +155,13 @@ class RobotRuntime:
     @property
     def links(self):
         """Per-link counters (:data:`~.counters.LINK_COUNTERS`, with the engine's ``sent``, ``fused``
-        and rejections: :meth:`~.counters.Counters.snapshot`)."""
+        and rejections: :meth:`~.counters.Counters.snapshot`), as of the call (a copy)."""
         return self.counters.snapshot(self.agent)["links_runtime"]
 
     @property
     def meas_counts(self):
-        """Measurement outcomes by reason (with the engine's ``gated``)."""
-        return self.counters.snapshot(self.agent)["measurements"]
+        """Measurement outcomes by reason (with the engine's ``gated``; a reason never seen is 0)."""
+        return defaultdict(int, self.counters.snapshot(self.agent)["measurements"])
 
     # -- measurements -------------------------------------------------------------------------
     def measurement(self, sensor, variables, landmark, value, covariance):
@@ -247,6 +251,7 @@ class RobotRuntime:
         (see :meth:`~fgddf_ros.engine.agent.Agent.start_at`).
         """
         self.agent.start_at(step)
+        self.settings = replace(self.settings, start_step=self.agent.step)
         self.intake.start_step = self.agent.step
         self.record = self._new_record(self.agent.step)
         self._fill_record()

@@ -88,7 +88,7 @@ def mocap_frames(sc, rec):
         truth[b] = xy
         yaw[b] = np.arctan2(x[:, 3], x[:, 1]) if v.dim == 4 else None
         pub, flag = xy.copy(), np.zeros(steps, dtype=bool)
-        if cfg.radius > 0.0 and len(rxy):
+        if cfg.radius > 0.0 and rxy.shape[1]:
             d = np.linalg.norm(xy[:, None, :] - rxy, axis=2)   # (steps, robots)
             near = d.argmin(axis=1)
             flag = (d[np.arange(steps), near] <= cfg.radius) & (u[:, j] < cfg.prob) & window

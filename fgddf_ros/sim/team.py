@@ -68,7 +68,8 @@ class RunResult:
     def records(self, name, dt=0.0):
         """Filter ``name``'s estimates as :class:`~fgddf_ros.runtime.records.EstimateRecord` objects,
         one per step (row ``k`` is step ``k + 1``, stamped ``(k + 1) dt``), whose ``mean`` and ``cov``
-        are views of the rows (no copy; inputs unknown: ``sent``, ``confirmed`` None).
+        are views of the rows (no copy; inputs not kept offline: ``sent``, ``confirmed`` None, and
+        ``fused``, ``measurements`` empty whatever the step fused or measured).
 
         The arrays stay the store: every consumer of a run (the Monte Carlo metrics, the bound, the
         loss sweep, the bench) reads them vectorised over steps, which records would have to be

@@ -36,7 +36,7 @@ from fgddf_ros.analysis.evaluate import evaluate_bag, scenario_of
 from fgddf_ros.analysis.truth import from_bag_data
 from fgddf_ros.analysis.replay import REPLAY_RTOL, check_replay, rerun, scaled_difference
 
-from conftest import NO_ROS_PRELUDE, ROOT
+from conftest import CONFIG, NO_ROS_PRELUDE, ROOT
 from oracles import OracleKF
 
 BAGS = sorted(glob.glob(os.path.join(ROOT, "bags", "*.bag")))
@@ -290,3 +290,24 @@ def test_evaluate_with_an_external_truth_file(tmp_path, capsys):
     assert fgddf(["evaluate", bare, "--truth", str(tmp_path / "bad.csv"), "--out", str(tmp_path / "ob")]) == 2
     err = capsys.readouterr().err
     assert "missing time, name" in err and "Traceback" not in err
+
+
+def test_a_garbled_settings_message_is_counted_and_the_valid_settings_stay():
+    """A string on /robot1/settings that is not a node's settings (garbled YAML, a list, a field out
+    of range) does not make the bag unreadable: counted per robot, the last valid settings kept."""
+    from types import SimpleNamespace
+
+    import yaml as _yaml
+
+    from fgddf_ros.analysis.bagio import BagData, _collect
+    from fgddf_ros.runtime.node_settings import NodeSettings
+    from fgddf_ros.scenario.loader import load_scenario
+    sc = load_scenario(os.path.join(CONFIG, "hardware_2r5t.yaml"))
+    good = NodeSettings.for_robot(sc, "robot1", seed=7).to_dict()
+    out = BagData("test.bag")
+    _collect(out, "/robot1/settings", "std_msgs/msg/String", SimpleNamespace(data=_yaml.safe_dump(good)))
+    bad_range = dict(good, success_prob=1.5)
+    for data in ("{unclosed: [", "- just\n- a list\n", _yaml.safe_dump(bad_range)):
+        _collect(out, "/robot1/settings", "std_msgs/msg/String", SimpleNamespace(data=data))
+    assert out.settings_rejected == {"robot1": 3}
+    assert out.settings["robot1"].seed == 7 and len(out.settings_history["robot1"]) == 1

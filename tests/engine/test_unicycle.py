@@ -149,5 +149,5 @@ def test_a_noisy_control_adds_its_noise_through_the_control_jacobian():
         g = make()
         before = (g.zeta.copy(), g.Lambda.copy())
         with pytest.raises(ModelError, match="control noise of r1"):
-            g.propagate({r: Control(u, bad)})
+            g.predict({r: Control(u, bad)})   # predict = propagate, then commit: nothing committed
         assert np.array_equal(g.zeta, before[0]) and np.array_equal(g.Lambda, before[1])

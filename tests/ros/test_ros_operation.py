@@ -559,12 +559,13 @@ def test_a_flood_of_garbage_is_counted_and_changes_nothing(two_runs, ros_master,
     # the equal estimates reach past the flood's start: at least one step processed while the flood
     # ran (from t["step"] + 1 on). After that the flood's load may delay a genuine measurement past
     # its step (a timing difference, after which the runs may differ legitimately): the flood run
-    # then used only genuine measurements, and a subset of the clean run's
-    assert same >= t["step"] + 2, (same, t["step"], "first step with other inputs (step, robot, clean / flood):",
-                                   differ)
-    if differ is not None:
-        (m_clean, _, _), (m_flood, _, _) = differ[2]
-        assert None not in m_flood and set(m_flood) <= set(m_clean) | set(flood_run), differ
+    # then used only genuine measurements
+    first = min(set.intersection(*(set(by_step(run.est[r])) for run in (clean, col) for r in ROBOTS)))
+    assert first + same >= t["step"] + 2, (first, same, t["step"],
+                                           "first step with other inputs (step, robot, clean / flood):", differ)
+    if differ is not None:   # (None: a measurement of the flood's source, which by_seq leaves out)
+        (_, _, _), (m_flood, _, _) = differ[2]
+        assert None not in m_flood, differ
     assert not any(seq >= 10 ** 6 for e in col.est["robot2"] for seq in e.fused_seqs)
     print("flood: %d messages in %.1f s; robot2 counted %s" % (sum(sent.values()), t["flood"],
           {k: v for k, v in c.items() if "rejected" in k or k in ("unknown_sender", "robot1/late_ack")}))

@@ -84,8 +84,12 @@ def test_every_bad_sample_is_counted_once_under_its_reason_and_changes_nothing(u
         assert status.startswith(reason.replace("rejected:", "rejected: ")), (reason, status)
     nan_stamp = rec(float("nan"), (0.4, 0.1))
     assert ci.offer(nan_stamp, 0, now=T0 + 0.08).startswith("rejected: non_finite")
+    text = ControlRecord("robot1", T0 + 0.05, "odom", 9, "r1", ["fast", "left"], [0.01, 0.0, 0.0, 0.04])
+    assert ci.offer(text, 0, now=T0 + 0.08).startswith("rejected: non_finite")
+    text_stamp = rec("soon", (0.4, 0.1))
+    assert ci.offer(text_stamp, 0, now=T0 + 0.08).startswith("rejected: non_finite")
     expected = dict({k: 1 for k in bad}, accepted=2)
-    expected["rejected:non_finite"] = 2
+    expected["rejected:non_finite"] = 4
     assert dict(ci.counts) == expected
     a, b = clean.take(1), ci.take(1)
     (v,) = a
@@ -97,3 +101,9 @@ def test_every_bad_sample_is_counted_once_under_its_reason_and_changes_nothing(u
     st = [small.offer(rec(T0 + 0.15, (0.1, 0.0), seq=i), 1, now=T0 + 0.2) for i in range(5)]
     assert st[:3] == ["queued"] * 3 and all(s.startswith("rejected: queue_full") for s in st[3:])
     assert len(small.pending) == 3
+    # a sample of a step that was predicted without it (a catch-up took steps 1 and 2 at once) is stale
+    late = intake(unicycles)
+    assert late.offer(rec(T0 + 0.05, (0.3, 0.0)), 0, now=T0 + 0.3) == "queued"
+    assert late.offer(rec(T0 + 0.15, (0.5, 0.0)), 0, now=T0 + 0.3) == "queued"
+    u = late.take(2)   # step 1's sample is not in (t_1, t_2]
+    assert np.array_equal(u[next(iter(u))].value, [0.5, 0.0]) and late.counts["stale"] == 1

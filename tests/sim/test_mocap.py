@@ -106,3 +106,20 @@ def test_robots_with_a_pose_move_with_their_truth_and_a_target_near_one_is_confu
             np.testing.assert_array_equal(fr.published[b][k], rec.truth[poses[nearest]][k, :2])
         for k in np.flatnonzero(~fr.outlier[b]):
             np.testing.assert_array_equal(fr.published[b][k], xy[k])
+
+
+def test_marker_confusions_need_a_robot_body(tmp_path):
+    """sim_5r6t has no motion-capture bodies for its robots: with mocap_outliers on, no target is
+    confused (nothing to confuse it with), and every published pose is the truth."""
+    import yaml
+    with open(os.path.join(CONFIG, "sim_5r6t.yaml")) as f:
+        raw = yaml.safe_load(f)
+    assert not any(rb.get("vicon_body") for rb in raw["robots"].values())
+    raw.setdefault("truth", {})["mocap_outliers"] = {"radius": 3.0, "prob": 1.0}
+    p = tmp_path / "nobodies.yaml"
+    p.write_text(yaml.safe_dump(raw))
+    sc = load_scenario(str(p))
+    fr = mocap_frames(sc, simulate(sc, 2, steps=50))
+    assert fr.robots == [] and fr.outliers == 0
+    for b in fr.published:
+        np.testing.assert_array_equal(fr.published[b], fr.truth[b])
