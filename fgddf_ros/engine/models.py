@@ -219,6 +219,32 @@ class Bicycle(Dynamics):
         return np.array([[math.cos(th) * dt, 0.0], [math.sin(th) * dt, 0.0],
                          [math.tan(phi) * dt / self.L, v * dt / (self.L * math.cos(phi) ** 2)]])
 
+    def from_twist(self, v, omega, M):
+        """The control :math:`[v, \\phi]` and its covariance from body velocities :math:`[v, \\omega]`
+        (a robot's odometry) with covariance ``M``: the steering angle that turns at that rate,
+
+        .. math::
+            \\phi = \\arctan\\frac{L\\,\\omega}{v},\\qquad
+            J = \\frac{\\partial[v, \\phi]}{\\partial[v, \\omega]}
+              = \\begin{bmatrix}1 & 0\\\\ -\\frac{L\\omega}{v^2 + L^2\\omega^2} &
+                \\frac{L v}{v^2 + L^2\\omega^2}\\end{bmatrix},\\qquad M_u = J M J^T
+
+        (docs/theory.md §11.2; first order). At :math:`v = 0` a bicycle does not turn: :math:`\\omega = 0`
+        gives :math:`\\phi = 0` (whose noise then moves nothing, :math:`G_u` of
+        :meth:`control_jacobian` has :math:`v` in its steering column), any other rate raises
+        :class:`ModelError`."""
+        v, omega = float(v), float(omega)
+        M = np.asarray(M, dtype=float)
+        if v == 0.0:
+            if omega != 0.0:
+                raise ModelError("%s: a yaw rate of %g rad/s at zero speed (a bicycle cannot turn in place)"
+                                 % (self.name, omega))
+            J = np.array([[1.0, 0.0], [0.0, 0.0]])
+            return np.array([0.0, 0.0]), J @ M @ J.T
+        d = v * v + (self.L * omega) ** 2
+        J = np.array([[1.0, 0.0], [-self.L * omega / d, self.L * v / d]])
+        return np.array([v, math.atan(self.L * omega / v)]), J @ M @ J.T
+
     def __repr__(self):
         return "Bicycle(dt=%g, L=%g)" % (self.dt, self.L)
 
@@ -264,6 +290,11 @@ class Unicycle(Dynamics):
         th = float(x[2])
         dt = self.dt
         return np.array([[math.cos(th) * dt, 0.0], [math.sin(th) * dt, 0.0], [0.0, dt]])
+
+    def from_twist(self, v, omega, M):
+        """The control :math:`u = [v, \\omega]` and its covariance from a robot's odometry: the body
+        velocities themselves (the bicycle's :meth:`Bicycle.from_twist` converts them)."""
+        return np.array([float(v), float(omega)]), np.asarray(M, dtype=float)
 
     def __repr__(self):
         return "Unicycle(dt=%g)" % self.dt

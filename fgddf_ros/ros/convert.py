@@ -119,6 +119,12 @@ def estimate_to_msg(rec, frame_id="world"):
     out.sent_seqs = [q for _, q in rec.sent or []]
     out.phase = rec.phase
     out.processed = float(rec.processed or 0.0)
+    ctl = rec.controls or []
+    out.control_variables = [c[0] for c in ctl]
+    out.control_dims = [int(np.size(c[1])) for c in ctl]
+    out.control_values = [float(x) for c in ctl for x in np.ravel(c[1])]
+    out.control_covariances = [float(x) for c in ctl for x in np.ravel(c[2])]
+    out.control_gaps = [bool(c[3]) for c in ctl]
     return out
 
 

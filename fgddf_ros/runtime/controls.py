@@ -1,19 +1,27 @@
 """Control intake: a robot's odometry in, the control input of each prediction out.
 
-A robot whose pose moves by a nonlinear model with a control input predicts step
-:math:`k-1 \\to k` with that control over :math:`(t_{k-1}, t_k]`: for the unicycle of
-docs/theory.md §11.3 its body velocities :math:`[v, \\omega]` (for the bicycle the second entry
-is the steering angle, and :attr:`ControlLimits.rate_max` bounds it). Over ROS these come
-from its own odometry (``nav_msgs/Odometry``:
-``twist.twist.linear.x``, ``twist.twist.angular.z`` and the matching entries of
-``twist.covariance``). Each sample arrives as a :class:`ControlRecord` and is checked like a
-measurement, content first, then timing (each counted once, under one reason):
+A variable whose dynamics take a control input is predicted from step :math:`k-1` to :math:`k`
+with that control over :math:`(t_{k-1}, t_k]`. Two kinds of variable take one:
+
+* a robot's pose (the unicycle of docs/theory.md §11.3, the bicycle of §11.2): its body
+  velocities :math:`[v, \\omega]`, over ROS from its own odometry (``nav_msgs/Odometry``:
+  ``twist.twist.linear.x``, ``twist.twist.angular.z`` and the matching entries of
+  ``twist.covariance``), or from velocity commands (``geometry_msgs/Twist``). The dynamics turn
+  them into their own control (``from_twist``: the unicycle takes them as they are, the bicycle
+  the steering angle that turns at :math:`\\omega`);
+* a target with a known motion (``controlled_position``, :math:`x^+ = x + u + w`): its world
+  velocity :math:`[\\dot x, \\dot y]` over the interval (the motion capture's ``twist`` of its
+  body), so :math:`u = \\dot{x}\\,dt` and :math:`M_u = dt^2 M`.
+
+Each sample arrives as a :class:`ControlRecord` and is checked like a measurement, content
+first, then timing (each counted once, under one reason):
 
 * ``unknown_variable``: the variable is not one of the robot's controlled variables;
 * ``wrong_dims``, ``non_finite`` (also a value, covariance or stamp that is not a number);
 * ``out_of_bounds``: a speed above :attr:`ControlLimits.speed_max` or a yaw rate above
-  :attr:`ControlLimits.rate_max` (a driver's garbage, not a Jackal), or a variance above
-  :attr:`ControlLimits.variance_max`;
+  :attr:`ControlLimits.rate_max` (a driver's garbage, not a Jackal), a variance above
+  :attr:`ControlLimits.variance_max`, or a rate the dynamics cannot follow (a bicycle
+  turning at zero speed);
 * ``not_symmetric``, ``not_positive_semidefinite``: the covariance (all zeros, as many
   drivers publish, is accepted: an exact control);
 * ``stale``: stamped in a step already predicted; ``future_stamp``: more than the scenario's
@@ -34,9 +42,10 @@ from typing import Tuple
 import numpy as np
 
 from ..engine import Control
-from ..engine.errors import InputError
+from ..engine.errors import InputError, ModelError
 from ..engine.linalg import is_psd_spectrum
 from .clock import TIME_EPS
+from .intake import SILENT_STEPS
 
 
 class ControlRejected(InputError):
@@ -98,25 +107,50 @@ class ControlIntake:
     stamp_future : float
         Seconds a stamp may be ahead of the clock (the scenario's ``integrity.stamp_future``).
     limits : ControlLimits
+    velocity : iterable of Variable
+        The linear variables whose control is a known velocity (``controlled_position``; a linear
+        model's optional input, such as the constant-velocity model's acceleration, is not a
+        control the robot is given, and stays zero).
+
+    Attributes
+    ----------
+    controlled : dict name -> (Variable, control dimension, form)
+        ``form`` is ``"twist"`` (a pose: body velocities, converted by the dynamics' ``from_twist``)
+        or ``"velocity"`` (a linear controlled variable: world velocity, times dt).
+    counts : dict
+        ``accepted``, ``gap``, ``stale`` and ``rejected:<reason>``.
+    gaps : list of str
+        The variables that fell back to the gap control in the last :meth:`take`.
     """
 
-    def __init__(self, scope, dynamics, clock, stamp_future, limits=ControlLimits()):
+    def __init__(self, scope, dynamics, clock, stamp_future, limits=ControlLimits(), velocity=()):
         self.clock = clock
         self.stamp_future = float(stamp_future)
         self.limits = limits
-        # the robot's variables with a nonlinear model that takes a control (its pose)
-        self.controlled = {v.name: (v, dynamics[v].control_dim) for v in scope
-                           if getattr(dynamics[v], "control_dim", 0) and not dynamics[v].linear}
-        self.pending = []              # (stamp, variable name, value, cov)
+        self.dynamics = {v: dynamics[v] for v in scope}
+        self.controlled = {}
+        velocity = set(velocity)
+        for v in scope:
+            m = dynamics[v]
+            d = getattr(m, "control_dim", 0)
+            if d and (not m.linear or v in velocity):
+                self.controlled[v.name] = (v, d, "velocity" if m.linear else "twist")
+        self.pending = []              # (stamp, Variable, value, cov)
         self.counts = defaultdict(int)  # accepted, gap, stale, rejected:<reason>
+        self.gaps = []
+        self.presets = {}              # step -> {Variable: Control} given as they are (replay)
+        self.last_step = {}            # variable name -> last step whose control came from samples
+        self.start_step = 0
+        self._complete = None          # (k, window, names with a sample in the window)
 
     def sample(self, rec):
-        """``(variable, value, cov)`` of a record, checked for content (raises :class:`ControlRejected`)."""
+        """``(variable, value, cov)`` of a record, checked for content and converted to the
+        dynamics' control (raises :class:`ControlRejected`)."""
         entry = self.controlled.get(rec.variable)
         if entry is None:
             raise ControlRejected("unknown_variable", "%r is not a controlled variable of this robot (%s)"
                                   % (rec.variable, ", ".join(sorted(self.controlled)) or "none"))
-        v, d = entry
+        v, d, form = entry
         try:
             u, M = np.asarray(rec.value, dtype=float), np.asarray(rec.cov, dtype=float)
         except (TypeError, ValueError):
@@ -128,13 +162,26 @@ class ControlIntake:
         if not (np.isfinite(u).all() and np.isfinite(M).all()):
             raise ControlRejected("non_finite", "control of %s: %s" % (v.name, u.tolist()))
         g = self.limits
-        if abs(u[0]) > g.speed_max or abs(u[1]) > g.rate_max or np.abs(np.diag(M)).max() > g.variance_max:
-            raise ControlRejected("out_of_bounds", "control of %s %s (bounds |v| <= %g m/s, |w| <= %g rad/s, "
-                                  "variances <= %g)" % (v.name, u.tolist(), g.speed_max, g.rate_max, g.variance_max))
+        if form == "twist":
+            bad = abs(u[0]) > g.speed_max or abs(u[1]) > g.rate_max
+            what = "|v| <= %g m/s, |w| <= %g rad/s" % (g.speed_max, g.rate_max)
+        else:
+            bad = float(np.linalg.norm(u)) > g.speed_max
+            what = "speed <= %g m/s" % g.speed_max
+        if bad or np.abs(np.diag(M)).max() > g.variance_max:
+            raise ControlRejected("out_of_bounds", "control of %s %s (bounds %s, variances <= %g)"
+                                  % (v.name, u.tolist(), what, g.variance_max))
         if not np.array_equal(M, M.T):
             raise ControlRejected("not_symmetric", "control covariance of %s" % v.name)
         if not is_psd_spectrum(np.linalg.eigvalsh(M)):   # the engine's round-off rule (engine.Control)
             raise ControlRejected("not_positive_semidefinite", "control covariance of %s" % v.name)
+        if form == "velocity":   # x+ = x + u + w: the displacement over the interval
+            dt = self.clock.dt
+            return v, u * dt, M * (dt * dt)
+        try:
+            u, M = self.dynamics[v].from_twist(u[0], u[1], M)
+        except ModelError as e:
+            raise ControlRejected("out_of_bounds", "control of %s: %s" % (v.name, e))
         return v, u, M
 
     def offer(self, rec, processed_step, now=None):
@@ -164,12 +211,42 @@ class ControlIntake:
             return "rejected: queue_full: %d control samples queued" % len(self.pending)
         self.pending.append((stamp, v, u, M))
         self.counts["accepted"] += 1
+        c = self._complete
+        if c is not None and self._in_window(stamp, c[0], c[1]):
+            c[2].add(v.name)
         return "queued"
+
+    def preset(self, k, controls):
+        """Give step ``k`` its controls as they are, ``{Variable: Control}`` (replay of a record:
+        :meth:`take` returns them instead of the queue's; a missing variable falls back as a gap)."""
+        self.presets[int(k)] = dict(controls)
+
+    def _in_window(self, stamp, k, window):
+        # as the measurement intake's: a sample stamped exactly t_k - window is followed by one at t_k
+        return stamp > self.clock.step_time(k) - window + 2.0 * TIME_EPS and self.clock.in_step(stamp, k)
+
+    def complete(self, k, window):
+        """Whether every controlled variable that is not silent (a control from samples in the
+        last :data:`~.intake.SILENT_STEPS` steps, counted from the start step) has a sample stamped
+        in :math:`(t_k - \\text{window}, t_k]`: odometry that comes at least ``window`` apart has
+        sent every sample of step ``k`` then (:meth:`RobotRuntime.ready`)."""
+        if not self.controlled:
+            return True
+        c = self._complete
+        if c is None or c[0] != k or c[1] != window:
+            c = self._complete = (k, window, {p[1].name for p in self.pending if self._in_window(p[0], k, window)})
+        return all(name in c[2] for name in self.controlled
+                   if self.last_step.get(name, self.start_step) >= k - SILENT_STEPS)
 
     def take(self, k):
         """The controls of the prediction to step ``k``: ``{Variable: Control}``, one per controlled
         variable (see the module docstring: the mean of the samples in :math:`(t_{k-1}, t_k]`, or the
-        counted zero-velocity fallback). Samples of step ``k`` and earlier leave the queue."""
+        counted zero-velocity fallback; :attr:`gaps` names those). Samples of step ``k`` and earlier
+        leave the queue."""
+        self.gaps = []
+        self._complete = None
+        if not self.controlled:
+            return {}
         lo = self.clock.step_time(k - 1) + TIME_EPS
         window = defaultdict(list)
         keep = []
@@ -181,13 +258,31 @@ class ControlIntake:
             else:   # of a step predicted without it (catching up after a stall): too late
                 self.counts["stale"] += 1
         self.pending = keep
+        given = self.presets.pop(k, None)
         out = {}
         g = self.limits
-        for name, (v, d) in self.controlled.items():
+        for name, (v, d, _) in self.controlled.items():
             got = window.get(v)
-            if got:
+            if given is not None and v in given:
+                out[v] = given[v]
+                self.last_step[name] = k
+            elif given is None and got:
                 out[v] = Control(np.mean([p[2] for p in got], axis=0), np.mean([p[3] for p in got], axis=0))
+                self.last_step[name] = k
             else:
                 self.counts["gap"] += 1
-                out[v] = Control(np.zeros(d), np.diag(np.square(np.asarray(g.gap_std, dtype=float)[:d])))
+                self.gaps.append(name)
+                out[v] = self.gap_control(v)
         return out
+
+    def gap_control(self, v):
+        """The fallback control of ``v`` (a step without a sample): zero with the noise
+        :attr:`ControlLimits.gap_std` (standard deviations in the units of the samples)."""
+        _, d, form = self.controlled[v.name]
+        std = np.asarray(self.limits.gap_std, dtype=float)[:d]
+        M = np.diag(np.square(std))
+        if form == "velocity":
+            M = M * self.clock.dt ** 2
+        else:
+            M = self.dynamics[v].from_twist(0.0, 0.0, M)[1]
+        return Control(np.zeros(d), M)

@@ -50,6 +50,11 @@ class EstimateRecord:
     confirmed : list of (recipient, seq, delivered) or None
         The robot's own messages of this step whose ack it applied (in time), and what the
         ack said; None when unknown (bags recorded before this field existed).
+    controls : list of (variable, value, cov, gap) or None
+        The control inputs the step was predicted with (:mod:`~fgddf_ros.runtime.controls`), in the
+        dynamics' units: variable name, :math:`u` (d,), its covariance (d, d) and whether it was the
+        gap fallback (no sample in the step); empty for a robot without controlled variables; None
+        when unknown (bags recorded before this field existed).
     """
 
     robot: str
@@ -69,6 +74,7 @@ class EstimateRecord:
     phase: str = "fused"
     received: Optional[float] = None
     processed: Optional[float] = None
+    controls: Optional[List[Tuple[str, np.ndarray, np.ndarray, bool]]] = field(default_factory=list)
 
     def block(self, name):
         """The slice of variable ``name`` in :attr:`mean` (exact name)."""

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..engine.errors import FgddfError
 from .clock import TIME_EPS, StepClock
+from .controls import ControlIntake
 from .counters import Counters
 from .intake import MeasurementIntake
 from .node_settings import NodeSettings, SettingsError
@@ -86,6 +87,12 @@ class RobotRuntime:
         self.counters = Counters(self.agent.links)
         self.intake = MeasurementIntake(scenario, robot, self.clock, self.counters)
         self.intake.start_step = self.agent.step
+        scope = self.agent.scope
+        self.controls = ControlIntake(scope, {v: scenario.specs[v].dynamics for v in scope}, self.clock,
+                                      scenario.integrity.stamp_future,
+                                      velocity=[v for v in scope if scenario.specs[v].dynamics_type
+                                                == "controlled_position"])
+        self.controls.start_step = self.agent.step
         self.protocol = MessageProtocol(self.agent, self.clock, self.counters, settings.success_prob,
                                         drop_generators(scenario, robot, self.agent.links, settings.seed), max_buffer,
                                         self._record_fused, scenario.integrity.future_steps,
@@ -181,6 +188,24 @@ class RobotRuntime:
         """Queue an already built engine measurement (replay)."""
         self.intake.queue(stamp, source, seq, m)
 
+    # -- control inputs -----------------------------------------------------------------------
+    @property
+    def controlled(self):
+        """The robot's variables that take a control input: name -> (Variable, control dim, form)
+        (:class:`~.controls.ControlIntake`; empty for a robot of the linear scenarios)."""
+        return self.controls.controlled
+
+    def on_control(self, rec, now=None):
+        """Queue control sample ``rec`` (a :class:`~.controls.ControlRecord`: odometry, a velocity
+        command, a target's known velocity) for the step that contains its stamp; returns
+        ``"queued"``, ``"stale"`` or ``"rejected: <reason>: ..."`` (counted under the reason)."""
+        return self.controls.offer(rec, self.agent.step, now)
+
+    def preset_controls(self, k, controls):
+        """Predict step ``k`` with ``controls`` (``{Variable: Control}``) as they are (replay of a
+        recorded step)."""
+        self.controls.preset(k, controls)
+
     # -- ticks ----------------------------------------------------------------------------------
     def _new_record(self, k):
         return EstimateRecord(robot=self.robot, step=k, stamp=self.clock.step_time(k), rule=self.agent.rule.name,
@@ -252,7 +277,7 @@ class RobotRuntime:
         """
         self.agent.start_at(step)
         self.settings = replace(self.settings, start_step=self.agent.step)
-        self.intake.start_step = self.agent.step
+        self.intake.start_step = self.controls.start_step = self.agent.step
         self.record = self._new_record(self.agent.step)
         self._fill_record()
         old = self.intake.take(self.agent.step)
@@ -274,7 +299,8 @@ class RobotRuntime:
             return False
         if self.agent.rule.communicates and not self.protocol.heard_all(self.agent.step):
             return False
-        return self.intake.complete(k, self.settings.sensor_min_period)
+        return (self.intake.complete(k, self.settings.sensor_min_period)
+                and self.controls.complete(k, self.settings.sensor_min_period))
 
     def caught_up(self, now, idle_before=None):
         """After a stall: whether the measurements of every step due at ``now`` are in, by
@@ -299,10 +325,14 @@ class RobotRuntime:
         self._finish_current()
         while self.agent.step < due:
             k = self.agent.step + 1
-            self.agent.predict()
+            ctl = self.controls.take(k)
+            self.agent.predict(controls=ctl or None)
             use = self.intake.take(k)
             rec = self._new_record(k)
             rec.processed = now
+            if ctl:
+                gaps = self.controls.gaps
+                rec.controls = [(v.name, c.value, c.cov, v.name in gaps) for v, c in ctl.items()]
             if use and self.nis:   # gross errors (motion-capture glitches) left out, counted per sensor
                 kept = self.agent.gate_measurements([p[3] for p in use], self.nis)
                 if len(kept) < len(use):
@@ -322,6 +352,7 @@ class RobotRuntime:
         loc.processed = now
         loc.mean, loc.cov = self.agent.moments()
         loc.deflation, loc.measurements, loc.phase = self.agent.lam, list(self.record.measurements), "local"
+        loc.controls = list(self.record.controls)
         self.local.append(loc)
         outgoing = []
         if self.agent.rule.communicates:
@@ -379,5 +410,6 @@ class RobotRuntime:
         d = self.agent.diagnostics()
         d.update(self.counters.snapshot(self.agent))
         d["early_steps"] = self.early_steps
+        d["controls"] = dict(self.controls.counts)
         d["communicates"] = self.agent.rule.communicates
         return d

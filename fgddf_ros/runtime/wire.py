@@ -91,7 +91,24 @@ def decode_estimate(msg):
                    if hasattr(msg, "confirmed_seqs") else None),
         sent=(list(zip(msg.sent_recipients, [int(x) for x in msg.sent_seqs]))
               if hasattr(msg, "sent_seqs") else None),
-        phase=getattr(msg, "phase", "") or "fused", processed=getattr(msg, "processed", 0.0) or None)
+        phase=getattr(msg, "phase", "") or "fused", processed=getattr(msg, "processed", 0.0) or None,
+        controls=decode_controls(msg) if hasattr(msg, "control_variables") else None)
+
+
+def decode_controls(msg):
+    """The controls of a ``fgddf_ros/Estimate`` (``control_*`` fields) as
+    :attr:`EstimateRecord.controls`; sizes are checked (:class:`MessageError` ``wrong_dims``)."""
+    names, dims = list(msg.control_variables), [int(d) for d in msg.control_dims]
+    gaps = [bool(g) for g in msg.control_gaps]
+    u, M = np.asarray(msg.control_values, dtype=float), np.asarray(msg.control_covariances, dtype=float)
+    if not (len(names) == len(dims) == len(gaps)) or u.size != sum(dims) or M.size != sum(d * d for d in dims):
+        raise MessageError("wrong_dims", "%d control variables, %d dims, %d gap flags, %d values, %d covariance "
+                           "entries" % (len(names), len(dims), len(gaps), u.size, M.size))
+    out, i, j = [], 0, 0
+    for name, d, gap in zip(names, dims, gaps):
+        out.append((name, u[i:i + d].copy(), M[j:j + d * d].reshape(d, d).copy(), gap))
+        i, j = i + d, j + d * d
+    return out
 
 
 def decode_measurement(msg, robot):

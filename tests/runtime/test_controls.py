@@ -35,7 +35,8 @@ def intake(sc, robot="robot1", **limits):
     scope = sc.make_agent(robot).scope
     dyn = {v: sc.specs[v].dynamics for v in scope}
     return ControlIntake(scope, dyn, StepClock(T0, DT, 0.03, 0.0), sc.integrity.stamp_future,
-                         ControlLimits(**limits))
+                         ControlLimits(**limits),
+                         velocity=[v for v in scope if sc.specs[v].dynamics_type == "controlled_position"])
 
 
 def rec(stamp, value, cov=(0.01, 0.0, 0.0, 0.04), variable="r1", seq=0):
@@ -45,8 +46,10 @@ def rec(stamp, value, cov=(0.01, 0.0, 0.0, 0.04), variable="r1", seq=0):
 
 def test_samples_of_a_step_are_averaged_and_a_gap_is_zero_velocity_with_its_noise(unicycles):
     ci = intake(unicycles)
-    (r1, d), = ci.controlled.values()
-    assert r1.name == "r1" and d == 2
+    r1, d, form = ci.controlled["r1"]
+    assert r1.name == "r1" and d == 2 and form == "twist"
+    # the known-motion targets of sim_5r6t take their control too (a world velocity)
+    assert sorted(ci.controlled) == ["T1", "T2", "r1"] and ci.controlled["T1"][2] == "velocity"
     # 100 Hz odometry: stamps T0 + 0.01 .. T0 + 0.10 belong to step 1, T0 + 0.11 .. to step 2
     vals = [(0.5 + 0.01 * i, 0.1 * math.sin(i)) for i in range(1, 16)]
     covs = [np.diag([0.01 * i, 0.002 * i]) for i in range(1, 16)]
@@ -61,13 +64,14 @@ def test_samples_of_a_step_are_averaged_and_a_gap_is_zero_velocity_with_its_nois
     # step 3: nothing came; the fallback, counted
     u = ci.take(3)[r1]
     assert np.array_equal(u.value, [0.0, 0.0]) and np.array_equal(u.cov, np.diag([1.0, 1.0]))
-    assert dict(ci.counts) == {"accepted": 15, "gap": 1}
+    # (the targets, sent nothing, fell back at each of the 3 steps: 6 gaps; r1 once)
+    assert dict(ci.counts) == {"accepted": 15, "gap": 7} and sorted(ci.gaps) == ["T1", "T2", "r1"]
 
 
 def test_every_bad_sample_is_counted_once_under_its_reason_and_changes_nothing(unicycles):
     good = [rec(T0 + 0.02, (0.4, 0.1), seq=1), rec(T0 + 0.07, (0.6, -0.1), seq=2)]
     bad = {
-        "rejected:unknown_variable": rec(T0 + 0.05, (0.4, 0.1), variable="T1"),
+        "rejected:unknown_variable": rec(T0 + 0.05, (0.4, 0.1), variable="r2"),
         "rejected:wrong_dims": rec(T0 + 0.05, (0.4, 0.1, 0.0)),
         "rejected:non_finite": rec(T0 + 0.05, (float("nan"), 0.1)),
         "rejected:out_of_bounds": rec(T0 + 0.05, (12.0, 0.1)),
@@ -92,7 +96,7 @@ def test_every_bad_sample_is_counted_once_under_its_reason_and_changes_nothing(u
     expected["rejected:non_finite"] = 4
     assert dict(ci.counts) == expected
     a, b = clean.take(1), ci.take(1)
-    (v,) = a
+    v = ci.controlled["r1"][0]
     assert np.array_equal(a[v].value, b[v].value) and np.array_equal(a[v].cov, b[v].cov)
     # after step 1 was predicted, a sample stamped in it is stale
     assert ci.offer(rec(T0 + 0.09, (0.4, 0.1)), 1, now=T0 + 0.2) == "stale" and ci.counts["stale"] == 1
@@ -106,4 +110,65 @@ def test_every_bad_sample_is_counted_once_under_its_reason_and_changes_nothing(u
     assert late.offer(rec(T0 + 0.05, (0.3, 0.0)), 0, now=T0 + 0.3) == "queued"
     assert late.offer(rec(T0 + 0.15, (0.5, 0.0)), 0, now=T0 + 0.3) == "queued"
     u = late.take(2)   # step 1's sample is not in (t_1, t_2]
-    assert np.array_equal(u[next(iter(u))].value, [0.5, 0.0]) and late.counts["stale"] == 1
+    assert np.array_equal(u[late.controlled["r1"][0]].value, [0.5, 0.0]) and late.counts["stale"] == 1
+
+
+def test_a_target_velocity_is_its_displacement_and_a_bicycle_gets_the_steering_of_the_rate():
+    """controlled_position: u = v dt, M_u = dt^2 M; bicycle: phi = atan(L w / v) with the first-order
+    covariance J M J^T (J by central differences here), and zero speed with a rate is out of bounds."""
+    sc = load_scenario(os.path.join(CONFIG, "sim_5r6t.yaml"))
+    ci = intake(sc)
+    t1 = ci.controlled["T1"][0]
+    assert ci.offer(ControlRecord("robot1", T0 + 0.1, "mocap", 1, "T1", np.array([0.3, -0.4]), np.diag([0.04, 0.09]).ravel()),
+                    0, now=T0 + 0.1) == "queued"
+    w, M = 0.25, np.array([[0.01, 0.001], [0.001, 0.04]])
+    assert ci.offer(rec(T0 + 0.1, (1.2, w), M.ravel()), 0, now=T0 + 0.1) == "queued"
+    u = ci.take(1)
+    assert np.allclose(u[t1].value, [0.03, -0.04], atol=1e-15)
+    assert np.allclose(u[t1].cov, np.diag([0.04, 0.09]) * DT ** 2, atol=1e-17)
+    L = sc.specs[sc.variable("r1")].dynamics.L
+    ur = u[sc.variable("r1")]
+    assert ur.value[0] == 1.2 and abs(ur.value[1] - math.atan(L * w / 1.2)) < 1e-15
+    # the bicycle turns at the odometry's rate: v tan(phi) / L == w
+    assert abs(1.2 * math.tan(ur.value[1]) / L - w) < 1e-12
+    f = lambda x: np.array([x[0], math.atan(L * x[1] / x[0])])
+    h = 1e-6
+    J = np.column_stack([(f(np.array([1.2, w]) + h * e) - f(np.array([1.2, w]) - h * e)) / (2 * h) for e in np.eye(2)])
+    assert np.allclose(ur.cov, J @ M @ J.T, atol=1e-9)
+    before = dict(ci.counts)
+    assert ci.offer(rec(T0 + 0.2, (0.0, 0.3)), 1, now=T0 + 0.2).startswith("rejected: out_of_bounds")
+    assert ci.counts["rejected:out_of_bounds"] == 1 and not ci.pending
+    assert {k: v for k, v in ci.counts.items() if k != "rejected:out_of_bounds"} == before
+    # a target moving faster than speed_max is out of bounds (its speed, not a component)
+    assert ci.offer(ControlRecord("robot1", T0 + 0.2, "mocap", 2, "T1", np.array([4.0, 4.0]), np.zeros(4)),
+                    1, now=T0 + 0.2).startswith("rejected: out_of_bounds")
+
+
+def test_complete_waits_for_each_heard_controlled_variable_and_a_preset_is_taken_as_it_is(unicycles):
+    ci = intake(unicycles)
+    # nothing heard yet: every controlled variable counts as heard at the start step
+    assert not ci.complete(1, 0.05)
+    for i, name in enumerate(["r1", "T1", "T2"]):
+        ci.offer(rec(T0 + 0.08, (0.2, 0.0), variable=name, seq=i), 0, now=T0 + 0.1)
+    assert not ci.complete(1, 0.01)   # stamped before t_1 - window
+    assert ci.complete(1, 0.05)
+    ci.take(1)
+    # silent for more than SILENT_STEPS steps: no longer waited for
+    from fgddf_ros.runtime.intake import SILENT_STEPS
+    for k in range(2, 3 + SILENT_STEPS):
+        ci.take(k)
+    assert ci.complete(3 + SILENT_STEPS, 0.05)
+    r1 = ci.controlled["r1"][0]
+    given = {r1: Control(np.array([0.7, 0.1]), np.diag([0.02, 0.03]))}
+    k = 3 + SILENT_STEPS
+    ci.preset(k, given)
+    ci.offer(rec(ci.clock.step_time(k), (0.1, 0.0)), k - 1, now=ci.clock.step_time(k))
+    out = ci.take(k)
+    assert out[r1] is given[r1] and sorted(ci.gaps) == ["T1", "T2"]
+
+
+def test_a_linear_model_with_an_optional_input_is_not_controlled():
+    """hardware_2r5t's constant-velocity targets have an input matrix, but no control is given them."""
+    sc = load_scenario(os.path.join(CONFIG, "hardware_2r5t.yaml"))
+    ci = intake(sc)
+    assert ci.controlled == {} and ci.take(1) == {} and ci.complete(1, 0.05) and not ci.counts
