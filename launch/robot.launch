@@ -19,6 +19,9 @@
   <arg name="sensor_min_period" default="-1" doc="seconds: the Vicon node sends a sensor's measurements at least this far apart, and the fusion node processes a step early once each sensor sent one stamped within this of the step's time (-1: 0.5 dt; 0: no rate limit, never early)"/>
   <arg name="min_period" default="-1" doc="deprecated: the former name of sensor_min_period (passed on as the nodes' ~min_period, which they read with a warning)"/>
   <arg name="clock_offset" default="0.0" doc="seconds added to every ROS time the fusion node reads (emulates a robot's clock offset)"/>
+  <arg name="control_source" default="odometry" doc="robots whose pose takes a control (nonlinear scenarios): odometry (nav_msgs/Odometry on odom_topic) or twist (geometry_msgs/Twist commands on cmd_vel_topic)"/>
+  <arg name="odom_topic" default="odom" doc="the robot's odometry, relative to /ROBOT (on a Jackal: /odometry/filtered from robot_localization, or the velocity controller's odom)"/>
+  <arg name="cmd_vel_topic" default="cmd_vel" doc="velocity commands (control_source:=twist), relative to /ROBOT"/>
   <arg name="output" default="screen"/>
 
   <!-- set only when true, so that a replay.launch on the same master is not overridden -->
@@ -42,6 +45,10 @@
       <param name="late_margin" type="double" value="$(arg late_margin)"/>
       <param name="sensor_min_period" type="double" value="$(arg sensor_min_period)" if="$(eval float(arg('sensor_min_period')) != -1)"/>
       <param name="min_period" type="double" value="$(arg min_period)" if="$(eval float(arg('min_period')) != -1)"/>
+      <param name="control_source" value="$(arg control_source)"/>
+      <param name="odom_topic" value="$(arg odom_topic)"/>
+      <param name="cmd_vel_topic" value="$(arg cmd_vel_topic)"/>
+      <param name="twist_prefix" value="$(arg vicon_prefix)"/>
     </node>
     <node if="$(arg vicon)" pkg="fgddf_ros" type="vicon_measurement_node" name="vicon" output="$(arg output)"
           clear_params="true">

@@ -19,6 +19,8 @@ from .measurements import MeasurementIndex
 from ..engine import Measurement
 from ..engine.models import LinearMeasurement
 from .metrics import worst_direction
+from ..runtime.clock import StepClock
+from ..runtime.controls import ControlIntake, recorded_controls
 from ..runtime.records import EstimateRecord
 from ..runtime.robot import RobotRuntime
 
@@ -39,7 +41,11 @@ def centralized_on_bag(bag, sc):
     * at each step, every measurement a robot's node used at that step (the lists in the recorded
       ``Estimate`` messages) and, for a step a run processed but did not record (before the
       recorder connected, or before the node was killed), every measurement stamped in that step
-      (a superset, so still a bound).
+      (a superset, so still a bound);
+    * the control inputs the robots predicted with (``EstimateRecord.controls``: a robot's own
+      odometry for its pose, a known-motion target's velocity), for each variable the first robot's
+      (scenario order) that had one from samples, else one's gap fallback; a step no robot recorded
+      predicts it with the gap fallback (zero velocity, :class:`~fgddf_ros.runtime.controls.ControlLimits`).
 
     Returns
     -------
@@ -79,13 +85,31 @@ def centralized_on_bag(bag, sc):
     t0 = next((st.start_time for r in robots for st in bag.runs(r)), 0.0)   # the team's step grid
     names, dims = tuple(v.name for v in c.scope), tuple(v.dim for v in c.scope)
 
+    dyn = {v: sc.specs[v].dynamics for v in c.scope}
+    gap = ControlIntake(c.scope, dyn, StepClock(t0, sc.dt, 0.0, 0.0), sc.integrity.stamp_future,
+                        velocity=[v for v in c.scope if sc.specs[v].dynamics_type == "controlled_position"])
+
+    def controls(k):
+        """The team's controls of the prediction to step ``k`` (None: no controlled variable)."""
+        if not gap.controlled:
+            return None
+        got, fallback = {}, {}
+        for r in robots:
+            rec = recs[r].get(k)
+            if rec is None:
+                continue
+            ctl, gaps = recorded_controls(rec, c.scope)
+            for v, u in (ctl or {}).items():
+                (fallback if v.name in gaps else got).setdefault(v, u)
+        return {v: got.get(v) or fallback.get(v) or gap.gap_control(v) for v, _, _ in gap.controlled.values()}
+
     def record(k):
         mean, cov = c.moments()
         return EstimateRecord(robot="centralized", step=k, stamp=t0 + k * sc.dt, rule="centralized",
                               variables=names, dims=dims, mean=mean, cov=cov)
     out = {first: record(first)}
     for k in range(first + 1, last + 1):
-        c.predict()
+        c.predict(controls=controls(k))
         ms = []
         for r in robots:
             if k in starts[r]:

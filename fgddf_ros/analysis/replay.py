@@ -1,7 +1,7 @@
 """Re-run the engine offline on what a bag recorded (no ROS needed).
 
 :func:`reconstruct` feeds one robot's engine exactly the inputs its fusion node used
-at each step - the measurements listed in each ``Estimate`` message, its own fusion
+at each step - the controls (odometry) and measurements listed in each ``Estimate`` message, its own fusion
 messages with the neighbours' acks, and the neighbours' messages it fused, in order -
 and returns the estimates it then computes, to compare with the recorded ones (replay
 equivalence). :func:`rerun` replays a whole team on the recorded measurements with
@@ -15,6 +15,7 @@ import numpy as np
 from .bagio import BagError
 from .measurements import MeasurementIndex
 from ..engine import FusionMessage
+from ..runtime.controls import recorded_controls
 from ..runtime.delivery import RecordedDelivery
 from ..runtime.robot import RobotRuntime
 from ..runtime.team import TeamDriver, TeamMember
@@ -155,7 +156,7 @@ def _reconstruct_run(bag, sc, robot, st, estimates, check):
             if k != agent.step + 1:
                 raise BagError("%s: estimate for step %d follows step %d; the bag is missing steps"
                                % (robot, k, agent.step))
-            agent.predict()
+            agent.predict(controls=recorded_controls(rec, agent.scope)[0])   # the odometry the node used
             ms = [m for _, m in _used(meas, rec, robot)]
             if ms:
                 agent.update(ms)
@@ -242,7 +243,8 @@ class _RecordedRobot(TeamMember):
             st, start, end, ests = self.runs[i]
             rt = RobotRuntime(self.sc, self.name, settings=st)
             idx = _measurement_index(self.bag, rt, self.name)
-            self.active = [rt, {rec.step: _used(idx, rec, self.name) for rec in ests}, i]
+            self.active = [rt, {rec.step: (_used(idx, rec, self.name), recorded_controls(rec, rt.scope))
+                                for rec in ests}, i]
 
     def close(self):
         """Finish the current run (its last step's record, its diagnostics)."""
@@ -258,9 +260,12 @@ class _RecordedRobot(TeamMember):
         self._switch(k)
         if self.active is None or self.active[0].agent.step >= k:
             return []
-        rt, meas = self.active[0], self.active[1]
-        for key, m in meas.get(k, []):
+        rt, inputs = self.active[0], self.active[1]
+        used, (controls, gaps) = inputs.get(k, ([], (None, ())))
+        for key, m in used:
             rt.queue_measurement(rt.step_time(k), key[0], key[1], m)
+        if controls:
+            rt.preset_controls(k, controls, gaps)
         msgs, _ = rt.tick(rt.step_time(k) + rt.latency)
         self.estimates += rt.take_finished()
         return msgs

@@ -59,6 +59,23 @@ holds their defaults and validates them (:func:`fgddf_ros.ros.params.node_settin
   ``/{robot}/fusion``) with R filled in; others count as ``unauthenticated``.
 * ``~frame_id`` (str, ``world``); ``~diagnostics_period`` (float s, 1.0).
 
+Control inputs (the nonlinear scenarios: a robot whose pose moves by a unicycle or bicycle, a
+target with a known motion; :mod:`fgddf_ros.runtime.controls`, docs/ros.md "Odometry and controls"):
+
+* ``~control_source`` (str, ``odometry``): ``odometry`` takes the robot's own odometry,
+  nav_msgs/Odometry on ``~odom_topic`` (str, ``odom``; on a Jackal ``/odometry/filtered`` from
+  robot_localization, or the velocity controller's ``odom``): ``twist.twist.linear.x`` and
+  ``angular.z`` with their twist covariance, by the header's stamp; ``twist`` takes velocity
+  commands, geometry_msgs/Twist on ``~cmd_vel_topic`` (str, ``cmd_vel``), stamped on arrival, with
+  noise ``~cmd_vel_std`` ([sigma_v, sigma_omega], [0.1, 0.1]).
+* a known-motion target's velocity: geometry_msgs/TwistStamped on ``<~twist_prefix>/<body>/twist``
+  (``~twist_prefix``: the scenario's ``vicon.topic_prefix``).
+
+A step is predicted with the mean of the samples stamped in it; with none (a gap), with zero
+velocity and a wide noise, counted ``controls/gap`` and reported WARN. A bad sample is counted
+``controls/rejected:<reason>`` and changes nothing. With ``~sensor_min_period`` the step also waits
+(up to ``t_k + latency``) for a sample stamped in ``(t_k - sensor_min_period, t_k]``.
+
 Clock. With ``/use_sim_time`` (``robot.launch use_sim_time:=true``) the node waits for
 the first ``/clock`` message before it looks at the time, so robots may be started before
 ``rosbag play --clock``.
@@ -88,7 +105,8 @@ import numpy as np
 import rospy
 import yaml
 import diagnostic_updater
-from geometry_msgs.msg import Point, PoseWithCovarianceStamped
+from geometry_msgs.msg import Point, PoseWithCovarianceStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
 from std_msgs.msg import String
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -103,7 +121,7 @@ from ..runtime.robot import RobotRuntime
 from ..runtime import health
 from ..runtime.health import HealthReport, RobotHealth
 from ..runtime.settings import DIGEST, fusion_digest, settings_mismatch
-from ..runtime import auth
+from ..runtime import auth, wire
 from . import connections, convert, params
 from .team_view import robot_color
 from .throttle import ReasonThrottle
@@ -122,12 +140,6 @@ class FusionNode:
 
     def __init__(self):
         sc, robot = params.common()
-        for v in sc.robots[robot].variables:
-            m = sc.specs[v].dynamics
-            if m.control_dim and not m.linear:
-                raise params.ParamError("parameter %s: variable %s needs a control input, which the ROS "
-                                        "node does not take (use the offline tools for this scenario)"
-                                        % (rospy.resolve_name("~scenario"), v.name))
         self.frame = params.get("frame_id", "world")
         key_file = params.get("team_key_file", "")
         try:
@@ -200,6 +212,7 @@ class FusionNode:
         # trims a read batch to queue_size); fusion messages and acks: one per step and link
         self.subs = [rospy.Subscriber("measurements", MeasurementMsg, self.on_measurement, queue_size=2000,
                                       buff_size=1 << 20)]
+        self.subs += self._control_subscribers(sc, robot)
         for nb in self.rt.neighbours:
             self.pub_fusion[nb] = rospy.Publisher("fusion/to_%s" % nb, FusionMsg, queue_size=10)
             self.pub_ack[nb] = rospy.Publisher("fusion/ack_to_%s" % nb, AckMsg, queue_size=10)
@@ -236,6 +249,57 @@ class FusionNode:
                       " dt %.3f, latency %.3f, late_margin %.3f, neighbours [%s]"
                       % (robot, sc.name, st.rule, st.conservative, st.success_prob, st.seed, start, sc.dt,
                          st.latency, st.late_margin, ", ".join(self.rt.neighbours)))
+
+    def _control_subscribers(self, sc, robot):
+        """Subscribers of the control inputs (docs/ros.md, "Odometry and controls"): the robot's
+        pose from its odometry (``~control_source`` ``odometry``: nav_msgs/Odometry on
+        ``~odom_topic``) or its velocity commands (``twist``: geometry_msgs/Twist on
+        ``~cmd_vel_topic``, stamped on arrival, noise ``~cmd_vel_std``); a known-motion target from
+        its motion-capture body's ``twist`` (geometry_msgs/TwistStamped on
+        ``<~twist_prefix>/<body>/twist``)."""
+        subs = []
+        poses = [(n, v) for n, (v, _, form) in self.rt.controlled.items() if form == "twist"]
+        if len(poses) > 1:
+            raise params.ParamError("parameter %s: robot %s has %d controlled poses (%s); the node takes one "
+                                    "odometry" % (rospy.resolve_name("~scenario"), robot, len(poses),
+                                                  ", ".join(n for n, _ in poses)))
+        source = params.get("control_source", "odometry")
+        if source not in ("odometry", "twist"):
+            raise params.ParamError("parameter %s = %r: expected odometry or twist"
+                                    % (rospy.resolve_name("~control_source"), source))
+        for name, v in poses:
+            if source == "odometry":
+                topic = params.get("odom_topic", "odom")
+                subs.append(rospy.Subscriber(topic, Odometry, self.on_control, queue_size=500,
+                                             callback_args=lambda m, n=name: wire.decode_odometry(m, robot, n)))
+            else:
+                topic = params.get("cmd_vel_topic", "cmd_vel")
+                std = params.get("cmd_vel_std", [0.1, 0.1])
+                try:
+                    std = [float(x) for x in std]
+                    ok = len(std) == 2 and all(np.isfinite(std)) and min(std) >= 0
+                except (TypeError, ValueError):
+                    ok = False
+                if not ok:
+                    raise params.ParamError("parameter %s = %r: expected [sigma_v, sigma_omega], two non-negative "
+                                            "numbers" % (rospy.resolve_name("~cmd_vel_std"), std))
+                subs.append(rospy.Subscriber(topic, Twist, self.on_control, queue_size=500,
+                                             callback_args=lambda m, n=name, std=std: wire.decode_command(
+                                                 m, robot, n, self.now(), std)))
+            rospy.loginfo("%s: control of %s from %s (%s)" % (robot, name, rospy.resolve_name(topic), source))
+        prefix = params.get("twist_prefix", sc.vicon.topic_prefix)
+        for name, (v, _, form) in self.rt.controlled.items():
+            if form != "velocity":
+                continue
+            body = sc.vicon.bodies.get(v)
+            if body is None:
+                raise params.ParamError("parameter %s: target %s moves by a known control, but vicon.bodies names "
+                                        "no motion-capture body for it (its velocity comes from <body>/twist)"
+                                        % (rospy.resolve_name("~scenario"), name))
+            topic = "%s/%s/twist" % (prefix, body)
+            subs.append(rospy.Subscriber(topic, TwistStamped, self.on_control, queue_size=500,
+                                         callback_args=lambda m, n=name: wire.decode_target_twist(m, robot, n)))
+        return subs
 
     def _settings_message(self):
         """What the ``settings`` topic carries: :attr:`settings` (:meth:`NodeSettings.to_dict`), the
@@ -335,6 +399,18 @@ class FusionNode:
         if status.startswith("rejected"):
             self.throttle.log("measurement " + status.split(":")[1].strip(),
                               "%s: measurement %s/%d %s (counted)" % (self.robot, m.source, m.seq, status))
+
+    def on_control(self, m, decode):
+        """A control sample (odometry, a command, a target's twist), decoded by ``decode``."""
+        rec = decode(m)
+        now = self.now()
+        with self.lock:
+            status = self.rt.on_control(rec, now=now if now > 0 else None)
+        if status == "queued":
+            self.wake.set()   # the step's inputs may be complete: the loop checks
+        elif status.startswith("rejected"):
+            self.throttle.log("control " + status.split(":")[1].strip(),
+                              "%s: control sample of %s %s (counted)" % (self.robot, rec.variable, status))
 
     def on_peer_settings(self, m, nb):
         """A neighbour's latched settings: compare what the whole team must share

@@ -216,10 +216,11 @@ class ControlIntake:
             c[2].add(v.name)
         return "queued"
 
-    def preset(self, k, controls):
+    def preset(self, k, controls, gaps=()):
         """Give step ``k`` its controls as they are, ``{Variable: Control}`` (replay of a record:
-        :meth:`take` returns them instead of the queue's; a missing variable falls back as a gap)."""
-        self.presets[int(k)] = dict(controls)
+        :meth:`take` returns them instead of the queue's; a missing variable falls back as a gap);
+        ``gaps``: the names of those that were the gap fallback when recorded (counted ``gap`` again)."""
+        self.presets[int(k)] = (dict(controls), set(gaps))
 
     def _in_window(self, stamp, k, window):
         # as the measurement intake's: a sample stamped exactly t_k - window is followed by one at t_k
@@ -258,14 +259,18 @@ class ControlIntake:
             else:   # of a step predicted without it (catching up after a stall): too late
                 self.counts["stale"] += 1
         self.pending = keep
-        given = self.presets.pop(k, None)
+        given, given_gaps = self.presets.pop(k, (None, ()))
         out = {}
         g = self.limits
         for name, (v, d, _) in self.controlled.items():
             got = window.get(v)
             if given is not None and v in given:
                 out[v] = given[v]
-                self.last_step[name] = k
+                if name in given_gaps:
+                    self.counts["gap"] += 1
+                    self.gaps.append(name)
+                else:
+                    self.last_step[name] = k
             elif given is None and got:
                 out[v] = Control(np.mean([p[2] for p in got], axis=0), np.mean([p[3] for p in got], axis=0))
                 self.last_step[name] = k
@@ -286,3 +291,14 @@ class ControlIntake:
         else:
             M = self.dynamics[v].from_twist(0.0, 0.0, M)[1]
         return Control(np.zeros(d), M)
+
+
+def recorded_controls(rec, scope):
+    """The controls an :class:`~.records.EstimateRecord` lists (:attr:`~.records.EstimateRecord.controls`)
+    as ``({Variable: Control}, gap names)``, variables resolved in ``scope`` by exact name; ``(None,
+    ())`` for a record without them (older bags, a robot without controlled variables)."""
+    if not rec.controls:
+        return None, ()
+    out = {scope.by_name(name): Control(np.asarray(u, dtype=float), np.asarray(M, dtype=float))
+           for name, u, M, _ in rec.controls}
+    return out, tuple(name for name, _, _, gap in rec.controls if gap)

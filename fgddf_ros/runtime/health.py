@@ -5,7 +5,8 @@ once per period, the robot's status and one per link, each a level (:data:`OK`, 
 :data:`ERROR`, the values of ``diagnostic_msgs/DiagnosticStatus``), a message and key/value
 pairs (docs/ros.md, "Diagnostics"). WARN for a link that fused nothing for more than
 :data:`QUIET_WARN` s, more than :data:`REJECTION_RATE_WARN` rejections of a link in a period,
-unauthenticated traffic, messages or measurements missing, positive acks after their step, a
+unauthenticated traffic, messages or measurements missing, steps predicted on the control
+gap fallback or control samples rejected (odometry), positive acks after their step, a
 neighbour whose settings differ; ERROR for a non-finite estimate and the trust errors below.
 
 :func:`trust_health` turns a runtime's diagnostics (:meth:`.robot.RobotRuntime.diagnostics`)
@@ -194,6 +195,7 @@ class RobotHealth:
               ("early_steps", d["early_steps"])]
         kv += [("catchup_ends/%s" % k, v) for k, v in (catchup_ends or {}).items()]
         kv += [("measurements/%s" % k, v) for k, v in sorted(d["measurements"].items())]
+        kv += [("controls/%s" % k, v) for k, v in sorted(d.get("controls", {}).items())]
         problems = self._problems(d, now, peer_mismatch)
         tvals, terrors, twarnings = trust_health(d, self.dt, self._trust)
         error = bool(terrors)
@@ -264,4 +266,12 @@ class RobotHealth:
         n = increase("measurements_missing", d["measurements"].get("missing", 0))
         if n > 0:
             out.append((None, "%d measurements missing (lost, or dropped by a full subscriber queue)" % n))
+        ctl = d.get("controls", {})
+        n = increase("control_gaps", ctl.get("gap", 0))
+        if n > 0:   # predicted on the zero-velocity fallback: the odometry stalled or was lost
+            out.append((None, "%d steps predicted without odometry (gap fallback)" % n))
+        n = increase("control_rejected", sum(v for k, v in ctl.items() if k.startswith("rejected:")))
+        if n > 0:
+            out.append((None, "%d control samples rejected (%s)" % (n, ", ".join(
+                "%s %d" % (k.split(":", 1)[1], v) for k, v in sorted(ctl.items()) if k.startswith("rejected:")))))
         return out

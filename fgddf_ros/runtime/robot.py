@@ -201,10 +201,10 @@ class RobotRuntime:
         ``"queued"``, ``"stale"`` or ``"rejected: <reason>: ..."`` (counted under the reason)."""
         return self.controls.offer(rec, self.agent.step, now)
 
-    def preset_controls(self, k, controls):
+    def preset_controls(self, k, controls, gaps=()):
         """Predict step ``k`` with ``controls`` (``{Variable: Control}``) as they are (replay of a
-        recorded step)."""
-        self.controls.preset(k, controls)
+        recorded step; ``gaps``: those that were the gap fallback)."""
+        self.controls.preset(k, controls, gaps)
 
     # -- ticks ----------------------------------------------------------------------------------
     def _new_record(self, k):

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..engine import FusionMessage, MessageError
 from ..engine.channel import MODE_NAMES, Header
+from .controls import ControlRecord
 from .records import Ack, EstimateRecord, MeasurementRecord
 
 
@@ -117,3 +118,35 @@ def decode_measurement(msg, robot):
     return MeasurementRecord(robot=robot, stamp=stamp_of(msg.header), source=msg.source, seq=int(msg.seq),
                              sensor=msg.sensor, variables=tuple(msg.variables), landmark=int(msg.landmark),
                              value=np.asarray(msg.value, dtype=float), cov=np.asarray(msg.covariance, dtype=float))
+
+
+#: twist covariance indices (6x6 row-major over x, y, z, rot x, rot y, rot z) of [v, omega]
+_TWIST_VW = (0, 5)
+
+
+def decode_odometry(msg, robot, variable):
+    """A ``nav_msgs/Odometry`` as the :class:`~.controls.ControlRecord` of ``variable`` (the robot's
+    pose): body velocities :math:`[v, \\omega]` = ``twist.twist.linear.x``, ``twist.twist.angular.z``
+    and their 2x2 block of ``twist.covariance`` (rows and columns 0 and 5), stamped with the header
+    (the intake validates them; a covariance of the wrong size gives an empty one: ``wrong_dims``)."""
+    t = msg.twist.twist
+    C = np.asarray(msg.twist.covariance, dtype=float)
+    cov = C.reshape(6, 6)[np.ix_(_TWIST_VW, _TWIST_VW)].ravel() if C.size == 36 else np.zeros(0)
+    return ControlRecord(robot, stamp_of(msg.header), "odometry", int(getattr(msg.header, "seq", 0)), variable,
+                         np.array([t.linear.x, t.angular.z], dtype=float), cov)
+
+
+def decode_command(msg, robot, variable, stamp, std):
+    """A velocity command (``geometry_msgs/Twist``, no header) as a :class:`~.controls.ControlRecord`
+    stamped ``stamp`` (its arrival on the node's clock) with covariance :math:`\\mathrm{diag}(\\sigma^2)`,
+    ``std`` = :math:`(\\sigma_v, \\sigma_\\omega)`: how far the robot follows its commands."""
+    return ControlRecord(robot, float(stamp), "command", 0, variable, np.array([msg.linear.x, msg.angular.z], dtype=float),
+                         np.diag(np.square(np.asarray(std, dtype=float))).ravel())
+
+
+def decode_target_twist(msg, robot, variable):
+    """A ``geometry_msgs/TwistStamped`` of a target's body (the motion capture's ``twist``) as the
+    known-velocity :class:`~.controls.ControlRecord` of ``variable``: ``twist.linear`` x and y, exact."""
+    t = msg.twist.linear
+    return ControlRecord(robot, stamp_of(msg.header), "twist", int(getattr(msg.header, "seq", 0)), variable,
+                         np.array([t.x, t.y], dtype=float), np.zeros(4))

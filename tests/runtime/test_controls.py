@@ -172,3 +172,33 @@ def test_a_linear_model_with_an_optional_input_is_not_controlled():
     sc = load_scenario(os.path.join(CONFIG, "hardware_2r5t.yaml"))
     ci = intake(sc)
     assert ci.controlled == {} and ci.take(1) == {} and ci.complete(1, 0.05) and not ci.counts
+
+
+def test_the_runtime_predicts_a_pose_with_its_odometry_as_a_covariance_form_ekf_and_records_it(unicycles):
+    """No measurement: the pose after one step is x1 = f(x0, u), P1 = F P0 F^T + G M G^T + Q with u, M the
+    mean of the step's samples (computed here by hand), and the record lists the control."""
+    from fgddf_ros.runtime.robot import RobotRuntime
+    rt = RobotRuntime(unicycles, "robot1", rule="isolated", start_time=T0)
+    r1 = unicycles.variable("r1")
+    samples = [((0.8, 0.3), np.diag([0.01, 0.02])), ((0.9, 0.1), np.diag([0.03, 0.02]))]
+    for i, (u, M) in enumerate(samples):
+        assert rt.on_control(rec(T0 + 0.04 + 0.05 * i, u, M.ravel(), seq=i), now=T0 + 0.1) == "queued"
+    rt.tick(T0 + DT + rt.latency)
+    rt.flush()
+    (out,) = [r for r in rt.take_finished() if r.step == 1]
+    sp = unicycles.specs[r1]
+    x0, P0 = np.asarray(sp.prior_mean, dtype=float), np.asarray(sp.prior_cov, dtype=float)
+    v, w = 0.85, 0.2
+    M = np.diag([0.02, 0.02])
+    th = x0[2]
+    x1 = x0 + DT * np.array([v * math.cos(th), v * math.sin(th), w])
+    F = np.array([[1, 0, -v * math.sin(th) * DT], [0, 1, v * math.cos(th) * DT], [0, 0, 1]])
+    G = np.array([[math.cos(th) * DT, 0], [math.sin(th) * DT, 0], [0, DT]])
+    P1 = F @ P0 @ F.T + G @ M @ G.T + np.asarray(sp.dynamics.Q)
+    s = out.block("r1")
+    assert np.allclose(out.mean[s], x1, atol=1e-12)
+    assert np.allclose(out.cov[s, s], P1, rtol=1e-10, atol=1e-12)
+    got = {c[0]: c for c in out.controls}
+    assert np.allclose(got["r1"][1], [v, w]) and np.allclose(got["r1"][2], M) and not got["r1"][3]
+    assert got["T1"][3] and got["T2"][3]   # the targets had no twist: the gap fallback, flagged
+    assert rt.diagnostics()["controls"] == {"accepted": 2, "gap": 2}
