@@ -139,7 +139,8 @@ def compare_to_centralized(bag, sc, truth=None, estimates=None):
     another rule, :func:`~fgddf_ros.analysis.replay.rerun`). The centralized filter is the bag's.
 
     Returns ``{robot: {"worst_direction_max", "worst_direction_median", "steps",
-    "rmse_to_centralized": {variable: ratio}}}``; raises :class:`NoCentralizedReference` when an
+    "rmse_to_centralized": {variable: ratio}, "target_rmse_to_centralized": ratio}}`` (the last pooled
+    over the robot's targets, as the Monte Carlo's); raises :class:`NoCentralizedReference` when an
     estimate lists a measurement the bag does not hold. ``truth``: a :class:`~fgddf_ros.analysis.truth.Truth` for the
     RMSE ratios (none computed without it).
     """
@@ -148,6 +149,7 @@ def compare_to_centralized(bag, sc, truth=None, estimates=None):
     estimates = bag.estimates if estimates is None else estimates
     for r in (r for r in sc.robots if estimates.get(r)):
         wd, sq_r, sq_c = [], {}, {}
+        targets = {v.name for v in sc.robots[r].variables if v.kind.value == "target"} if r in sc.robots else set()
         for e in estimates[r]:
             if e.step not in cen:
                 continue
@@ -172,4 +174,8 @@ def compare_to_centralized(bag, sc, truth=None, estimates=None):
                   "worst_direction_median": float(np.median(wd)) if wd else None,
                   "rmse_to_centralized": {n: float(np.sqrt(np.mean(sq_r[n]) / np.mean(sq_c[n])))
                                           for n in sq_r if np.mean(sq_c[n]) > 0}}
+        own = sum(float(np.sum(sq_r[n])) for n in sq_r if n in targets)
+        base = sum(float(np.sum(sq_c[n])) for n in sq_c if n in targets)
+        # pooled over the robot's targets, as the Monte Carlo's target_rmse_to_centralized
+        out[r]["target_rmse_to_centralized"] = float(np.sqrt(own / base)) if base > 0 else None
     return out

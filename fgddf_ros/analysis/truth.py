@@ -55,10 +55,13 @@ class Truth:
         return sorted(self.series)
 
     def lookup(self, sc, v):
-        """The series of target ``v``: by variable name, else by its motion-capture body; None if neither."""
+        """The series of target ``v``: by variable name, else by its motion-capture body (a robot's
+        pose: its robot's ``vicon_body``, the position only); None if neither."""
         if v.name in self.series:
             return self.series[v.name]
         body = sc.vicon.bodies.get(v)
+        if body is None and v.kind.value == "pose":
+            body = next((rb.vicon_body for rb in sc.robots.values() if v in rb.variables and rb.vicon_body), None)
         return self.series.get(body) if body is not None else None
 
     def at(self, sc, v, stamps):

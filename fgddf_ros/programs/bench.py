@@ -61,12 +61,17 @@ def bench_step(config, seeds, steps, conservative=None):
 
 def main(argv=None):
     p = argparse.ArgumentParser(prog="fgddf-bench", description=__doc__.split("\n")[0])
-    p.add_argument("what", nargs="?", default="all", choices=["step", "montecarlo", "scaling", "ros", "trust", "all"],
+    p.add_argument("what", nargs="?", default="all", choices=["step", "montecarlo", "scaling", "ros", "nonlinear", "trust",
+                                                         "all"],
                    help="step: one robot step; montecarlo: 50 runs x 200 steps x 3 rules on sim_10r12t; "
-                        "scaling: chains of 10-100 robots; ros: a chain of --ros-robots over ROS; trust: the CPU "
-                        "per message of the trust checks (trustbench.py); all (default)")
+                        "scaling: chains of 10-100 robots; ros: a chain of --ros-robots over ROS; nonlinear: the paper's "
+                        "nonlinear study (sim_5r6t, --nonlinear-rules) over ROS for its length against the offline "
+                        "Monte Carlo; trust: the CPU per message of the trust checks (trustbench.py); all (default)")
     p.add_argument("--ros-robots", type=int, default=10, help="ros: robots on the chain (default %(default)s)")
     p.add_argument("--ros-duration", type=float, default=60.0, help="ros: seconds of steps (default %(default)s)")
+    p.add_argument("--nonlinear-config", default=os.path.join(os.path.dirname(DEFAULT_CONFIG), "sim_5r6t.yaml"),
+                   help="nonlinear: scenario (default %(default)s)")
+    p.add_argument("--nonlinear-rules", default="hs_cf,hs_ci", help="nonlinear: rules (default %(default)s)")
     p.add_argument("--config", default=DEFAULT_CONFIG)
     p.add_argument("--runs", type=int, default=5, help="seeded runs (default %(default)s)")
     p.add_argument("--steps", type=int, default=400, help="steps per run (default %(default)s)")
@@ -102,6 +107,13 @@ def main(argv=None):
         res = ros_chain_bench(a.ros_robots, a.ros_duration, os.path.abspath("out/bench_ros"))
         if a.json:
             with open(os.path.splitext(a.json)[0] + "_ros.json", "w") as f:
+                json.dump(res, f, indent=2, sort_keys=True)
+    if a.what in ("nonlinear", "all"):
+        from .rosbench import nonlinear_bench
+        res = nonlinear_bench(a.nonlinear_config, [r for r in a.nonlinear_rules.split(",") if r],
+                              os.path.abspath("out/bench_nonlinear"))
+        if a.json:
+            with open(os.path.splitext(a.json)[0] + "_nonlinear.json", "w") as f:
                 json.dump(res, f, indent=2, sort_keys=True)
     return 0
 

@@ -175,3 +175,60 @@ def ros_chain_bench(n, duration, out):
     print("(goals: late steps <= 0.1 %%, first estimate p95 <= 0.5 dt = %.0f ms; delays: step time to the "
           "recorder's receipt; bag %s)" % (0.5 * dt * 1e3, bag))
     return res
+
+
+def nonlinear_bench(config, rules, out, seed=0, mc_runs=20, duration=None):
+    """The paper's nonlinear study over ROS (``make bench`` part ``nonlinear``): the team of ``config``
+    (default sim_5r6t: bicycle robots localising by range and bearing, odometry as control) runs for
+    the scenario's length per rule through :func:`~fgddf_ros.programs.experiment.run`; the figures:
+
+    * each robot's target RMSE against the centralized filter on the recorded measurements and
+      controls (:func:`~fgddf_ros.analysis.centralized.compare_to_centralized`, pooled over its
+      targets), beside the offline Monte Carlo's figure for the same rule (``mc_runs`` seeds from
+      ``seed``: the ROS run's truth is the Monte Carlo's run ``seed``; its measurement noise is the
+      Vicon nodes' own);
+    * the replay of every robot (:func:`~fgddf_ros.analysis.replay.check_replay`, largest scaled
+      difference);
+    * CPU per fusion node (:class:`CpuSampler`).
+    """
+    from . import experiment
+    from ..analysis.centralized import compare_to_centralized
+    from ..analysis.replay import check_replay
+    from ..analysis.truth import from_bag_data
+    from ..analysis.runkey import RunKey
+    from ..scenario.loader import load_scenario
+    from ..sim.montecarlo import CENTRAL, aggregate, run_once
+    sc = load_scenario(config)
+    duration = sc.steps * sc.dt if duration is None else duration
+    res = {"scenario": sc.name, "duration_s": duration, "rules": {}}
+    mc = [run_once(sc, s, [CENTRAL] + list(rules)) for s in range(seed, seed + mc_runs)]
+    summary = aggregate(sc, mc)
+    rows = []
+    for rule in rules:
+        cpu = CpuSampler()
+        sub = os.path.join(out, rule)
+        bag = experiment.run(config, sub, rule=rule, duration=duration, seed=seed, on_tick=cpu)
+        data = read_bag(bag)
+        cmp = compare_to_centralized(data, sc, truth=from_bag_data(data))
+        checks = check_replay(data, sc)
+        pct = cpu.percent()
+        rr = {}
+        for robot in sc.robots:
+            ros = cmp.get(robot, {}).get("target_rmse_to_centralized")
+            mcr = summary[RunKey(rule)]["robots"][robot].get("target_rmse_to_centralized")
+            rr[robot] = {"ros": ros, "montecarlo": mcr, "cpu_percent": pct.get(robot),
+                         "replay_scaled": checks[robot].scaled if robot in checks else None,
+                         "worst_direction_max": cmp.get(robot, {}).get("worst_direction_max"),
+                         "steps": cmp.get(robot, {}).get("steps")}
+            rows.append([rule, robot, "%.3f" % ros if ros else "-", "%.3f" % mcr if mcr else "-",
+                         "%+.1f %%" % (100.0 * (ros / mcr - 1.0)) if ros and mcr else "-",
+                         "%.4f" % rr[robot]["worst_direction_max"] if rr[robot]["worst_direction_max"] else "-",
+                         "%.2g" % rr[robot]["replay_scaled"] if rr[robot]["replay_scaled"] is not None else "-",
+                         "%.1f" % pct[robot] if robot in pct else "-"])
+        res["rules"][rule] = rr
+    print("\n== the nonlinear study over ROS: %s, %.0f s at %g Hz, one machine (%d cores); Monte Carlo %d runs"
+          % (sc.name, duration, 1.0 / sc.dt, os.cpu_count(), mc_runs))
+    print(text_table(["rule", "robot", "target RMSE / centralized (ROS)", "(Monte Carlo)", "ROS vs MC",
+                      "worst direction", "replay (scaled)", "CPU [%]"], rows))
+    print("(goals: ROS within 3 %% of the Monte Carlo's ratio; replay <= 1e-9; CPU <= 5 %% of a core per node)")
+    return res

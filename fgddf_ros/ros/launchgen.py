@@ -48,6 +48,8 @@ def record_topics(sc):
     out = []
     for r in sc.robots:
         out += ["/%s/%s" % (r, t) for t in ("measurements", "estimate", "estimate_local", "settings")]
+        if any(sc.specs[v].dynamics.control_dim and not sc.specs[v].dynamics.linear for v in sc.robots[r].variables):
+            out.append("/%s/odom" % r)   # its odometry (the controls the node used are in its estimates)
         for nb in sc.neighbours(r):
             out += ["/%s/fusion/to_%s" % (r, nb), "/%s/fusion/ack_to_%s" % (r, nb)]
     bodies = [sc.vicon.bodies[v] for v in sc.global_variables if v.kind is Kind.TARGET and v in sc.vicon.bodies]
