@@ -134,3 +134,45 @@ def test_the_status_policy_warns_per_link_and_per_period_and_a_non_finite_estima
     assert r.level == health.ERROR and r.message == ("step 20: non-finite estimate; settings of robot1 differ: "
                                                      "dt: theirs 0.2, here 0.1")
     assert r.link("robot1")[0] == health.WARN and dict(r.link("robot1")[2])["robot1/settings_mismatch"] == "dt"
+
+
+def test_steps_without_odometry_and_rejected_control_samples_warn_once_per_period():
+    """A unicycle robot (sim_5r6t with unicycles) whose odometry stops: the period with gaps is WARN and
+    says how many; a garbage sample is counted and named; a period with odometry again is OK."""
+    import yaml
+    from fgddf_ros.runtime.controls import ControlRecord
+    with open(os.path.join(CONFIG, "sim_5r6t.yaml")) as f:
+        raw = yaml.safe_load(f)
+    raw["models"]["robot"] = {"type": "unicycle", "Q": raw["models"]["robot"]["Q"]}
+    import tempfile
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as f:
+        yaml.safe_dump(raw, f)
+    sc = load_scenario(f.name)
+    os.unlink(f.name)
+    rt = RobotRuntime(sc, "robot1", rule="isolated")
+    pol = RobotHealth(sc.dt)
+
+    def odo(k, value=(0.5, 0.1)):
+        for name in ("r1", "T1", "T2"):
+            rt.on_control(ControlRecord("robot1", rt.step_time(k), "odometry", k, name, np.array(value),
+                                        np.zeros(4)), now=rt.step_time(k))
+
+    for k in (1, 2):
+        odo(k)
+        rt.tick(rt.step_time(k) + rt.latency)
+    first = pol.report(rt.diagnostics(), rt.step_time(2))
+    assert first.level == health.OK, first.message
+    for k in (3, 4, 5):   # odometry stopped
+        rt.tick(rt.step_time(k) + rt.latency)
+    r = pol.report(rt.diagnostics(), rt.step_time(5))
+    assert r.level == health.WARN and "9 steps predicted without odometry" in r.message
+    assert dict(r.values)["controls/gap"] == 9
+    odo(6, value=(float("nan"), 0.0))   # garbage: counted, named
+    odo(6)
+    rt.tick(rt.step_time(6) + rt.latency)
+    r = pol.report(rt.diagnostics(), rt.step_time(6))
+    assert r.level == health.WARN and "3 control samples rejected (non_finite 3)" in r.message
+    assert "without odometry" not in r.message
+    odo(7)
+    rt.tick(rt.step_time(7) + rt.latency)
+    assert pol.report(rt.diagnostics(), rt.step_time(7)).level == health.OK
