@@ -12,7 +12,7 @@ from conftest import ROOT
 PKG = os.path.join(ROOT, "fgddf_ros")
 LAYERS = ["engine", "scenario", "runtime", "analysis", "sim", "ros", "programs"]
 ROS_MODULES = {"rospy", "rosbag", "genpy", "rosgraph", "roslib", "roslaunch", "std_msgs", "geometry_msgs",
-               "diagnostic_msgs", "visualization_msgs"}
+               "diagnostic_msgs", "visualization_msgs", "nav_msgs"}
 
 
 def modules():

@@ -13,8 +13,8 @@ PY_DEBS=(python3-venv python3-numpy python3-scipy python3-yaml python3-matplotli
          python3-tqdm python3-pytest build-essential cmake)
 ROS_DEBS=(ros-core-dev python3-rospy python3-roslaunch python3-rosbag catkin python3-rostest
           python3-rosunit python3-rosgraph ros-message-generation ros-message-runtime
-          ros-std-msgs ros-geometry-msgs ros-visualization-msgs ros-diagnostic-msgs
-          python3-std-msgs python3-geometry-msgs python3-visualization-msgs
+          ros-std-msgs ros-geometry-msgs ros-visualization-msgs ros-diagnostic-msgs ros-nav-msgs
+          python3-std-msgs python3-geometry-msgs python3-visualization-msgs python3-nav-msgs
           python3-diagnostic-msgs python3-diagnostic-updater python3-genpy python3-genmsg rosbash
           catkin-tools catkin-lint)
 # Optional, for the multi-host test (network namespaces with packet loss), the live-view test
@@ -24,7 +24,7 @@ ROS_DEBS=(ros-core-dev python3-rospy python3-roslaunch python3-rosbag catkin pyt
 TEST_DEBS=(nftables iproute2 rviz xvfb x11-apps python3-distributed)
 # On a Jackal (ROS Noetic from packages.ros.org) these ROS packages provide the same:
 NOETIC_PKGS=(ros_comm rospy roslaunch rosbag rostest message_generation message_runtime
-             std_msgs geometry_msgs visualization_msgs diagnostic_msgs diagnostic_updater)
+             std_msgs geometry_msgs visualization_msgs diagnostic_msgs diagnostic_updater nav_msgs)
 # and these Ubuntu/packages.ros.org packages `catkin build` (the outer-workspace test) and
 # `catkin_lint` (make lint); installed where apt knows them, otherwise the test skips and the
 # lint says it did not run

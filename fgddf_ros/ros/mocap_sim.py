@@ -14,14 +14,31 @@ s, 0 = the next multiple of dt), ``~duration`` (float s, steps x dt of the scena
 ``~topic_prefix`` (scenario's). With ``truth.mocap_outliers.topic_prefix`` the confused poses are
 published there and the scenario's prefix carries the clean ones (one robot's motion capture
 goes wrong, the others' does not).
+
+Odometry and controls (:mod:`fgddf_ros.sim.odometry`), published right after the poses of step
+``k + 1`` and stamped ``t_{k+1}``, for the interval ``(t_k, t_{k+1}]``:
+
+- every robot whose pose variable has a bicycle or unicycle dynamics: ``/<robot>/odom``
+  (nav_msgs/Odometry, ``header.frame_id`` ``<robot>/odom``, ``child_frame_id``
+  ``<robot>/base_link``) with its body velocities ``twist.twist.linear.x`` = v and
+  ``twist.twist.angular.z`` = omega (a bicycle's ``v tan(phi) / L``), plus zero-mean Gaussian
+  noise of standard deviations ``truth.robots.odometry_std: [sigma_v, sigma_omega]`` (default
+  ``[0, 0]``); ``twist.covariance`` holds ``sigma_v^2`` at [0] and ``sigma_omega^2`` at [35],
+  0 elsewhere. ``pose`` is the pose dead-reckoned from the published velocities in the
+  ``<robot>/odom`` frame (the robot's pose at step 0); its covariance is left 0 (not estimated).
+- every ``controlled_position`` target: ``<topic_prefix>/<body>/twist``
+  (geometry_msgs/TwistStamped, frame ``vicon.frame_id``) with ``twist.linear.x, .y`` = its known
+  displacement of the step / dt (world frame, exact).
 """
 import math
 
 import rospy
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
 
 from ..engine.errors import FgddfError
 from ..sim.mocap import TRUTH_PREFIX, mocap_frames
+from ..sim.odometry import base_frame, odom_frame, odom_topic, simulated_odometry, twist_topic
 from ..sim.recording import simulate
 from . import convert, params
 
@@ -39,7 +56,9 @@ def main():
     except (params.ParamError, FgddfError) as e:
         params.fail(rospy.get_name(), e)
     steps = int(math.ceil(duration / sc.dt)) + 1
-    fr = mocap_frames(sc, simulate(sc, seed, steps=steps))
+    rec = simulate(sc, seed, steps=steps)
+    fr = mocap_frames(sc, rec)
+    odo = simulated_odometry(sc, rec)
     frame = sc.vicon.frame_id
     bodies = [b for b, _, _ in fr.targets] + [b for b, _ in fr.robots]
     pubs = {b: rospy.Publisher("%s/%s/pose" % (prefix, b), PoseStamped, queue_size=10) for b in bodies}
@@ -49,6 +68,9 @@ def main():
     alt_pubs = {b: rospy.Publisher("%s/%s/pose" % (alt, b), PoseStamped, queue_size=10) for b in bodies} if alt else {}
     truth_pubs = {b: rospy.Publisher("%s/%s/pose" % (TRUTH_PREFIX, b), PoseStamped, queue_size=10)
                   for b in bodies} if inject else {}
+    odom_pubs = [(o, rospy.Publisher(odom_topic(o.robot), Odometry, queue_size=10)) for o in odo.robots]
+    twist_pubs = [(tw, rospy.Publisher(twist_topic(prefix, tw.body), TwistStamped, queue_size=10))
+                  for tw in odo.targets]
     while rospy.get_rostime().to_sec() == 0 and not rospy.is_shutdown():
         rospy.sleep(0.01)
     if not start:
@@ -73,6 +95,11 @@ def main():
                 pubs[b].publish(_pose(t, frame, fr.published[b][k], yaw))
             if inject:
                 truth_pubs[b].publish(_pose(t, frame, fr.truth[b][k], yaw))
+        if 1 <= k <= odo.steps:   # the interval (t_{k-1}, t_k], stamped t_k with the poses of step k
+            for o, pub in odom_pubs:
+                pub.publish(_odometry(t, o, k - 1))
+            for tw, pub in twist_pubs:
+                pub.publish(_twist(t, frame, tw.velocity[k - 1]))
         k += 1
     rospy.loginfo("mocap simulator: done after %d steps" % k)
 
@@ -86,4 +113,27 @@ def _pose(t, frame, xy, yaw):
         msg.pose.orientation.w = 1.0
     else:
         msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    return msg
+
+
+def _odometry(t, o, i):
+    """Sample ``i`` of :class:`~fgddf_ros.sim.odometry.RobotOdometry` ``o`` as a Jackal's
+    nav_msgs/Odometry stamped ``t``: body velocities, their covariance, the dead-reckoned pose."""
+    msg = Odometry()
+    msg.header = convert.header(t, odom_frame(o.robot))
+    msg.child_frame_id = base_frame(o.robot)
+    x, y, yaw = (float(a) for a in o.pose[i + 1])
+    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
+    msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+    msg.twist.twist.linear.x = float(o.v[i])
+    msg.twist.twist.angular.z = float(o.omega[i])
+    msg.twist.covariance = o.covariance
+    return msg
+
+
+def _twist(t, frame, velocity):
+    """A TwistStamped stamped ``t`` with the world-frame ``velocity`` [vx, vy]."""
+    msg = TwistStamped()
+    msg.header = convert.header(t, frame)
+    msg.twist.linear.x, msg.twist.linear.y = float(velocity[0]), float(velocity[1])
     return msg

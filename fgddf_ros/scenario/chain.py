@@ -90,7 +90,7 @@ def chain_scenario(n_robots, seed=2024, name=None, **overrides):
 
 
 def _flow(x):
-    if isinstance(x, list):
+    if isinstance(x, (list, tuple)):
         return "[" + ", ".join(_flow(v) for v in x) + "]"
     if isinstance(x, dict):
         return "{" + ", ".join("%s: %s" % (k, _flow(v)) for k, v in x.items()) + "}"

@@ -517,7 +517,8 @@ def _truth(root):
                          steer_amplitude=rn.number("steer_amplitude", default=r.steer_amplitude, low=0.0),
                          steer_period=rn.number("steer_period", default=r.steer_period, low=0, low_open=True),
                          turn_rate_amplitude=rn.number("turn_rate_amplitude", default=r.turn_rate_amplitude,
-                                                       low=0.0))
+                                                       low=0.0),
+                         odometry_std=_odometry_std(rn, r.odometry_std))
     rn.done()
     on, o = _optional(node, "outliers"), MeasurementOutliers
     outliers = MeasurementOutliers(prob=on.number("prob", default=o.prob, low=0.0, high=1.0),
@@ -540,6 +541,21 @@ def _truth(root):
     mn.done()
     node.done()
     return TruthSettings(targets=targets, robots=robots, outliers=outliers, mocap_outliers=mocap)
+
+
+def _odometry_std(rn, default):
+    """``truth.robots.odometry_std``: ``[sigma_v, sigma_omega]``, two finite non-negative numbers."""
+    p = join(rn.path, "odometry_std")
+    value = rn.raw("odometry_std", default=list(default))
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ScenarioError(p, "expected a list [sigma_v, sigma_omega] of 2 numbers, got %r" % (value,))
+    for i, x in enumerate(value):
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            raise ScenarioError(join(p, i), "expected a number, got %r" % (x,))
+    a = vector(value, 2, p)
+    if (a < 0.0).any():
+        raise ScenarioError(p, "standard deviations must be non-negative, got %r" % (value,))
+    return float(a[0]), float(a[1])
 
 
 def _vicon(root, specs):

@@ -170,12 +170,18 @@ class TargetMotion:
 class RobotMotion:
     """``truth.robots:``: simulated robots drive at ``speed`` [m/s]; a bicycle with a sinusoidal
     steering angle of ``steer_amplitude`` [rad], a unicycle with a sinusoidal yaw rate of
-    ``turn_rate_amplitude`` [rad/s], both of period ``steer_period`` [s]."""
+    ``turn_rate_amplitude`` [rad/s], both of period ``steer_period`` [s].
+
+    ``odometry_std`` = ``[sigma_v, sigma_omega]`` [m/s, rad/s]: standard deviations of the
+    zero-mean Gaussian noise on the body velocities the mocap simulator publishes as each
+    robot's wheel odometry (:mod:`fgddf_ros.sim.odometry`); ``[0, 0]`` (default) is exact
+    odometry. It never moves the truth, which follows the exact control."""
 
     speed: float = 1.0
     steer_amplitude: float = 0.1
     steer_period: float = 20.0
     turn_rate_amplitude: float = 0.2
+    odometry_std: Tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,8 @@ from ..engine.errors import NotPositiveDefiniteError
 from ..engine.linalg import is_psd_spectrum
 
 #: stream indices spawned from a run's seed
-TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM, OUTLIER_STREAM, MISSING_STREAM, MOCAP_OUTLIER_STREAM = range(6)
+TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM, OUTLIER_STREAM, MISSING_STREAM, MOCAP_OUTLIER_STREAM, ODOMETRY_STREAM = \
+    range(7)
 
 
 def streams(seed):

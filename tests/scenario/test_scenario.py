@@ -170,3 +170,28 @@ def test_bad_yaml_and_missing_file(tmp_path):
     p.write_text("")
     with pytest.raises(ScenarioError, match="empty"):
         load_scenario(str(p))
+
+
+def test_odometry_std_defaults_to_exact_odometry_and_reads_two_numbers(raw):
+    assert load_scenario(copy.deepcopy(raw)).truth.robots.odometry_std == (0.0, 0.0)
+    raw.setdefault("truth", {}).setdefault("robots", {})["odometry_std"] = [0.05, 0.02]
+    assert load_scenario(copy.deepcopy(raw)).truth.robots.odometry_std == (0.05, 0.02)
+    raw["truth"]["robots"]["odometry_std"] = [0, 1]     # integers are numbers
+    assert load_scenario(raw).truth.robots.odometry_std == (0.0, 1.0)
+
+
+@pytest.mark.parametrize("value, path, words", [
+    ([-0.1, 0.02], "truth.robots.odometry_std", ["non-negative"]),
+    ([0.1, -1e-9], "truth.robots.odometry_std", ["non-negative"]),
+    ([0.1], "truth.robots.odometry_std", ["sigma_v, sigma_omega", "2 numbers"]),
+    ([0.1, 0.2, 0.3], "truth.robots.odometry_std", ["2 numbers"]),
+    (0.1, "truth.robots.odometry_std", ["sigma_v, sigma_omega"]),
+    ("0.1 0.2", "truth.robots.odometry_std", ["sigma_v, sigma_omega"]),
+    ([0.1, "x"], "truth.robots.odometry_std[1]", ["expected a number", "'x'"]),
+    ([True, 0.1], "truth.robots.odometry_std[0]", ["expected a number"]),
+    ([0.1, float("nan")], "truth.robots.odometry_std", ["finite"]),
+    ([float("inf"), 0.1], "truth.robots.odometry_std", ["finite"]),
+])
+def test_bad_odometry_std_names_the_key(raw, value, path, words):
+    raw.setdefault("truth", {}).setdefault("robots", {})["odometry_std"] = value
+    expect(raw, path, words)
