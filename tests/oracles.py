@@ -188,3 +188,124 @@ def aggregator_leaves(config, status_name):
                 out.append(path)
     walk(config["analyzers"], "")
     return out
+
+
+def _cov(spec, d):
+    c = np.asarray(spec, dtype=float)
+    return c * np.eye(d) if c.ndim == 0 else (np.diag(c) if c.ndim == 1 else c)
+
+
+def _wrap(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+class OracleEKF:
+    """Covariance-form iterated EKF over every variable of a nonlinear scenario (written from the
+    scenario's raw YAML): unicycle poses [x, y, theta] driven by given controls [v, omega] with their
+    covariance (x+ = x + v cos(th) dt, ..., P+ = F P F^T + G M G^T + Q), constant-velocity targets
+    [x, xd, y, yd], range-bearing measurements to known landmarks and to target positions. The update
+    relinearizes at the updated mean (Gauss-Newton) up to ``max_iterations`` times while the mean moves
+    more than ``tolerance``."""
+
+    def __init__(self, raw):
+        self.raw = raw
+        self.names = list(raw["variables"])
+        self.dt = float(raw["scenario"]["dt"])
+        dims, kinds = [], {}
+        for n in self.names:
+            spec = raw["variables"][n]
+            model = raw["models"][spec["dynamics"]] if isinstance(spec["dynamics"], str) else spec["dynamics"]
+            kinds[n] = model["type"]
+            dims.append({"unicycle": 3, "constant_velocity": 4}[model["type"]])
+        self.kind = kinds
+        self.off = dict(zip(self.names, np.cumsum([0] + dims[:-1])))
+        self.dim = dict(zip(self.names, dims))
+        N = sum(dims)
+        self.x, self.P, self.Q = np.zeros(N), np.zeros((N, N)), np.zeros((N, N))
+        for n in self.names:
+            spec = raw["variables"][n]
+            model = raw["models"][spec["dynamics"]] if isinstance(spec["dynamics"], str) else spec["dynamics"]
+            o, d = self.off[n], self.dim[n]
+            m = np.asarray(spec["prior"]["mean"], dtype=float)
+            self.x[o:o + d] = m if m.ndim else m * np.ones(d)
+            self.P[o:o + d, o:o + d] = _cov(spec["prior"]["cov"], d)
+            self.Q[o:o + d, o:o + d] = _cov(model["Q"], d)
+        flt = raw.get("filter", {})
+        self.max_iter, self.tol = int(flt.get("max_iterations", 1)), float(flt.get("tolerance", 1e-3))
+
+    def s(self, n):
+        return slice(self.off[n], self.off[n] + self.dim[n])
+
+    def predict(self, controls):
+        """``controls``: {pose name: (u (2,), M (2, 2))}; every unicycle pose needs one."""
+        dt, N = self.dt, self.x.size
+        F, G = np.eye(N), np.zeros((N, N))
+        x = self.x.copy()
+        for n in self.names:
+            o = self.off[n]
+            if self.kind[n] == "unicycle":
+                u, M = controls[n]
+                th = self.x[o + 2]
+                x[o:o + 3] = self.x[o:o + 3] + dt * np.array([u[0] * math.cos(th), u[0] * math.sin(th), u[1]])
+                x[o + 2] = _wrap(x[o + 2])
+                F[o, o + 2], F[o + 1, o + 2] = -u[0] * math.sin(th) * dt, u[0] * math.cos(th) * dt
+                Gu = np.array([[math.cos(th) * dt, 0.0], [math.sin(th) * dt, 0.0], [0.0, dt]])
+                G[o:o + 3, o:o + 3] = Gu @ np.asarray(M) @ Gu.T
+            else:
+                F[o:o + 4, o:o + 4] = [[1, dt, 0, 0], [0, 1, 0, 0], [0, 0, 1, dt], [0, 0, 0, 1]]
+                x[o:o + 4] = F[o:o + 4, o:o + 4] @ self.x[o:o + 4]
+        self.x, self.P = x, F @ self.P @ F.T + G + self.Q
+
+    def _h(self, x, meas):
+        """Stacked predicted measurements and Jacobian; ``meas``: list of (pose, point name or xy, z, R)."""
+        zs, Hs = [], []
+        for pose, point, z, R in meas:
+            o = self.off[pose]
+            px, py, th = x[o], x[o + 1], x[o + 2]
+            H = np.zeros((2, x.size))
+            if isinstance(point, str):
+                t = self.off[point]
+                qx, qy = x[t], x[t + 2]
+            else:
+                qx, qy = point
+            dx, dy = qx - px, qy - py
+            q = dx * dx + dy * dy
+            r = math.sqrt(q)
+            zs.append([r, math.atan2(dy, dx) - th])
+            H[0, o], H[0, o + 1] = -dx / r, -dy / r
+            H[1, o], H[1, o + 1], H[1, o + 2] = dy / q, -dx / q, -1.0
+            if isinstance(point, str):
+                H[0, t], H[0, t + 2] = dx / r, dy / r
+                H[1, t], H[1, t + 2] = -dy / q, dx / q
+            Hs.append(H)
+        return np.array(zs).ravel(), np.vstack(Hs)
+
+    def update(self, meas):
+        if not meas:
+            return
+        z = np.concatenate([np.asarray(m[2], dtype=float) for m in meas])
+        R = np.zeros((z.size, z.size))
+        for i, m in enumerate(meas):
+            R[2 * i:2 * i + 2, 2 * i:2 * i + 2] = m[3]
+        xbar, P = self.x, self.P
+        xi = xbar.copy()
+        for _ in range(self.max_iter):
+            h, H = self._h(xi, meas)
+            res = z - h
+            res[1::2] = _wrap(res[1::2])
+            S = H @ P @ H.T + R
+            K = np.linalg.solve(S, H @ P).T
+            new = xbar + K @ (res - H @ (xbar - xi))
+            moved = np.abs(new - xi).max()
+            xi = new
+            if moved <= self.tol:
+                break
+        h, H = self._h(xi, meas)
+        S = H @ P @ H.T + R
+        K = np.linalg.solve(S, H @ P).T
+        self.x = xi
+        for n in self.names:
+            if self.kind[n] == "unicycle":
+                self.x[self.off[n] + 2] = _wrap(self.x[self.off[n] + 2])
+        I_KH = np.eye(P.shape[0]) - K @ H
+        self.P = I_KH @ P @ I_KH.T + K @ R @ K.T
