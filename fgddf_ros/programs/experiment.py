@@ -82,14 +82,16 @@ def watch(managed, until):
 
 
 def run(config, out, rule=None, success_prob=None, duration=20.0, warmup=None, seed=0, bag=None,
-        clock_offsets=None, conservative=None, topics=None, on_tick=None, rviz=False):
+        clock_offsets=None, conservative=None, topics=None, on_tick=None, rviz=False, during=None):
     """Run the experiment of ``config`` over ROS; returns the bag path (see the module docstring).
 
     ``rule``, ``success_prob``, ``conservative``: None for the scenario's own.
 
     ``topics``: what to record (default: :func:`~fgddf_ros.ros.launchgen.record_topics`);
     ``on_tick(out, start, end)``: called about once a second while the launch runs (the bench reads
-    the nodes' CPU times through it)."""
+    the nodes' CPU times through it); ``during(env, start)``: called once, right after the launch
+    started, with the private master's environment and the start time (a test adds its own process
+    to the team's master this way)."""
     from ..ros import processes
     sc = load_scenario(config)
     out = os.path.abspath(out)
@@ -117,6 +119,8 @@ def run(config, out, rule=None, success_prob=None, duration=20.0, warmup=None, s
         if rviz:   # the operator's view (needs a display)
             args.update(rviz="true", rviz_config=os.path.join(out, "team_%s.rviz" % sc.name))
         launch = processes.roslaunch(launch_file, args, env, os.path.join(out, "roslaunch.log"))
+        if during is not None:
+            during(env, start)
         end = start + duration + 1.5
         total = int(math.ceil(end - time.time())) + 1
         for _ in progress(range(total), total, "experiment"):
