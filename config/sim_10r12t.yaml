@@ -47,7 +47,8 @@ variables:
 
 # Sensors: range_bearing_landmarks (known landmarks in a 200 m square, the 4 nearest to the
 # robot's start) and range_bearing_target to each of its targets; R = diag(range var [m^2],
-# bearing var [rad^2]), here 0.3 m and 2 deg standard deviation.
+# bearing var [rad^2]), here 0.3 m and 2 deg standard deviation. Optional max_range [m] on
+# either: a point further than this is not measured (default unlimited, as here).
 robots:
   robot1:
     variables: [r1, T1, T2]

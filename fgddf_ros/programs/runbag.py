@@ -57,13 +57,20 @@ def team_bodies(sc):
         body it is; ``robots`` those whose Vicon node subscribes to it.
     """
     out = {}
+
+    def add(body, name, robot):
+        robots = out.setdefault(body, (name, []))[1]
+        if robot not in robots:
+            robots.append(robot)
+
     for rname, rb in sc.robots.items():
         for sensor in rb.sensors:
-            if sensor.kind == "biased_position":
-                t = sensor.models[0].variables[0]
-                out.setdefault(sc.vicon.bodies[t], (t.name, []))[1].append(rname)
-            elif sensor.kind == "bias" and rb.vicon_body:
-                out.setdefault(rb.vicon_body, (rname, []))[1].append(rname)
+            if sensor.kind in ("biased_position", "range_bearing_target"):
+                m = sensor.models[0]
+                t = m.variables[0] if sensor.kind == "biased_position" else m.target
+                add(sc.vicon.bodies[t], t.name, rname)
+            if sensor.kind in ("bias", "range_bearing_landmarks", "range_bearing_target") and rb.vicon_body:
+                add(rb.vicon_body, rname, rname)
     return out
 
 
@@ -102,7 +109,9 @@ def playback(sc, mapping, bag_topics, bag_name="the bag"):
     for body, (name, robots) in sorted(team_bodies(sc).items()):
         src = "%s/%s/pose" % (prefix, mapping.get(body, body))
         if src not in bag_topics:
-            what = ("%s's own body, for its bias measurements" % name if name in sc.robots else
+            what = ("%s's own body, for its %s measurements" % (
+                        name, "bias" if any(x.kind == "bias" for x in sc.robots[name].sensors) else "range-bearing")
+                    if name in sc.robots else
                     "target %s, measured by %s" % (name, ", ".join(robots)))
             how = ("given by --bodies" if mapping.get(body, body) != body else
                    "--bodies %s=BODY names it in the bag" % name)

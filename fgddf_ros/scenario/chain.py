@@ -126,7 +126,8 @@ def write_yaml(d, path):
         L.append("  %s: %s" % (k, _flow(v)))
     L += ["", "# Sensors: range_bearing_landmarks (known landmarks in a 200 m square, the 4 nearest to the",
           "# robot's start) and range_bearing_target to each of its targets; R = diag(range var [m^2],",
-          "# bearing var [rad^2]), here 0.3 m and 2 deg standard deviation.", "robots:"]
+          "# bearing var [rad^2]), here 0.3 m and 2 deg standard deviation. Optional max_range [m] on",
+          "# either: a point further than this is not measured (default unlimited, as here).", "robots:"]
     for k, r in d["robots"].items():
         L.append("  %s:" % k)
         L.append("    variables: %s" % _flow(r["variables"]))

@@ -6,6 +6,7 @@ variables each estimates, its sensors), the network (links, message success
 probability), the fusion settings and how the truth is simulated. Errors name the
 key path: ``robots.robot2.variables[1]: unknown variable 'T9'``.
 """
+import math
 import os
 
 import numpy as np
@@ -22,12 +23,26 @@ from .spec import (DYNAMICS_TYPES, SENSOR_TYPES, FilterSettings, FusionSettings,
 from .yaml_nodes import Node, ScenarioError, join, matrix, vector
 
 class Sensor:
-    """A configured sensor of one robot: its measurement models and settings."""
+    """A configured sensor of one robot: its measurement models and settings.
 
-    def __init__(self, kind, models, path):
+    Attributes
+    ----------
+    kind : str
+        A key of :data:`~.spec.SENSOR_TYPES`.
+    models : list of MeasurementModel
+        One per landmark for ``range_bearing_landmarks``, else one.
+    path : str
+        Its key path in the scenario (``robots.robot1.sensors[2]``).
+    max_range : float
+        Sensing range [m] of a range-bearing sensor (``max_range``): a point further than this
+        from the robot is not measured. ``math.inf`` (the default) sees everything.
+    """
+
+    def __init__(self, kind, models, path, max_range=math.inf):
         self.kind = kind
         self.models = models
         self.path = path
+        self.max_range = float(max_range)
 
     def __repr__(self):
         return "Sensor(%s, %d models)" % (self.kind, len(self.models))
@@ -310,8 +325,13 @@ def _sensor(specs, robot, node):
         R = matrix(node.raw("R", required=True), 2, join(node.path, "R"))
         models.append(RangeBearing(p, R, target=t, target_xy=specs[t].position,
                                    name="%s %s" % (label, t.name)))
+    max_range = math.inf
+    if kind in ("range_bearing_landmarks", "range_bearing_target"):
+        # leave the key out for an unlimited range (a number must be finite)
+        v = node.number("max_range", low=0, low_open=True)
+        max_range = math.inf if v is None else v
     node.done()
-    return Sensor(kind, models, node.path)
+    return Sensor(kind, models, node.path, max_range)
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):

@@ -11,6 +11,7 @@ import numpy as np
 from ..engine import Kind, Measurement, wrap_angle
 from ..engine.errors import NotPositiveDefiniteError
 from ..engine.linalg import is_psd_spectrum
+from .relative import within_range
 
 #: stream indices spawned from a run's seed
 TRUTH_STREAM, MEASUREMENT_STREAM, DROP_STREAM, OUTLIER_STREAM, MISSING_STREAM, MOCAP_OUTLIER_STREAM = range(6)
@@ -36,7 +37,8 @@ class Recording:
     controls : list of dict Variable -> ndarray
         ``controls[k]`` moves the state from step k to k + 1 (known to the filters).
     measurements : dict robot -> list of list of Measurement
-        ``measurements[robot][k - 1]`` are the robot's measurements at step k.
+        ``measurements[robot][k - 1]`` are the robot's measurements at step k (one per model, except
+        range-bearing ones out of their sensor's ``max_range``).
     """
 
     def __init__(self, scenario, seed, truth, controls, measurements, outliers=0):
@@ -120,6 +122,14 @@ def _chol_psd(Q, what="process noise"):
     return (V * np.sqrt(w)) @ V.T
 
 
+def _sensed(sc, model, truth, k, max_range):
+    """True if the point a range-bearing ``model`` observes is within ``max_range`` of its pose at
+    step ``k`` of ``truth`` (:func:`~fgddf_ros.sim.relative.within_range`)."""
+    pose = truth[model.pose][k]
+    target_xy = None if model.target is None else truth[model.target][k][list(model.target_xy)]
+    return within_range(model, pose, max_range, target_xy)
+
+
 def simulate(sc, seed, steps=None):
     """Simulate truth, controls and measurements of one run of scenario ``sc``.
 
@@ -130,6 +140,13 @@ def simulate(sc, seed, steps=None):
         Run seed; the same seed gives the same recording.
     steps : int, optional
         Run length (default: the scenario's ``steps``).
+
+    Notes
+    -----
+    A range-bearing measurement whose true range exceeds its sensor's ``max_range`` is not in the
+    recording; its noise is drawn all the same, so the other measurements of a seed do not depend
+    on the sensing range (and with the default, unlimited, nothing is dropped). A step's list
+    then holds fewer measurements than the robot has models.
     """
     steps = sc.steps if steps is None else int(steps)
     rng_t, rng_m, _ = streams(seed)
@@ -196,10 +213,14 @@ def simulate(sc, seed, steps=None):
         per_step = []
         models = robot.models
         chol = [np.linalg.cholesky(m.R) for m in models]
+        # a range-bearing sensor's sensing range (max_range, default unlimited)
+        reach = [s.max_range for s in robot.sensors for _ in s.models]
         for k in range(1, steps + 1):
             zs = []
-            for m, L in zip(models, chol):
+            for m, L, max_range in zip(models, chol, reach):
                 z = m.h([truth[v][k] for v in m.variables]) + L.dot(rng_m.standard_normal(m.dim))
+                if not math.isinf(max_range) and not _sensed(sc, m, truth, k, max_range):
+                    continue   # out of range: the noise is drawn anyway, so every other draw is unchanged
                 for i in m.angle_indices:
                     z[i] = wrap_angle(z[i])
                 if rng_o is not None and m.linear and m.dim == 2 and rng_o.random() < out.prob:
