@@ -169,7 +169,8 @@ def test_range_bearing_measurements_equal_the_oracle_from_the_published_poses(ru
             assert m.landmark == -1
             px, py = t1[st].pose.position.x, t1[st].pose.position.y
             index = 4
-        assert models[index].name == (landmarks[m.landmark].name if index < 4 else "robot1/range_bearing_target T1")
+        # the model index of the noise: robot1's models in sensor order (4 landmarks, then T1, T2)
+        assert models[index] is (landmarks[index] if index < 4 else sc.robots["robot1"].sensors[1].models[0])
         np.testing.assert_array_equal(np.reshape(m.covariance, (2, 2)), R)
         dx, dy = px - x, py - y
         v = noise(R, index, st // 10 ** 9, st % 10 ** 9)
