@@ -71,6 +71,9 @@ def test_the_robots_predict_with_the_simulators_odometry_and_the_garbage_is_coun
         ests = data.estimates[ro.robot]
         compared = gaps = 0
         for e in ests:
+            if e.step == data.settings[ro.robot].start_step:   # the prior: nothing predicted
+                assert e.controls == []
+                continue
             ctl = {c[0]: c for c in e.controls}
             name, u, M, gap = ctl[ro.variable.name]
             j = e.step - 1   # the sample of interval (t_{k-1}, t_k] is stamped t_k
@@ -150,13 +153,29 @@ def test_the_centralized_reference_is_the_oracle_ekf_on_the_recorded_inputs(jack
     assert worst_mean < 0.05 and worst_cov < 0.02, (worst_mean, worst_cov)
 
 
-def test_each_robot_is_conservative_and_close_to_the_centralized_filter(jackal):
+def test_each_robot_is_within_the_centralized_filter_as_the_same_team_offline(jackal):
+    """Against the centralized filter, a robot of an extended (linearizing) team can claim a little more
+    than the centralized filter in some direction: each linearizes at its own estimate, the centralized
+    filter at a better one (docs/conservative.md, "Nonlinear teams"). The ROS layer adds nothing to
+    that: the worst direction over ROS is the one of the same team re-run offline on the same inputs
+    (``fgddf run`` on the bag, an ideal network), the typical step is within 1 % of it, and the RMSE is
+    close to the centralized filter's."""
+    from fgddf_ros.analysis.replay import rerun
     sc, data = jackal
-    res = compare_to_centralized(data, sc, truth=from_bag_data(data))
+    truth = from_bag_data(data)
+    res = compare_to_centralized(data, sc, truth=truth)
+    offline = compare_to_centralized(data, sc, truth=truth, estimates=rerun(data, sc)[0])
+    # the offline team fuses every message within its step; over ROS one may come late on a loaded machine
+    not_fused = [(s, a.step, a.reason) for (_, s), acks in data.acks.items() for a in acks if not a.fused]
+    print("messages not fused over ROS:", not_fused[:10])
     for r, d in res.items():
-        print(r, "worst direction %.4f (median %.4f), target RMSE / centralized %.3f, per variable %s"
-              % (d["worst_direction_max"], d["worst_direction_median"], d["target_rmse_to_centralized"],
-                 {k: round(v, 3) for k, v in d["rmse_to_centralized"].items()}))
+        print(r, "worst direction %.4f (median %.5f; offline %.4f), target RMSE / centralized %.3f, per variable %s"
+              % (d["worst_direction_max"], d["worst_direction_median"], offline[r]["worst_direction_max"],
+                 d["target_rmse_to_centralized"], {k: round(v, 3) for k, v in d["rmse_to_centralized"].items()}))
         assert d["steps"] >= 150
-        assert d["worst_direction_max"] <= 1.0 + 1e-6, (r, d["worst_direction_max"])
-        assert d["target_rmse_to_centralized"] <= 1.5, (r, d)
+        if not not_fused:
+            assert d["worst_direction_max"] <= offline[r]["worst_direction_max"] * (1 + 1e-6), (r, d, offline[r])
+        # loose: the extended filters' own over-confidence (measured 1.008-1.09 at most, medians <= 1.0015)
+        assert d["worst_direction_median"] <= 1.01, (r, d)
+        assert d["worst_direction_max"] <= 1.15, (r, d)
+        assert d["target_rmse_to_centralized"] <= 1.2, (r, d)
