@@ -52,18 +52,21 @@ variables:
 robots:
   robot1:
     variables: [r1, T1, T2]
+    vicon_body: jackal1         # its motion-capture body (over ROS: its pose for the range-bearing measurements)
     sensors:
       - {type: range_bearing_landmarks, pose: r1, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [35.17, -57.14], [-38.11, 59.89], [-28.07, -66.08]]}
       - {type: range_bearing_target, pose: r1, target: T1, R: [0.09, 0.0012]}
       - {type: range_bearing_target, pose: r1, target: T2, R: [0.09, 0.0012]}
   robot2:
     variables: [r2, T2, T3]
+    vicon_body: jackal2
     sensors:
       - {type: range_bearing_landmarks, pose: r2, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [35.17, -57.14], [-28.07, -66.08], [-38.11, 59.89]]}
       - {type: range_bearing_target, pose: r2, target: T2, R: [0.09, 0.0012]}
       - {type: range_bearing_target, pose: r2, target: T3, R: [0.09, 0.0012]}
   robot3:
     variables: [r3, T3, T4, T5]
+    vicon_body: jackal3
     sensors:
       - {type: range_bearing_landmarks, pose: r3, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [-38.11, 59.89], [-78.92, 13.15], [35.17, -57.14]]}
       - {type: range_bearing_target, pose: r3, target: T3, R: [0.09, 0.0012]}
@@ -71,18 +74,21 @@ robots:
       - {type: range_bearing_target, pose: r3, target: T5, R: [0.09, 0.0012]}
   robot4:
     variables: [r4, T4, T5]
+    vicon_body: jackal4
     sensors:
       - {type: range_bearing_landmarks, pose: r4, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [-38.11, 59.89], [35.17, -57.14], [-78.92, 13.15]]}
       - {type: range_bearing_target, pose: r4, target: T4, R: [0.09, 0.0012]}
       - {type: range_bearing_target, pose: r4, target: T5, R: [0.09, 0.0012]}
   robot5:
     variables: [r5, T5, T6]
+    vicon_body: jackal5
     sensors:
       - {type: range_bearing_landmarks, pose: r5, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [-28.07, -66.08], [35.17, -57.14], [-38.11, 59.89]]}
       - {type: range_bearing_target, pose: r5, target: T5, R: [0.09, 0.0012]}
       - {type: range_bearing_target, pose: r5, target: T6, R: [0.09, 0.0012]}
   robot6:
     variables: [r6, T6, T7, T8]
+    vicon_body: jackal6
     sensors:
       - {type: range_bearing_landmarks, pose: r6, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [-38.11, 59.89], [-78.92, 13.15], [35.17, -57.14]]}
       - {type: range_bearing_target, pose: r6, target: T6, R: [0.09, 0.0012]}
@@ -90,6 +96,7 @@ robots:
       - {type: range_bearing_target, pose: r6, target: T8, R: [0.09, 0.0012]}
   robot7:
     variables: [r7, T7, T8, T9]
+    vicon_body: jackal7
     sensors:
       - {type: range_bearing_landmarks, pose: r7, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [35.17, -57.14], [-28.07, -66.08], [-38.11, 59.89]]}
       - {type: range_bearing_target, pose: r7, target: T7, R: [0.09, 0.0012]}
@@ -97,18 +104,21 @@ robots:
       - {type: range_bearing_target, pose: r7, target: T9, R: [0.09, 0.0012]}
   robot8:
     variables: [r8, T9, T10]
+    vicon_body: jackal8
     sensors:
       - {type: range_bearing_landmarks, pose: r8, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [35.17, -57.14], [-38.11, 59.89], [-28.07, -66.08]]}
       - {type: range_bearing_target, pose: r8, target: T9, R: [0.09, 0.0012]}
       - {type: range_bearing_target, pose: r8, target: T10, R: [0.09, 0.0012]}
   robot9:
     variables: [r9, T10, T11]
+    vicon_body: jackal9
     sensors:
       - {type: range_bearing_landmarks, pose: r9, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [-28.07, -66.08], [35.17, -57.14], [-38.11, 59.89]]}
       - {type: range_bearing_target, pose: r9, target: T10, R: [0.09, 0.0012]}
       - {type: range_bearing_target, pose: r9, target: T11, R: [0.09, 0.0012]}
   robot10:
     variables: [r10, T11, T12]
+    vicon_body: jackal10
     sensors:
       - {type: range_bearing_landmarks, pose: r10, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [35.17, -57.14], [-28.07, -66.08], [-38.11, 59.89]]}
       - {type: range_bearing_target, pose: r10, target: T11, R: [0.09, 0.0012]}

@@ -41,18 +41,21 @@ variables:
 robots:
   robot1:
     variables: [r1, T1, T2]
+    vicon_body: jackal1         # its motion-capture body (over ROS: its pose for the range-bearing measurements)
     sensors:
       - {type: range_bearing_landmarks, pose: r1, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [35.17, -57.14], [-38.11, 59.89], [-28.07, -66.08]]}
       - {type: range_bearing_target, pose: r1, target: T1, R: [0.09, 0.0012]}
       - {type: range_bearing_target, pose: r1, target: T2, R: [0.09, 0.0012]}
   robot2:
     variables: [r2, T2, T3]
+    vicon_body: jackal2
     sensors:
       - {type: range_bearing_landmarks, pose: r2, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [35.17, -57.14], [-28.07, -66.08], [-38.11, 59.89]]}
       - {type: range_bearing_target, pose: r2, target: T2, R: [0.09, 0.0012]}
       - {type: range_bearing_target, pose: r2, target: T3, R: [0.09, 0.0012]}
   robot3:
     variables: [r3, T3, T4, T5]
+    vicon_body: jackal3
     sensors:
       - {type: range_bearing_landmarks, pose: r3, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [-38.11, 59.89], [-78.92, 13.15], [35.17, -57.14]]}
       - {type: range_bearing_target, pose: r3, target: T3, R: [0.09, 0.0012]}
@@ -60,12 +63,14 @@ robots:
       - {type: range_bearing_target, pose: r3, target: T5, R: [0.09, 0.0012]}
   robot4:
     variables: [r4, T4, T5]
+    vicon_body: jackal4
     sensors:
       - {type: range_bearing_landmarks, pose: r4, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [-38.11, 59.89], [35.17, -57.14], [-78.92, 13.15]]}
       - {type: range_bearing_target, pose: r4, target: T4, R: [0.09, 0.0012]}
       - {type: range_bearing_target, pose: r4, target: T5, R: [0.09, 0.0012]}
   robot5:
     variables: [r5, T5, T6]
+    vicon_body: jackal5
     sensors:
       - {type: range_bearing_landmarks, pose: r5, R: [0.09, 0.0012], landmarks: [[17.75, 23.36], [-28.07, -66.08], [35.17, -57.14], [-38.11, 59.89]]}
       - {type: range_bearing_target, pose: r5, target: T5, R: [0.09, 0.0012]}

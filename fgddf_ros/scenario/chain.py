@@ -72,7 +72,8 @@ def chain_scenario(n_robots, seed=2024, name=None, **overrides):
                     "landmarks": near[:p["landmarks_per_robot"]]}]
         sensors += [{"type": "range_bearing_target", "pose": "r%d" % i, "target": "T%d" % t,
                      "R": list(p["R_target"])} for t in targets]
-        robots["robot%d" % i] = {"variables": ["r%d" % i] + ["T%d" % t for t in targets], "sensors": sensors}
+        robots["robot%d" % i] = {"variables": ["r%d" % i] + ["T%d" % t for t in targets],
+                                 "vicon_body": "jackal%d" % i, "sensors": sensors}
     return {
         "scenario": {"name": name or "chain_%dr%dt" % (n_robots, n_t), "dt": p["dt"], "steps": p["steps"],
                      "description": "%d-robot chain, %d targets (paper Section IV-A)" % (n_robots, n_t)},
@@ -131,6 +132,8 @@ def write_yaml(d, path):
     for k, r in d["robots"].items():
         L.append("  %s:" % k)
         L.append("    variables: %s" % _flow(r["variables"]))
+        L.append("    vicon_body: %s%s" % (r["vicon_body"], "         # its motion-capture body (over ROS: its pose for "
+                                                     "the range-bearing measurements)" if k == "robot1" else ""))
         L.append("    sensors:")
         for sdef in r["sensors"]:
             L.append("      - %s" % _flow(sdef))

@@ -109,12 +109,13 @@ def test_robots_with_a_pose_move_with_their_truth_and_a_target_near_one_is_confu
 
 
 def test_marker_confusions_need_a_robot_body(tmp_path):
-    """sim_5r6t has no motion-capture bodies for its robots: with mocap_outliers on, no target is
+    """sim_5r6t without motion-capture bodies for its robots: with mocap_outliers on, no target is
     confused (nothing to confuse it with), and every published pose is the truth."""
     import yaml
     with open(os.path.join(CONFIG, "sim_5r6t.yaml")) as f:
         raw = yaml.safe_load(f)
-    assert not any(rb.get("vicon_body") for rb in raw["robots"].values())
+    for rb in raw["robots"].values():
+        rb.pop("vicon_body", None)
     raw.setdefault("truth", {})["mocap_outliers"] = {"radius": 3.0, "prob": 1.0}
     p = tmp_path / "nobodies.yaml"
     p.write_text(yaml.safe_dump(raw))
