@@ -202,7 +202,7 @@ def nonlinear_bench(config, rules, out, seed=0, mc_runs=20, duration=None):
     duration = sc.steps * sc.dt if duration is None else duration
     res = {"scenario": sc.name, "duration_s": duration, "rules": {}}
     mc = [run_once(sc, s, [CENTRAL] + list(rules)) for s in range(seed, seed + mc_runs)]
-    summary = aggregate(sc, mc)
+    summary, same = aggregate(sc, mc), aggregate(sc, mc[:1])   # all runs; the run of the ROS run's seed
     rows = []
     for rule in rules:
         cpu = CpuSampler()
@@ -216,12 +216,14 @@ def nonlinear_bench(config, rules, out, seed=0, mc_runs=20, duration=None):
         for robot in sc.robots:
             ros = cmp.get(robot, {}).get("target_rmse_to_centralized")
             mcr = summary[RunKey(rule)]["robots"][robot].get("target_rmse_to_centralized")
-            rr[robot] = {"ros": ros, "montecarlo": mcr, "cpu_percent": pct.get(robot),
+            mc1 = same[RunKey(rule)]["robots"][robot].get("target_rmse_to_centralized")
+            rr[robot] = {"ros": ros, "montecarlo": mcr, "montecarlo_same_seed": mc1, "cpu_percent": pct.get(robot),
                          "replay_scaled": checks[robot].scaled if robot in checks else None,
                          "worst_direction_max": cmp.get(robot, {}).get("worst_direction_max"),
                          "steps": cmp.get(robot, {}).get("steps")}
             rows.append([rule, robot, "%.3f" % ros if ros else "-", "%.3f" % mcr if mcr else "-",
                          "%+.1f %%" % (100.0 * (ros / mcr - 1.0)) if ros and mcr else "-",
+                         "%.3f (%+.1f %%)" % (mc1, 100.0 * (ros / mc1 - 1.0)) if ros and mc1 else "-",
                          "%.4f" % rr[robot]["worst_direction_max"] if rr[robot]["worst_direction_max"] else "-",
                          "%.2g" % rr[robot]["replay_scaled"] if rr[robot]["replay_scaled"] is not None else "-",
                          "%.1f" % pct[robot] if robot in pct else "-"])
@@ -229,6 +231,8 @@ def nonlinear_bench(config, rules, out, seed=0, mc_runs=20, duration=None):
     print("\n== the nonlinear study over ROS: %s, %.0f s at %g Hz, one machine (%d cores); Monte Carlo %d runs"
           % (sc.name, duration, 1.0 / sc.dt, os.cpu_count(), mc_runs))
     print(text_table(["rule", "robot", "target RMSE / centralized (ROS)", "(Monte Carlo)", "ROS vs MC",
-                      "worst direction", "replay (scaled)", "CPU [%]"], rows))
-    print("(goals: ROS within 3 %% of the Monte Carlo's ratio; replay <= 1e-9; CPU <= 5 %% of a core per node)")
+                      "MC seed %d (ROS vs it)" % seed, "worst direction", "replay (scaled)", "CPU [%]"], rows))
+    print("(goals: ROS within 3 % of the Monte Carlo's ratio; replay <= 1e-9; CPU <= 5 % of a core per node. The ROS "
+          "run's truth is the Monte Carlo's run %d, its measurement noise the Vicon nodes' own; worst direction: "
+          "against the centralized filter on the recorded inputs)" % seed)
     return res
