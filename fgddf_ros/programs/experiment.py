@@ -151,7 +151,10 @@ def run_and_evaluate(a):
               "[rule:=hs_ci success_prob:=0.5 ...]\n(T: the ROS time of step 0, a multiple of dt = %g s a few "
               "seconds ahead; see docs/ros.md)" % (path, path, sc.dt))
         return 0
-    bag = run(a.config, a.out, rule=a.rule, success_prob=a.success_prob, duration=a.duration, warmup=a.warmup,
+    duration = sc.steps * sc.dt if a.duration is None else a.duration
+    if not duration > 0:
+        raise ExperimentArgumentError("--duration: %r s; expected a positive number of seconds" % (a.duration,))
+    bag = run(a.config, a.out, rule=a.rule, success_prob=a.success_prob, duration=duration, warmup=a.warmup,
               seed=a.seed, bag=a.bag, clock_offsets=offsets, conservative=getattr(a, "conservative", None),
               rviz=getattr(a, "rviz", False))
     _, written = evaluate([bag], a.out)
@@ -168,7 +171,9 @@ def add_arguments(p, default_config=None):
     p.add_argument("--rule", default=None, help="fusion rule (default: the scenario's fusion.rule)")
     p.add_argument("--success-prob", type=float, default=None,
                    help="message success probability (default: the scenario's network.success_prob)")
-    p.add_argument("--duration", type=float, default=20.0, help="experiment length [s] (default %(default)s)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="experiment length [s] (default: the scenario's steps x dt, 20 s for the shipped 200-step "
+                        "scenarios)")
     p.add_argument("--warmup", type=float, default=None,
                    help="seconds before step 0 (default %g + %g per robot)" % (WARMUP_BASE, WARMUP_PER_ROBOT))
     p.add_argument("--seed", type=int, default=0, help="seed of drops and synthetic noise (default 0)")
