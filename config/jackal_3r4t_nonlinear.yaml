@@ -39,29 +39,30 @@ variables:
 # the arena; message field `landmark` = the index in this list) and range_bearing_target to each
 # target. R = diag(range var [m^2], bearing var [rad^2]): 0.3 m and 2 deg standard deviation.
 # max_range [m] (optional, range-bearing sensors): a point further than this is not measured
-# (default unlimited); 15 m sees the whole arena.
+# (default unlimited); 15 m sees the whole arena. min_range [m] (optional, default 0): a blind zone;
+# a target is never nearer to a Jackal than its size, and at a few cm the bearing is meaningless.
 robots:
   robot1:
     variables: [r1, T1, T2]
     vicon_body: jackal1     # its own motion-capture body: its pose (position and yaw) for every range-bearing
     sensors:
       - {type: range_bearing_landmarks, pose: r1, R: [0.09, 0.0012], landmarks: [[-6.0, -6.0], [6.0, -6.0], [6.0, 6.0], [-6.0, 6.0]]}
-      - {type: range_bearing_target, pose: r1, target: T1, R: [0.09, 0.0012], max_range: 15.0}
-      - {type: range_bearing_target, pose: r1, target: T2, R: [0.09, 0.0012], max_range: 15.0}
+      - {type: range_bearing_target, pose: r1, target: T1, R: [0.09, 0.0012], max_range: 15.0, min_range: 0.5}
+      - {type: range_bearing_target, pose: r1, target: T2, R: [0.09, 0.0012], max_range: 15.0, min_range: 0.5}
   robot2:
     variables: [r2, T2, T3]
     vicon_body: jackal2
     sensors:
       - {type: range_bearing_landmarks, pose: r2, R: [0.09, 0.0012], landmarks: [[-6.0, -6.0], [6.0, -6.0], [6.0, 6.0], [-6.0, 6.0]]}
-      - {type: range_bearing_target, pose: r2, target: T2, R: [0.09, 0.0012], max_range: 15.0}
-      - {type: range_bearing_target, pose: r2, target: T3, R: [0.09, 0.0012], max_range: 15.0}
+      - {type: range_bearing_target, pose: r2, target: T2, R: [0.09, 0.0012], max_range: 15.0, min_range: 0.5}
+      - {type: range_bearing_target, pose: r2, target: T3, R: [0.09, 0.0012], max_range: 15.0, min_range: 0.5}
   robot3:
     variables: [r3, T3, T4]
     vicon_body: jackal3
     sensors:
       - {type: range_bearing_landmarks, pose: r3, R: [0.09, 0.0012], landmarks: [[-6.0, -6.0], [6.0, -6.0], [6.0, 6.0], [-6.0, 6.0]]}
-      - {type: range_bearing_target, pose: r3, target: T3, R: [0.09, 0.0012], max_range: 15.0}
-      - {type: range_bearing_target, pose: r3, target: T4, R: [0.09, 0.0012], max_range: 15.0}
+      - {type: range_bearing_target, pose: r3, target: T3, R: [0.09, 0.0012], max_range: 15.0, min_range: 0.5}
+      - {type: range_bearing_target, pose: r3, target: T4, R: [0.09, 0.0012], max_range: 15.0, min_range: 0.5}
 
 # Chain links; hs_cf needs a tree. success_prob: probability one message is delivered.
 network:

@@ -26,7 +26,8 @@ publishes on ``measurements`` (fgddf_ros/Measurement), stamped with the pose tim
     that finds no robot pose within dt/2 is rejected ``no_robot_pose``.
 
   A point further than the sensor's ``max_range`` (scenario key, default unlimited) from the
-  robot is not measured: counted ``out_of_range`` in the diagnostics (not a rejection). The
+  robot, or nearer than its ``min_range`` (blind zone, default 0), is not measured: counted
+  ``out_of_range`` in the diagnostics (not a rejection). The
   message has ``sensor`` = the sensor type, ``variables`` = the model's variables in order
   (``[pose]`` or ``[pose, target]``), ``landmark`` = the index or -1, ``covariance`` = the
   sensor's R.
@@ -318,7 +319,7 @@ class ViconNode:
         """Publish ``model``'s range and bearing from robot pose ``r`` (to target position ``xy``, or
         its landmark) at stamp ``st``, unless out of the sensor's ``max_range`` (counted) or not due."""
         t = st.to_sec()
-        if not within_range(model, r, sensor.max_range, xy):
+        if not within_range(model, r, sensor.max_range, xy, sensor.min_range):
             with self.lock:
                 self.out_of_range += 1
             return

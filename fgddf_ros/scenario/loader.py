@@ -36,13 +36,18 @@ class Sensor:
     max_range : float
         Sensing range [m] of a range-bearing sensor (``max_range``): a point further than this
         from the robot is not measured. ``math.inf`` (the default) sees everything.
+    min_range : float
+        Blind zone [m] of a range-bearing sensor (``min_range``): a point nearer than this is not
+        measured (a target cannot come closer than the robot's own size; near zero range the
+        bearing is meaningless and its linearization degenerate). 0 (the default) sees everything.
     """
 
-    def __init__(self, kind, models, path, max_range=math.inf):
+    def __init__(self, kind, models, path, max_range=math.inf, min_range=0.0):
         self.kind = kind
         self.models = models
         self.path = path
         self.max_range = float(max_range)
+        self.min_range = float(min_range)
 
     def __repr__(self):
         return "Sensor(%s, %d models)" % (self.kind, len(self.models))
@@ -325,13 +330,17 @@ def _sensor(specs, robot, node):
         R = matrix(node.raw("R", required=True), 2, join(node.path, "R"))
         models.append(RangeBearing(p, R, target=t, target_xy=specs[t].position,
                                    name="%s %s" % (label, t.name)))
-    max_range = math.inf
+    max_range, min_range = math.inf, 0.0
     if kind in ("range_bearing_landmarks", "range_bearing_target"):
         # leave the key out for an unlimited range (a number must be finite)
         v = node.number("max_range", low=0, low_open=True)
         max_range = math.inf if v is None else v
+        min_range = node.number("min_range", default=0.0, low=0)
+        if not min_range < max_range:
+            raise ScenarioError(join(node.path, "min_range"), "must be below max_range (%g), got %g"
+                                % (max_range, min_range))
     node.done()
-    return Sensor(kind, models, node.path, max_range)
+    return Sensor(kind, models, node.path, max_range, min_range)
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):

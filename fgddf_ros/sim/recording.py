@@ -123,12 +123,12 @@ def _chol_psd(Q, what="process noise"):
     return (V * np.sqrt(w)) @ V.T
 
 
-def _sensed(sc, model, truth, k, max_range):
-    """True if the point a range-bearing ``model`` observes is within ``max_range`` of its pose at
-    step ``k`` of ``truth`` (:func:`~fgddf_ros.sim.relative.within_range`)."""
+def _sensed(sc, model, truth, k, max_range, min_range=0.0):
+    """True if the point a range-bearing ``model`` observes is within ``[min_range, max_range]`` of
+    its pose at step ``k`` of ``truth`` (:func:`~fgddf_ros.sim.relative.within_range`)."""
     pose = truth[model.pose][k]
     target_xy = None if model.target is None else truth[model.target][k][list(model.target_xy)]
-    return within_range(model, pose, max_range, target_xy)
+    return within_range(model, pose, max_range, target_xy, min_range)
 
 
 def simulate(sc, seed, steps=None):
@@ -215,12 +215,13 @@ def simulate(sc, seed, steps=None):
         models = robot.models
         chol = [np.linalg.cholesky(m.R) for m in models]
         # a range-bearing sensor's sensing range (max_range, default unlimited)
-        reach = [s.max_range for s in robot.sensors for _ in s.models]
+        reach = [(s.max_range, s.min_range) for s in robot.sensors for _ in s.models]
         for k in range(1, steps + 1):
             zs = []
-            for m, L, max_range in zip(models, chol, reach):
+            for m, L, (max_range, min_range) in zip(models, chol, reach):
                 z = m.h([truth[v][k] for v in m.variables]) + L.dot(rng_m.standard_normal(m.dim))
-                if not math.isinf(max_range) and not _sensed(sc, m, truth, k, max_range):
+                if (not math.isinf(max_range) or min_range > 0.0) and not _sensed(sc, m, truth, k, max_range,
+                                                                                  min_range):
                     continue   # out of range: the noise is drawn anyway, so every other draw is unchanged
                 for i in m.angle_indices:
                     z[i] = wrap_angle(z[i])

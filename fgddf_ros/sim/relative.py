@@ -69,10 +69,10 @@ def true_range(model, pose, target_xy=None):
     return math.hypot(float(p[0]) - float(pose[0]), float(p[1]) - float(pose[1]))
 
 
-def within_range(model, pose, max_range, target_xy=None):
+def within_range(model, pose, max_range, target_xy=None, min_range=0.0):
     """True if the point ``model`` observes is within the sensing range of a robot at ``pose``.
 
-    .. math:: \\|p - [x, y]\\| \\le \\text{max\\_range}
+    .. math:: \\text{min\\_range} \\le \\|p - [x, y]\\| \\le \\text{max\\_range}
 
     Parameters
     ----------
@@ -82,10 +82,12 @@ def within_range(model, pose, max_range, target_xy=None):
         The sensor's sensing range [m]; ``math.inf`` sees everything.
     target_xy : array_like, shape (2,), optional
         See :func:`observed_point`.
+    min_range : float
+        The sensor's blind zone [m] (0: none).
     """
-    if math.isinf(max_range):
+    if math.isinf(max_range) and min_range <= 0.0:
         return True
-    return true_range(model, pose, target_xy) <= max_range
+    return min_range <= true_range(model, pose, target_xy) <= max_range
 
 
 def measure(model, pose, target_xy=None, noise=None):

@@ -65,6 +65,8 @@ def run(ros_master, rospy_node, tmp_path_factory):
         raw = yaml.safe_load(f)
     raw["robots"]["robot1"]["sensors"][0]["max_range"] = LANDMARK_RANGE
     raw["robots"]["robot1"]["sensors"][2]["max_range"] = 0.001   # T2: never within 1 mm
+    for s in raw["robots"]["robot1"]["sensors"]:   # no blind zone here: every cut is max_range's
+        s.pop("min_range", None)
     cfg = os.path.join(d, "jackal_cut.yaml")
     with open(cfg, "w") as f:
         yaml.safe_dump(raw, f)
