@@ -60,9 +60,12 @@ class Truth:
         if v.name in self.series:
             return self.series[v.name]
         body = sc.vicon.bodies.get(v)
-        if body is None and v.kind.value == "pose":
-            body = next((rb.vicon_body for rb in sc.robots.values() if v in rb.variables and rb.vicon_body), None)
-        return self.series.get(body) if body is not None else None
+        if body is not None and body in self.series:
+            return self.series[body]
+        if v.kind.value == "pose":   # a robot's pose: its own body's
+            own = next((rb.vicon_body for rb in sc.robots.values() if v in rb.variables and rb.vicon_body), None)
+            return self.series.get(own) if own is not None else None
+        return None
 
     def at(self, sc, v, stamps):
         """Positions of ``v`` at ``stamps`` (NaN where no sample is within MATCH_TOL); None if ``v``
