@@ -158,7 +158,7 @@ def test_each_robot_is_within_the_centralized_filter_as_the_same_team_offline(ja
     than the centralized filter in some direction: each linearizes at its own estimate, the centralized
     filter at a better one (docs/conservative.md, "Nonlinear teams"). The ROS layer adds nothing to
     that: the worst direction over ROS is the one of the same team re-run offline on the same inputs
-    (``fgddf run`` on the bag, an ideal network), the typical step is within 1 % of it, and the RMSE is
+    (``fgddf replay BAG --rule hs_cf``: an ideal network), the typical step is within 1 % of it, and the RMSE is
     close to the centralized filter's."""
     from fgddf_ros.analysis.replay import rerun
     sc, data = jackal
