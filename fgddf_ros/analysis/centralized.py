@@ -142,7 +142,7 @@ def compare_to_centralized(bag, sc, truth=None, estimates=None):
     "rmse_to_centralized": {variable: ratio}, "target_rmse_to_centralized": ratio}}`` (the last pooled
     over the robot's targets, as the Monte Carlo's); raises :class:`NoCentralizedReference` when an
     estimate lists a measurement the bag does not hold. ``truth``: a :class:`~fgddf_ros.analysis.truth.Truth` for the
-    RMSE ratios (none computed without it).
+    RMSE ratios (none computed without it; the steps of each run after its prior, as the Monte Carlo's).
     """
     scope, cen = centralized_on_bag(bag, sc)
     out = {}
@@ -150,6 +150,10 @@ def compare_to_centralized(bag, sc, truth=None, estimates=None):
     for r in (r for r in sc.robots if estimates.get(r)):
         wd, sq_r, sq_c = [], {}, {}
         targets = {v.name for v in sc.robots[r].variables if v.kind.value == "target"} if r in sc.robots else set()
+        # a run's first record is its prior, the centralized filter's too: its error (the prior's spread,
+        # metres where the filters reach centimetres) would dominate the ratios; the Monte Carlo, too,
+        # compares from step 1
+        priors = {st.start_step for st in bag.runs(r)}
         for e in estimates[r]:
             if e.step not in cen:
                 continue
@@ -157,7 +161,7 @@ def compare_to_centralized(bag, sc, truth=None, estimates=None):
             idx = scope.indices(order)
             mu_c, P_c = cen[e.step].mean, cen[e.step].cov
             wd.append(worst_direction(e.cov, P_c[np.ix_(idx, idx)]))
-            if truth is None:
+            if truth is None or e.step in priors:
                 continue
             offs = np.concatenate([[0], np.cumsum(e.dims)])
             for i, v in enumerate(order):
@@ -178,4 +182,5 @@ def compare_to_centralized(bag, sc, truth=None, estimates=None):
         base = sum(float(np.sum(sq_c[n])) for n in sq_c if n in targets)
         # pooled over the robot's targets, as the Monte Carlo's target_rmse_to_centralized
         out[r]["target_rmse_to_centralized"] = float(np.sqrt(own / base)) if base > 0 else None
+        out[r]["target_squared_errors"] = (own, base)   # (robot, centralized): pooled over runs by a study
     return out

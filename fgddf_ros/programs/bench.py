@@ -72,6 +72,8 @@ def main(argv=None):
     p.add_argument("--nonlinear-config", default=os.path.join(os.path.dirname(DEFAULT_CONFIG), "sim_5r6t.yaml"),
                    help="nonlinear: scenario (default %(default)s)")
     p.add_argument("--nonlinear-rules", default="hs_cf,hs_ci", help="nonlinear: rules (default %(default)s)")
+    p.add_argument("--nonlinear-seeds", default="0,1,2", help="nonlinear: seeds of the ROS runs per rule "
+                                                              "(default %(default)s)")
     p.add_argument("--config", default=DEFAULT_CONFIG)
     p.add_argument("--runs", type=int, default=5, help="seeded runs (default %(default)s)")
     p.add_argument("--steps", type=int, default=400, help="steps per run (default %(default)s)")
@@ -111,7 +113,8 @@ def main(argv=None):
     if a.what in ("nonlinear", "all"):
         from .rosbench import nonlinear_bench
         res = nonlinear_bench(a.nonlinear_config, [r for r in a.nonlinear_rules.split(",") if r],
-                              os.path.abspath("out/bench_nonlinear"))
+                              os.path.abspath("out/bench_nonlinear"),
+                              seeds=[int(x) for x in a.nonlinear_seeds.split(",") if x])
         if a.json:
             with open(os.path.splitext(a.json)[0] + "_nonlinear.json", "w") as f:
                 json.dump(res, f, indent=2, sort_keys=True)

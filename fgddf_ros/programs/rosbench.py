@@ -177,19 +177,20 @@ def ros_chain_bench(n, duration, out):
     return res
 
 
-def nonlinear_bench(config, rules, out, seed=0, mc_runs=20, duration=None):
+def nonlinear_bench(config, rules, out, seeds=(0, 1, 2), mc_runs=20, duration=None):
     """The paper's nonlinear study over ROS (``make bench`` part ``nonlinear``): the team of ``config``
     (default sim_5r6t: bicycle robots localising by range and bearing, odometry as control) runs for
-    the scenario's length per rule through :func:`~fgddf_ros.programs.experiment.run`; the figures:
+    the scenario's length, once per rule and seed, through :func:`~fgddf_ros.programs.experiment.run`.
+    The figures:
 
     * each robot's target RMSE against the centralized filter on the recorded measurements and
-      controls (:func:`~fgddf_ros.analysis.centralized.compare_to_centralized`, pooled over its
-      targets), beside the offline Monte Carlo's figure for the same rule (``mc_runs`` seeds from
-      ``seed``: the ROS run's truth is the Monte Carlo's run ``seed``; its measurement noise is the
-      Vicon nodes' own);
+      controls (:func:`~fgddf_ros.analysis.centralized.compare_to_centralized`), squared errors pooled
+      over its targets, steps and the ROS runs; beside it, the offline Monte Carlo's figure for the
+      same rule, over ``mc_runs`` seeds and over the ROS runs' seeds alone (a ROS run's truth is the
+      Monte Carlo's run of its seed; its measurement noise is the Vicon nodes' own, another draw);
     * the replay of every robot (:func:`~fgddf_ros.analysis.replay.check_replay`, largest scaled
-      difference);
-    * CPU per fusion node (:class:`CpuSampler`).
+      difference over the runs);
+    * CPU per fusion node (:class:`CpuSampler`, median over the runs).
     """
     from . import experiment
     from ..analysis.centralized import compare_to_centralized
@@ -199,40 +200,50 @@ def nonlinear_bench(config, rules, out, seed=0, mc_runs=20, duration=None):
     from ..scenario.loader import load_scenario
     from ..sim.montecarlo import CENTRAL, aggregate, run_once
     sc = load_scenario(config)
+    seeds = list(seeds)
     duration = sc.steps * sc.dt if duration is None else duration
-    res = {"scenario": sc.name, "duration_s": duration, "rules": {}}
-    mc = [run_once(sc, s, [CENTRAL] + list(rules)) for s in range(seed, seed + mc_runs)]
-    summary, same = aggregate(sc, mc), aggregate(sc, mc[:1])   # all runs; the run of the ROS run's seed
+    res = {"scenario": sc.name, "duration_s": duration, "seeds": seeds, "mc_runs": mc_runs, "rules": {}}
+    mc = {s: run_once(sc, s, [CENTRAL] + list(rules)) for s in sorted(set(range(mc_runs)) | set(seeds))}
+    study, same = aggregate(sc, [mc[s] for s in range(mc_runs)]), aggregate(sc, [mc[s] for s in seeds])
     rows = []
     for rule in rules:
-        cpu = CpuSampler()
-        sub = os.path.join(out, rule)
-        bag = experiment.run(config, sub, rule=rule, duration=duration, seed=seed, on_tick=cpu)
-        data = read_bag(bag)
-        cmp = compare_to_centralized(data, sc, truth=from_bag_data(data))
-        checks = check_replay(data, sc)
-        pct = cpu.percent()
+        sq = {r: [0.0, 0.0] for r in sc.robots}
+        cpu, replay, wd = {r: [] for r in sc.robots}, {r: 0.0 for r in sc.robots}, {r: 0.0 for r in sc.robots}
+        for seed in seeds:
+            sampler = CpuSampler()
+            bag = experiment.run(config, os.path.join(out, "%s_seed%d" % (rule, seed)), rule=rule, duration=duration,
+                                 seed=seed, on_tick=sampler)
+            data = read_bag(bag)
+            cmp = compare_to_centralized(data, sc, truth=from_bag_data(data))
+            checks = check_replay(data, sc)
+            for r in sc.robots:
+                own, base = cmp.get(r, {}).get("target_squared_errors", (0.0, 0.0))
+                sq[r][0] += own
+                sq[r][1] += base
+                replay[r] = max(replay[r], checks[r].scaled if r in checks else float("inf"))
+                wd[r] = max(wd[r], cmp.get(r, {}).get("worst_direction_max") or 0.0)
+                if r in sampler.percent():
+                    cpu[r].append(sampler.percent()[r])
         rr = {}
         for robot in sc.robots:
-            ros = cmp.get(robot, {}).get("target_rmse_to_centralized")
-            mcr = summary[RunKey(rule)]["robots"][robot].get("target_rmse_to_centralized")
+            ros = float(np.sqrt(sq[robot][0] / sq[robot][1])) if sq[robot][1] > 0 else None
+            mcr = study[RunKey(rule)]["robots"][robot].get("target_rmse_to_centralized")
             mc1 = same[RunKey(rule)]["robots"][robot].get("target_rmse_to_centralized")
-            rr[robot] = {"ros": ros, "montecarlo": mcr, "montecarlo_same_seed": mc1, "cpu_percent": pct.get(robot),
-                         "replay_scaled": checks[robot].scaled if robot in checks else None,
-                         "worst_direction_max": cmp.get(robot, {}).get("worst_direction_max"),
-                         "steps": cmp.get(robot, {}).get("steps")}
+            c = float(np.median(cpu[robot])) if cpu[robot] else None
+            rr[robot] = {"ros": ros, "montecarlo": mcr, "montecarlo_same_seeds": mc1, "cpu_percent": c,
+                         "replay_scaled": replay[robot], "worst_direction_max": wd[robot]}
             rows.append([rule, robot, "%.3f" % ros if ros else "-", "%.3f" % mcr if mcr else "-",
                          "%+.1f %%" % (100.0 * (ros / mcr - 1.0)) if ros and mcr else "-",
                          "%.3f (%+.1f %%)" % (mc1, 100.0 * (ros / mc1 - 1.0)) if ros and mc1 else "-",
-                         "%.4f" % rr[robot]["worst_direction_max"] if rr[robot]["worst_direction_max"] else "-",
-                         "%.2g" % rr[robot]["replay_scaled"] if rr[robot]["replay_scaled"] is not None else "-",
-                         "%.1f" % pct[robot] if robot in pct else "-"])
+                         "%.4f" % wd[robot], "%.2g" % replay[robot], "%.1f" % c if c is not None else "-"])
         res["rules"][rule] = rr
-    print("\n== the nonlinear study over ROS: %s, %.0f s at %g Hz, one machine (%d cores); Monte Carlo %d runs"
-          % (sc.name, duration, 1.0 / sc.dt, os.cpu_count(), mc_runs))
+    print("\n== the nonlinear study over ROS: %s, %d runs of %.0f s at %g Hz per rule (seeds %s), one machine "
+          "(%d cores); Monte Carlo %d runs" % (sc.name, len(seeds), duration, 1.0 / sc.dt,
+                                              ",".join(map(str, seeds)), os.cpu_count(), mc_runs))
     print(text_table(["rule", "robot", "target RMSE / centralized (ROS)", "(Monte Carlo)", "ROS vs MC",
-                      "MC seed %d (ROS vs it)" % seed, "worst direction", "replay (scaled)", "CPU [%]"], rows))
-    print("(goals: ROS within 3 % of the Monte Carlo's ratio; replay <= 1e-9; CPU <= 5 % of a core per node. The ROS "
-          "run's truth is the Monte Carlo's run %d, its measurement noise the Vicon nodes' own; worst direction: "
-          "against the centralized filter on the recorded inputs)" % seed)
+                      "MC, the ROS seeds (ROS vs it)", "worst direction", "replay (scaled)", "CPU [%]"], rows))
+    print("(goals: ROS within 3 % of the Monte Carlo's ratio; replay <= 1e-9; CPU <= 5 % of a core per node. The "
+          "ROS runs' truth is the Monte Carlo's runs of their seeds, their measurement noise the Vicon nodes' "
+          "own; squared errors pooled over targets, steps after the prior and runs; worst direction: against "
+          "the centralized filter on the recorded inputs, max over runs; CPU: median over runs)")
     return res
