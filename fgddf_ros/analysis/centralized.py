@@ -93,14 +93,17 @@ def centralized_on_bag(bag, sc):
         """The team's controls of the prediction to step ``k`` (None: no controlled variable)."""
         if not gap.controlled:
             return None
-        got, fallback = {}, {}
+        got, fallback, recorded = {}, {}, False
         for r in robots:
             rec = recs[r].get(k)
             if rec is None:
                 continue
             ctl, gaps = recorded_controls(rec, c.scope)
+            recorded = recorded or ctl is not None
             for v, u in (ctl or {}).items():
                 (fallback if v.name in gaps else got).setdefault(v, u)
+        if not recorded and any(k in recs[r] for r in robots):   # a bag from before the controls: as the nodes
+            return None
         return {v: got.get(v) or fallback.get(v) or gap.gap_control(v) for v, _, _ in gap.controlled.values()}
 
     def record(k):

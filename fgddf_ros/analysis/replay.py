@@ -15,7 +15,7 @@ import numpy as np
 from .bagio import BagError
 from .measurements import MeasurementIndex
 from ..engine import FusionMessage
-from ..runtime.controls import recorded_controls
+from ..runtime.controls import forget_gapped_links, recorded_controls
 from ..runtime.delivery import RecordedDelivery
 from ..runtime.robot import RobotRuntime
 from ..runtime.team import TeamDriver, TeamMember
@@ -156,7 +156,9 @@ def _reconstruct_run(bag, sc, robot, st, estimates, check):
             if k != agent.step + 1:
                 raise BagError("%s: estimate for step %d follows step %d; the bag is missing steps"
                                % (robot, k, agent.step))
-            agent.predict(controls=recorded_controls(rec, agent.scope)[0])   # the odometry the node used
+            controls, gaps = recorded_controls(rec, agent.scope)   # the odometry the node used
+            agent.predict(controls=controls or None)
+            forget_gapped_links(agent, gaps)   # as the node did (RobotRuntime.tick)
             ms = [m for _, m in _used(meas, rec, robot)]
             if ms:
                 agent.update(ms)
@@ -261,10 +263,10 @@ class _RecordedRobot(TeamMember):
         if self.active is None or self.active[0].agent.step >= k:
             return []
         rt, inputs = self.active[0], self.active[1]
-        used, (controls, gaps) = inputs.get(k, ([], (None, ())))
+        used, (controls, gaps) = inputs.get(k, ([], ({}, ())))   # a step not recorded: the gap fallback
         for key, m in used:
             rt.queue_measurement(rt.step_time(k), key[0], key[1], m)
-        if controls:
+        if controls is None or controls:   # (None: recorded before the controls; {}: none to give)
             rt.preset_controls(k, controls, gaps)
         msgs, _ = rt.tick(rt.step_time(k) + rt.latency)
         self.estimates += rt.take_finished()

@@ -177,6 +177,11 @@ def _pose_step(x, v, rate, dt):
     return fx, F
 
 
+#: the largest steering angle :meth:`Bicycle.from_twist` gives [rad] (89 deg; a real car steers
+#: below 45 deg): a larger one is a rate at near-zero speed, which a bicycle cannot follow
+STEER_LIMIT = math.radians(89.0)
+
+
 class Bicycle(Dynamics):
     """Discrete Dubins/bicycle model of a robot pose :math:`r=[x, y, \\theta]`.
 
@@ -231,14 +236,16 @@ class Bicycle(Dynamics):
 
         (docs/theory.md §11.2; first order). At :math:`v = 0` a bicycle does not turn: :math:`\\omega = 0`
         gives :math:`\\phi = 0` (whose noise then moves nothing, :math:`G_u` of
-        :meth:`control_jacobian` has :math:`v` in its steering column), any other rate raises
+        :meth:`control_jacobian` has :math:`v` in its steering column). A rate that needs a
+        steering angle beyond :data:`STEER_LIMIT` (:math:`|L\\omega| > \\tan(\\text{STEER\\_LIMIT})\\,|v|`,
+        a bicycle turning in place, where :math:`G_u J` cancels catastrophically) raises
         :class:`ModelError`."""
         v, omega = float(v), float(omega)
-        M = np.asarray(M, dtype=float)
-        if v == 0.0:
-            if omega != 0.0:
-                raise ModelError("%s: a yaw rate of %g rad/s at zero speed (a bicycle cannot turn in place)"
-                                 % (self.name, omega))
+        M = np.array(M, dtype=float)
+        if abs(self.L * omega) > math.tan(STEER_LIMIT) * abs(v):
+            raise ModelError("%s: a yaw rate of %g rad/s at %g m/s needs a steering angle beyond %.1f deg (a "
+                             "bicycle cannot turn in place)" % (self.name, omega, v, math.degrees(STEER_LIMIT)))
+        if v == 0.0:   # (then omega == 0)
             J = np.array([[1.0, 0.0], [0.0, 0.0]])
             return np.array([0.0, 0.0]), J @ M @ J.T
         d = v * v + (self.L * omega) ** 2
@@ -294,7 +301,7 @@ class Unicycle(Dynamics):
     def from_twist(self, v, omega, M):
         """The control :math:`u = [v, \\omega]` and its covariance from a robot's odometry: the body
         velocities themselves (the bicycle's :meth:`Bicycle.from_twist` converts them)."""
-        return np.array([float(v), float(omega)]), np.asarray(M, dtype=float)
+        return np.array([float(v), float(omega)]), np.array(M, dtype=float)
 
     def __repr__(self):
         return "Unicycle(dt=%g)" % self.dt

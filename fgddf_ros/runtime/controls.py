@@ -118,7 +118,9 @@ class ControlIntake:
         ``form`` is ``"twist"`` (a pose: body velocities, converted by the dynamics' ``from_twist``)
         or ``"velocity"`` (a linear controlled variable: world velocity, times dt).
     counts : dict
-        ``accepted``, ``gap``, ``stale`` and ``rejected:<reason>``.
+        ``accepted``, ``stale`` and ``rejected:<reason>`` (each sample once, under one reason),
+        ``gap`` (controls on the fallback: one per variable and step) and ``gap_steps`` (steps with
+        at least one).
     gaps : list of str
         The variables that fell back to the gap control in the last :meth:`take`.
     """
@@ -140,8 +142,8 @@ class ControlIntake:
         self.gaps = []
         self.presets = {}              # step -> {Variable: Control} given as they are (replay)
         self.last_step = {}            # variable name -> last step whose control came from samples
+        self.newest = {}               # variable name -> newest stamp queued
         self.start_step = 0
-        self._complete = None          # (k, window, names with a sample in the window)
 
     def sample(self, rec):
         """``(variable, value, cov)`` of a record, checked for content and converted to the
@@ -151,8 +153,8 @@ class ControlIntake:
             raise ControlRejected("unknown_variable", "%r is not a controlled variable of this robot (%s)"
                                   % (rec.variable, ", ".join(sorted(self.controlled)) or "none"))
         v, d, form = entry
-        try:
-            u, M = np.asarray(rec.value, dtype=float), np.asarray(rec.cov, dtype=float)
+        try:   # copies: the queued sample must not change with the caller's arrays
+            u, M = np.array(rec.value, dtype=float), np.array(rec.cov, dtype=float)
         except (TypeError, ValueError):
             raise ControlRejected("non_finite", "control of %s is not numeric" % v.name)
         if u.shape != (d,) or M.size != d * d:
@@ -175,14 +177,23 @@ class ControlIntake:
             raise ControlRejected("not_symmetric", "control covariance of %s" % v.name)
         if not is_psd_spectrum(np.linalg.eigvalsh(M)):   # the engine's round-off rule (engine.Control)
             raise ControlRejected("not_positive_semidefinite", "control covariance of %s" % v.name)
+        if form == "twist":   # a rate the dynamics cannot follow (a bicycle turning in place) is refused here
+            try:
+                self.dynamics[v].from_twist(u[0], u[1], M)
+            except ModelError as e:
+                raise ControlRejected("out_of_bounds", "control of %s: %s" % (v.name, e))
+        return v, u, M
+
+    def _control(self, v, u, M):
+        """The dynamics' control from the mean sample of a step (twist or velocity, see
+        :meth:`sample`): the conversion is nonlinear for the bicycle, so it is applied once, to the
+        mean, and never averaged."""
+        _, _, form = self.controlled[v.name]
         if form == "velocity":   # x+ = x + u + w: the displacement over the interval
             dt = self.clock.dt
-            return v, u * dt, M * (dt * dt)
-        try:
-            u, M = self.dynamics[v].from_twist(u[0], u[1], M)
-        except ModelError as e:
-            raise ControlRejected("out_of_bounds", "control of %s: %s" % (v.name, e))
-        return v, u, M
+            return Control(u * dt, M * (dt * dt))
+        u2, M2 = self.dynamics[v].from_twist(u[0], u[1], M)
+        return Control(np.array(u2, dtype=float), np.array(M2, dtype=float))
 
     def offer(self, rec, processed_step, now=None):
         """Validate and queue one sample; returns ``"queued"``, ``"stale"`` or ``"rejected: ..."``.
@@ -211,33 +222,38 @@ class ControlIntake:
             return "rejected: queue_full: %d control samples queued" % len(self.pending)
         self.pending.append((stamp, v, u, M))
         self.counts["accepted"] += 1
-        c = self._complete
-        if c is not None and self._in_window(stamp, c[0], c[1]):
-            c[2].add(v.name)
+        if stamp > self.newest.get(v.name, -np.inf):
+            self.newest[v.name] = stamp
         return "queued"
 
     def preset(self, k, controls, gaps=()):
         """Give step ``k`` its controls as they are, ``{Variable: Control}`` (replay of a record:
         :meth:`take` returns them instead of the queue's; a missing variable falls back as a gap);
-        ``gaps``: the names of those that were the gap fallback when recorded (counted ``gap`` again)."""
-        self.presets[int(k)] = (dict(controls), set(gaps))
+        ``gaps``: the names of those that were the gap fallback when recorded (counted ``gap`` again).
+        ``controls`` None: the step is predicted without any control (a record from before the
+        nodes took controls: they predicted so)."""
+        self.presets[int(k)] = (None if controls is None else dict(controls), set(gaps))
 
-    def _in_window(self, stamp, k, window):
-        # as the measurement intake's: a sample stamped exactly t_k - window is followed by one at t_k
-        return stamp > self.clock.step_time(k) - window + 2.0 * TIME_EPS and self.clock.in_step(stamp, k)
-
-    def complete(self, k, window):
+    def complete(self, k):
         """Whether every controlled variable that is not silent (a control from samples in the
-        last :data:`~.intake.SILENT_STEPS` steps, counted from the start step) has a sample stamped
-        in :math:`(t_k - \\text{window}, t_k]`: odometry that comes at least ``window`` apart has
-        sent every sample of step ``k`` then (:meth:`RobotRuntime.ready`)."""
-        if not self.controlled:
-            return True
-        c = self._complete
-        if c is None or c[0] != k or c[1] != window:
-            c = self._complete = (k, window, {p[1].name for p in self.pending if self._in_window(p[0], k, window)})
-        return all(name in c[2] for name in self.controlled
+        last :data:`~.intake.SILENT_STEPS` steps, counted from the start step) has queued a sample
+        stamped at :math:`t_k` or later: a producer delivers its samples in stamp order, so all of
+        its samples of :math:`(t_{k-1}, t_k]` are in (:meth:`RobotRuntime.ready`). Odometry stamped
+        on the step grid (the simulator's) completes with the sample stamped :math:`t_k`; a Jackal's
+        50 Hz odometry with the first sample after :math:`t_k`, at most 20 ms later."""
+        t = self.clock.step_time(k) - TIME_EPS
+        return all(self.newest.get(name, -np.inf) >= t for name in self.controlled
                    if self.last_step.get(name, self.start_step) >= k - SILENT_STEPS)
+
+    def drop_through(self, k):
+        """Drop the samples stamped in step ``k`` or earlier (the robot moved its start step there:
+        :meth:`RobotRuntime.start_at`), counted ``stale`` instead of ``accepted``; returns how many."""
+        old = [p for p in self.pending if self.clock.in_step(p[0], k)]
+        if old:
+            self.pending = [p for p in self.pending if not self.clock.in_step(p[0], k)]
+            self.counts["stale"] += len(old)
+            self.counts["accepted"] -= len(old)
+        return len(old)
 
     def take(self, k):
         """The controls of the prediction to step ``k``: ``{Variable: Control}``, one per controlled
@@ -245,7 +261,6 @@ class ControlIntake:
         counted zero-velocity fallback; :attr:`gaps` names those). Samples of step ``k`` and earlier
         leave the queue."""
         self.gaps = []
-        self._complete = None
         if not self.controlled:
             return {}
         lo = self.clock.step_time(k - 1) + TIME_EPS
@@ -256,9 +271,13 @@ class ControlIntake:
                 keep.append(p)
             elif p[0] > lo:
                 window[p[1]].append(p)
-            else:   # of a step predicted without it (catching up after a stall): too late
+            else:   # of a step predicted without it (catching up after a stall): too late, counted once
                 self.counts["stale"] += 1
+                self.counts["accepted"] -= 1
         self.pending = keep
+        if k in self.presets and self.presets[k][0] is None:   # recorded without controls: none
+            del self.presets[k]
+            return {}
         given, given_gaps = self.presets.pop(k, (None, ()))
         out = {}
         g = self.limits
@@ -272,17 +291,20 @@ class ControlIntake:
                 else:
                     self.last_step[name] = k
             elif given is None and got:
-                out[v] = Control(np.mean([p[2] for p in got], axis=0), np.mean([p[3] for p in got], axis=0))
+                out[v] = self._control(v, np.mean([p[2] for p in got], axis=0), np.mean([p[3] for p in got], axis=0))
                 self.last_step[name] = k
             else:
                 self.counts["gap"] += 1
                 self.gaps.append(name)
                 out[v] = self.gap_control(v)
+        if self.gaps:
+            self.counts["gap_steps"] += 1   # steps with at least one control on the fallback
         return out
 
     def gap_control(self, v):
         """The fallback control of ``v`` (a step without a sample): zero with the noise
-        :attr:`ControlLimits.gap_std` (standard deviations in the units of the samples)."""
+        :attr:`ControlLimits.gap_std` (standard deviations in the units of the samples). For the
+        bicycle only :math:`\\sigma_v` acts: at zero speed its steering turns nothing (docs/ros.md)."""
         _, d, form = self.controlled[v.name]
         std = np.asarray(self.limits.gap_std, dtype=float)[:d]
         M = np.diag(np.square(std))
@@ -295,10 +317,28 @@ class ControlIntake:
 
 def recorded_controls(rec, scope):
     """The controls an :class:`~.records.EstimateRecord` lists (:attr:`~.records.EstimateRecord.controls`)
-    as ``({Variable: Control}, gap names)``, variables resolved in ``scope`` by exact name; ``(None,
-    ())`` for a record without them (older bags, a robot without controlled variables)."""
-    if not rec.controls:
+    as ``({Variable: Control}, gap names)``, variables resolved in ``scope`` by exact name; ``({}, ())``
+    for a record of a robot without controlled variables, ``(None, ())`` for one recorded before
+    the field existed (the node then predicted without controls)."""
+    if rec.controls is None:
         return None, ()
+    if not rec.controls:
+        return {}, ()
     out = {scope.by_name(name): Control(np.asarray(u, dtype=float), np.asarray(M, dtype=float))
            for name, u, M, _ in rec.controls}
     return out, tuple(name for name, _, _, gap in rec.controls if gap)
+
+
+def forget_gapped_links(agent, names):
+    """Links whose common variables include one predicted on the gap fallback (``names``) forget
+    their account (:meth:`~fgddf_ros.engine.agent.Link.restart`): this end predicted it with another
+    control than the neighbour did (a known-motion target's twist lost here only), so their common
+    parts differ, and the step's exchange is an intersection at both ends instead of a channel
+    filter. Returns the neighbours concerned."""
+    gone = set(names)
+    out = []
+    for nb, link in agent.links.items():
+        if gone & {v.name for v in link.common}:
+            link.restart()
+            out.append(nb)
+    return out

@@ -267,9 +267,10 @@ class RobotHealth:
         if n > 0:
             out.append((None, "%d measurements missing (lost, or dropped by a full subscriber queue)" % n))
         ctl = d.get("controls", {})
-        n = increase("control_gaps", ctl.get("gap", 0))
-        if n > 0:   # predicted on the zero-velocity fallback: the odometry stalled or was lost
-            out.append((None, "%d steps predicted without odometry (gap fallback)" % n))
+        n = increase("control_gaps", ctl.get("gap_steps", 0))
+        if n > 0:   # predicted on the zero-velocity fallback: the odometry (or a target's twist) stalled or was lost
+            out.append((None, "%d steps predicted with a control on the gap fallback (%d controls)"
+                        % (n, increase("control_gap_controls", ctl.get("gap", 0)))))
         n = increase("control_rejected", sum(v for k, v in ctl.items() if k.startswith("rejected:")))
         if n > 0:
             out.append((None, "%d control samples rejected (%s)" % (n, ", ".join(

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..engine.errors import FgddfError
 from .clock import TIME_EPS, StepClock
-from .controls import ControlIntake
+from .controls import ControlIntake, forget_gapped_links
 from .counters import Counters
 from .intake import MeasurementIntake
 from .node_settings import NodeSettings, SettingsError
@@ -283,6 +283,7 @@ class RobotRuntime:
         old = self.intake.take(self.agent.step)
         if old:
             self.counters.measurement("stale", len(old))
+        self.controls.drop_through(self.agent.step)
         return len(old)
 
     def ready(self, now):
@@ -299,8 +300,7 @@ class RobotRuntime:
             return False
         if self.agent.rule.communicates and not self.protocol.heard_all(self.agent.step):
             return False
-        return (self.intake.complete(k, self.settings.sensor_min_period)
-                and self.controls.complete(k, self.settings.sensor_min_period))
+        return self.intake.complete(k, self.settings.sensor_min_period) and self.controls.complete(k)
 
     def caught_up(self, now, idle_before=None):
         """After a stall: whether the measurements of every step due at ``now`` are in, by
@@ -333,6 +333,8 @@ class RobotRuntime:
             if ctl:
                 gaps = self.controls.gaps
                 rec.controls = [(v.name, c.value, c.cov, v.name in gaps) for v, c in ctl.items()]
+                if gaps:   # a shared variable predicted on the fallback: its links' common parts differ
+                    forget_gapped_links(self.agent, gaps)
             if use and self.nis:   # gross errors (motion-capture glitches) left out, counted per sensor
                 kept = self.agent.gate_measurements([p[3] for p in use], self.nis)
                 if len(kept) < len(use):

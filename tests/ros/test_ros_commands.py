@@ -1,8 +1,9 @@
 """The ROS commands as a user types them (real roscore, roslaunch, rosbag):
 
 * ``fgddf experiment``, ``make demo`` and ``fgddf run-bag`` on a scenario whose fusion nodes refuse
-  it (``config/sim_5r6t.yaml``: its targets need a control input) end as soon as the first node
-  dies, long before the run would, and print that node's error;
+  it (``config/sim_5r6t.yaml`` with robot1 estimating a second robot's pose: two controlled poses,
+  one odometry) end as soon as the first node dies, long before the run would, and print that node's
+  error;
 * ``fgddf experiment`` works the same with the workspace sourced (``source catkin_ws/devel/
   setup.bash``: ``fgddf_ros`` is then imported through catkin's devel relay) and without, from the
   repository and from another directory.
@@ -20,7 +21,20 @@ from conftest import CONFIG, ROOT, require_ros
 require_ros()
 
 FGDDF = os.path.join(os.path.dirname(sys.executable), "fgddf")
-REFUSED = os.path.join(CONFIG, "sim_5r6t.yaml")
+def refused(d):
+    """sim_5r6t with robot1 estimating robot2's pose as well: its fusion node refuses it (one odometry
+    per robot); the path of the scenario written into ``d``."""
+    import yaml
+    with open(os.path.join(CONFIG, "sim_5r6t.yaml")) as f:
+        raw = yaml.safe_load(f)
+    raw["robots"]["robot1"]["variables"].insert(1, "r2")
+    path = os.path.join(str(d), "sim_5r6t_two_poses.yaml")
+    with open(path, "w") as f:
+        yaml.safe_dump(raw, f)
+    return path
+
+
+BODIES = ["T%d" % i for i in range(1, 7)] + ["jackal%d" % i for i in range(1, 6)]
 #: the run the refused scenario would take: 5 robots' start-up (3 + 2.5 per robot) and --duration
 DURATION = 60.0
 FULL_RUN = 3.0 + 2.5 * 5 + DURATION
@@ -51,20 +65,20 @@ def assert_ended_by_the_refusing_node(res, took, prog):
     assert res.returncode == 2, (res.returncode, res.stderr[-2000:])
     err = res.stderr
     assert "%s: error: node /robot" % prog in err and "/fusion (started by roslaunch) died with exit code" in err, err
-    assert "needs a control input, which the ROS node does not take" in err, err   # the node's own error line
+    assert "has 2 controlled poses (r1, r2); the node takes one odometry" in err, err   # the node's own error line
     assert "; stopping every process started" in err   # said at once, before the others are stopped
     assert took < FULL_RUN - 20.0, took   # it did not wait for the run's end
 
 
 def test_fgddf_experiment_ends_when_a_node_refuses_the_scenario(tmp_path):
-    res, took = timed([FGDDF, "experiment", REFUSED, "--duration", "%g" % DURATION, "--out", str(tmp_path)],
+    res, took = timed([FGDDF, "experiment", refused(tmp_path), "--duration", "%g" % DURATION, "--out", str(tmp_path)],
                       sourced_env(), str(tmp_path), FULL_RUN + 120)
     assert_ended_by_the_refusing_node(res, took, "fgddf")
     assert "holds no fgddf_ros topics" not in res.stderr
 
 
 def test_make_demo_ends_when_a_node_refuses_the_scenario(tmp_path):
-    args = "--config %s --duration %g --out %s" % (REFUSED, DURATION, tmp_path)
+    args = "--config %s --duration %g --out %s" % (refused(tmp_path), DURATION, tmp_path)
     res, took = timed(["make", "--no-print-directory", "-C", ROOT, "demo", "DEMO_ARGS=" + args], no_workspace_env(),
                       str(tmp_path), FULL_RUN + 300)
     assert_ended_by_the_refusing_node(res, took, "fgddf-demo")
@@ -73,8 +87,8 @@ def test_make_demo_ends_when_a_node_refuses_the_scenario(tmp_path):
 def test_fgddf_run_bag_ends_when_a_node_refuses_the_scenario(tmp_path):
     from test_ros_run_bag import write_vrpn_bag
     mocap = str(tmp_path / "mocap.bag")
-    write_vrpn_bag(mocap, ["T%d" % i for i in range(1, 7)], DURATION)
-    res, took = timed([FGDDF, "run-bag", mocap, "--config", REFUSED, "--rule", "hs_ci", "--out", str(tmp_path)],
+    write_vrpn_bag(mocap, BODIES, DURATION)
+    res, took = timed([FGDDF, "run-bag", mocap, "--config", refused(tmp_path), "--rule", "hs_ci", "--out", str(tmp_path)],
                       sourced_env(), str(tmp_path), FULL_RUN + 120)
     assert_ended_by_the_refusing_node(res, took, "fgddf")
 

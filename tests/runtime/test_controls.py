@@ -65,7 +65,7 @@ def test_samples_of_a_step_are_averaged_and_a_gap_is_zero_velocity_with_its_nois
     u = ci.take(3)[r1]
     assert np.array_equal(u.value, [0.0, 0.0]) and np.array_equal(u.cov, np.diag([1.0, 1.0]))
     # (the targets, sent nothing, fell back at each of the 3 steps: 6 gaps; r1 once)
-    assert dict(ci.counts) == {"accepted": 15, "gap": 7} and sorted(ci.gaps) == ["T1", "T2", "r1"]
+    assert dict(ci.counts) == {"accepted": 15, "gap": 7, "gap_steps": 3} and sorted(ci.gaps) == ["T1", "T2", "r1"]
 
 
 def test_every_bad_sample_is_counted_once_under_its_reason_and_changes_nothing(unicycles):
@@ -144,20 +144,24 @@ def test_a_target_velocity_is_its_displacement_and_a_bicycle_gets_the_steering_o
                     1, now=T0 + 0.2).startswith("rejected: out_of_bounds")
 
 
-def test_complete_waits_for_each_heard_controlled_variable_and_a_preset_is_taken_as_it_is(unicycles):
+def test_complete_waits_for_a_sample_at_or_after_the_step_time_of_each_heard_variable(unicycles):
+    """A producer delivers in stamp order: a sample stamped t_k or later means all of (t_{k-1}, t_k] is in
+    (50 Hz odometry between step times completes with the first sample after t_k)."""
     ci = intake(unicycles)
-    # nothing heard yet: every controlled variable counts as heard at the start step
-    assert not ci.complete(1, 0.05)
+    assert not ci.complete(1)   # nothing heard yet: every controlled variable counts as heard at the start
     for i, name in enumerate(["r1", "T1", "T2"]):
         ci.offer(rec(T0 + 0.08, (0.2, 0.0), variable=name, seq=i), 0, now=T0 + 0.1)
-    assert not ci.complete(1, 0.01)   # stamped before t_1 - window
-    assert ci.complete(1, 0.05)
+    assert not ci.complete(1)   # 0.08 < t_1: more may come
+    for i, name in enumerate(["r1", "T1"]):
+        ci.offer(rec(T0 + 0.1, (0.2, 0.0), variable=name, seq=10 + i), 0, now=T0 + 0.1)
+    assert not ci.complete(1)   # T2 not yet
+    ci.offer(rec(T0 + 0.12, (0.2, 0.0), variable="T2", seq=20), 0, now=T0 + 0.13)
+    assert ci.complete(1)
     ci.take(1)
-    # silent for more than SILENT_STEPS steps: no longer waited for
     from fgddf_ros.runtime.intake import SILENT_STEPS
-    for k in range(2, 3 + SILENT_STEPS):
+    for k in range(2, 3 + SILENT_STEPS):   # silent for more than SILENT_STEPS steps: no longer waited for
         ci.take(k)
-    assert ci.complete(3 + SILENT_STEPS, 0.05)
+    assert ci.complete(3 + SILENT_STEPS)
     r1 = ci.controlled["r1"][0]
     given = {r1: Control(np.array([0.7, 0.1]), np.diag([0.02, 0.03]))}
     k = 3 + SILENT_STEPS
@@ -165,13 +169,63 @@ def test_complete_waits_for_each_heard_controlled_variable_and_a_preset_is_taken
     ci.offer(rec(ci.clock.step_time(k), (0.1, 0.0)), k - 1, now=ci.clock.step_time(k))
     out = ci.take(k)
     assert out[r1] is given[r1] and sorted(ci.gaps) == ["T1", "T2"]
+    ci.preset(k + 1, None)   # a record from before the controls: predicted without any
+    assert ci.take(k + 1) == {} and ci.gaps == []
+
+
+def test_a_bicycle_averages_in_twist_space_and_converts_once():
+    """Two samples of one step, (1.0, 0.0) and (0.001, 0.01): the step's heading rate is the mean rate
+    0.005 rad/s (averaging steering angles would turn at 0.7 rad/s); the queued sample does not change
+    with the caller's arrays; a near-zero speed with a rate is refused."""
+    sc = load_scenario(os.path.join(CONFIG, "sim_5r6t.yaml"))
+    ci = intake(sc)
+    L = sc.specs[sc.variable("r1")].dynamics.L
+    cov = np.array([0.01, 0.0, 0.0, 0.02])
+    assert ci.offer(rec(T0 + 0.05, (1.0, 0.0), cov), 0, now=T0 + 0.1) == "queued"
+    assert ci.offer(rec(T0 + 0.1, (0.001, 0.01), cov.copy()), 0, now=T0 + 0.1) == "queued"
+    cov[:] = [-5.0, float("nan"), 0.0, float("nan")]   # the caller reuses its buffer
+    u = ci.take(1)[sc.variable("r1")]
+    v = 0.5005
+    assert abs(u.value[0] - v) < 1e-15 and abs(v * math.tan(u.value[1]) / L - 0.005) < 1e-12
+    assert np.isfinite(u.cov).all() and u.cov[0, 0] == 0.01
+    assert ci.offer(rec(T0 + 0.15, (1e-7, 0.5)), 1, now=T0 + 0.2).startswith("rejected: out_of_bounds")
+
+
+def test_a_shared_target_predicted_on_the_gap_fallback_makes_its_links_fuse_by_intersection():
+    """sim_5r6t: robot1 gets T2's twist at step 2 but robot2 does not: robot2's link to robot1 (T2) forgets
+    its account, and both ends fuse the step by intersection (counted in the links' fallbacks), not by a
+    channel filter whose common parts differ."""
+    from fgddf_ros.runtime.robot import RobotRuntime
+    sc = load_scenario(os.path.join(CONFIG, "sim_5r6t.yaml"))
+    rts = {r: RobotRuntime(sc, r, start_time=T0) for r in ("robot1", "robot2")}
+    names = {"robot1": ("r1", "T1", "T2"), "robot2": ("r2", "T2", "T3")}
+
+    def feed(r, k, skip=()):
+        for n in names[r]:
+            if n not in skip:
+                value = (0.9, 0.05) if n.startswith("r") else (0.3, -0.2)
+                rts[r].on_control(ControlRecord(r, T0 + k * DT, "sim", k, n, np.array(value), np.zeros(4)),
+                                  now=T0 + k * DT)
+
+    for k in (1, 2, 3):
+        feed("robot1", k)
+        feed("robot2", k, skip=("T2",) if k == 2 else ())
+        msgs = {r: rt.tick(T0 + k * DT + rt.latency)[0] for r, rt in rts.items()}
+        for r, ms in msgs.items():
+            for m in ms:
+                if m.recipient in rts:
+                    rts[m.recipient].on_fusion_message(m, T0 + k * DT + 0.05)
+    link21 = rts["robot2"].agent.links["robot1"]
+    assert rts["robot2"].controls.counts["gap_steps"] == 1
+    assert sum(link21.fallback.values()) >= 1 and sum(rts["robot1"].agent.links["robot2"].fallback.values()) >= 1
+    assert link21.fused_ci >= 1
 
 
 def test_a_linear_model_with_an_optional_input_is_not_controlled():
     """hardware_2r5t's constant-velocity targets have an input matrix, but no control is given them."""
     sc = load_scenario(os.path.join(CONFIG, "hardware_2r5t.yaml"))
     ci = intake(sc)
-    assert ci.controlled == {} and ci.take(1) == {} and ci.complete(1, 0.05) and not ci.counts
+    assert ci.controlled == {} and ci.take(1) == {} and ci.complete(1) and not ci.counts
 
 
 def test_the_runtime_predicts_a_pose_with_its_odometry_as_a_covariance_form_ekf_and_records_it(unicycles):
@@ -201,4 +255,4 @@ def test_the_runtime_predicts_a_pose_with_its_odometry_as_a_covariance_form_ekf_
     got = {c[0]: c for c in out.controls}
     assert np.allclose(got["r1"][1], [v, w]) and np.allclose(got["r1"][2], M) and not got["r1"][3]
     assert got["T1"][3] and got["T2"][3]   # the targets had no twist: the gap fallback, flagged
-    assert rt.diagnostics()["controls"] == {"accepted": 2, "gap": 2}
+    assert rt.diagnostics()["controls"] == {"accepted": 2, "gap": 2, "gap_steps": 1}

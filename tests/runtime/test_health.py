@@ -165,14 +165,14 @@ def test_steps_without_odometry_and_rejected_control_samples_warn_once_per_perio
     for k in (3, 4, 5):   # odometry stopped
         rt.tick(rt.step_time(k) + rt.latency)
     r = pol.report(rt.diagnostics(), rt.step_time(5))
-    assert r.level == health.WARN and "9 steps predicted without odometry" in r.message
-    assert dict(r.values)["controls/gap"] == 9
+    assert r.level == health.WARN and "3 steps predicted with a control on the gap fallback (9 controls)" in r.message
+    assert dict(r.values)["controls/gap"] == 9 and dict(r.values)["controls/gap_steps"] == 3
     odo(6, value=(float("nan"), 0.0))   # garbage: counted, named
     odo(6)
     rt.tick(rt.step_time(6) + rt.latency)
     r = pol.report(rt.diagnostics(), rt.step_time(6))
     assert r.level == health.WARN and "3 control samples rejected (non_finite 3)" in r.message
-    assert "without odometry" not in r.message
+    assert "gap fallback" not in r.message
     odo(7)
     rt.tick(rt.step_time(7) + rt.latency)
     assert pol.report(rt.diagnostics(), rt.step_time(7)).level == health.OK
