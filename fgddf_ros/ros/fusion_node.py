@@ -60,16 +60,20 @@ holds their defaults and validates them (:func:`fgddf_ros.ros.params.node_settin
 * ``~frame_id`` (str, ``world``); ``~diagnostics_period`` (float s, 1.0).
 
 Control inputs (the nonlinear scenarios: a robot whose pose moves by a unicycle or bicycle, a
-target with a known motion; :mod:`fgddf_ros.runtime.controls`, docs/ros.md "Odometry and controls"):
+target with a known motion; :mod:`fgddf_ros.runtime.controls`, docs/ros.md "Nonlinear teams:
+odometry as the control input"):
 
 * ``~control_source`` (str, ``odometry``): ``odometry`` takes the robot's own odometry,
   nav_msgs/Odometry on ``~odom_topic`` (str, ``odom``; on a Jackal ``/odometry/filtered`` from
   robot_localization, or the velocity controller's ``odom``): ``twist.twist.linear.x`` and
   ``angular.z`` with their twist covariance, by the header's stamp; ``twist`` takes velocity
   commands, geometry_msgs/Twist on ``~cmd_vel_topic`` (str, ``cmd_vel``), stamped on arrival, with
-  noise ``~cmd_vel_std`` ([sigma_v, sigma_omega], [0.1, 0.1]).
+  noise ``~cmd_vel_std`` ([sigma_v, sigma_omega], [0.1, 0.1]). A command counts for the step it
+  arrives in only: a step without a new command is a gap, so commands must come at least at the
+  filter's rate (a base that holds its last command between them is not modelled).
 * a known-motion target's velocity: geometry_msgs/TwistStamped on ``<~twist_prefix>/<body>/twist``
-  (``~twist_prefix``: the scenario's ``vicon.topic_prefix``).
+  (``~twist_prefix``: the scenario's ``vicon.topic_prefix`` when not set; robot.launch sets it to
+  its ``vicon_prefix``, as the Vicon node's ``~topic_prefix``).
 
 A step is predicted with the mean of the samples stamped in it; with none (a gap), with zero
 velocity and a wide noise, counted ``controls/gap`` and reported WARN. A bad sample is counted
@@ -251,7 +255,7 @@ class FusionNode:
                          st.latency, st.late_margin, ", ".join(self.rt.neighbours)))
 
     def _control_subscribers(self, sc, robot):
-        """Subscribers of the control inputs (docs/ros.md, "Odometry and controls"): the robot's
+        """Subscribers of the control inputs (docs/ros.md, "Nonlinear teams"): the robot's
         pose from its odometry (``~control_source`` ``odometry``: nav_msgs/Odometry on
         ``~odom_topic``) or its velocity commands (``twist``: geometry_msgs/Twist on
         ``~cmd_vel_topic``, stamped on arrival, noise ``~cmd_vel_std``); a known-motion target from

@@ -83,8 +83,9 @@ class ControlLimits:
 
 @dataclass
 class ControlRecord:
-    """One control sample as received: the robot's body velocities ``value`` = :math:`[v, \\omega]`
-    for ``variable`` (its pose) at ``stamp``, with covariance ``cov`` (flat, row-major)."""
+    """One control sample as received, at ``stamp``, with covariance ``cov`` (flat, row-major): for a
+    pose ``variable``, the robot's body velocities ``value`` = :math:`[v, \\omega]`; for a
+    known-motion target, its world velocity :math:`[\\dot x, \\dot y]`."""
 
     robot: str
     stamp: float

@@ -11,8 +11,9 @@ known landmark, or the 2-D position of a target) with a
     + v,\\qquad v \\sim \\mathcal N(0, R)
 
 with the bearing wrapped to :math:`(-\\pi, \\pi]`. A sensor with a sensing range ``max_range``
-(:attr:`fgddf_ros.scenario.loader.Sensor.max_range`, infinite by default) sees the point only if
-its true range :math:`\\|\\delta\\|` is at most ``max_range``.
+(:attr:`fgddf_ros.scenario.loader.Sensor.max_range`, infinite by default) and a blind zone
+``min_range`` (0 by default) sees the point only if its true range :math:`\\|\\delta\\|` is in
+``[min_range, max_range]``.
 
 Pure functions (no ROS, no random state): the caller draws the noise.
 """

@@ -256,3 +256,34 @@ def test_the_runtime_predicts_a_pose_with_its_odometry_as_a_covariance_form_ekf_
     assert np.allclose(got["r1"][1], [v, w]) and np.allclose(got["r1"][2], M) and not got["r1"][3]
     assert got["T1"][3] and got["T2"][3]   # the targets had no twist: the gap fallback, flagged
     assert rt.diagnostics()["controls"] == {"accepted": 2, "gap": 2, "gap_steps": 1}
+
+
+def test_the_wire_decoders_read_the_documented_fields():
+    """decode_odometry: [v, omega] = twist.linear.x, twist.angular.z, their covariance the rows/columns 0
+    and 5 of the 6x6 twist covariance; decode_command: diag(std^2) at the arrival stamp; decode_controls:
+    the Estimate's control_* fields, sizes checked."""
+    from types import SimpleNamespace as NS
+    from fgddf_ros.engine import MessageError
+    from fgddf_ros.runtime import wire
+    C = np.arange(36, dtype=float).reshape(6, 6)
+    msg = NS(header=NS(stamp=NS(secs=12, nsecs=500000000), seq=7),
+             twist=NS(twist=NS(linear=NS(x=0.4, y=9.0, z=9.0), angular=NS(x=9.0, y=9.0, z=-0.2)),
+                      covariance=C.ravel().tolist()))
+    r = wire.decode_odometry(msg, "robot1", "r1")
+    assert r.stamp == 12.5 and r.seq == 7 and r.variable == "r1" and r.value.tolist() == [0.4, -0.2]
+    assert r.cov.tolist() == [C[0, 0], C[0, 5], C[5, 0], C[5, 5]]
+    short = NS(header=msg.header, twist=NS(twist=msg.twist.twist, covariance=[0.0] * 35))
+    assert wire.decode_odometry(short, "robot1", "r1").cov.size == 0   # -> wrong_dims at the intake
+    cmd = wire.decode_command(NS(linear=NS(x=0.3), angular=NS(z=0.1)), "robot1", "r1", 5.0, (0.1, 0.2))
+    assert cmd.stamp == 5.0 and cmd.value.tolist() == [0.3, 0.1] and np.allclose(cmd.cov, [0.01, 0, 0, 0.04])
+    tw = wire.decode_target_twist(NS(header=msg.header, twist=NS(linear=NS(x=0.5, y=-0.5, z=3.0))), "robot1", "T1")
+    assert tw.value.tolist() == [0.5, -0.5] and not tw.cov.any()
+    est = NS(control_variables=["r1", "T1"], control_dims=[2, 2], control_values=[1, 2, 3, 4],
+             control_covariances=list(range(8)), control_gaps=[False, True])
+    (a, b) = wire.decode_controls(est)
+    assert a[0] == "r1" and a[1].tolist() == [1, 2] and a[2].tolist() == [[0, 1], [2, 3]] and not a[3]
+    assert b[0] == "T1" and b[2].tolist() == [[4, 5], [6, 7]] and b[3]
+    est.control_covariances = list(range(7))
+    with pytest.raises(MessageError) as e:
+        wire.decode_controls(est)
+    assert e.value.reason == "wrong_dims"
