@@ -309,3 +309,25 @@ class OracleEKF:
                 self.x[self.off[n] + 2] = _wrap(self.x[self.off[n] + 2])
         I_KH = np.eye(P.shape[0]) - K @ H
         self.P = I_KH @ P @ I_KH.T + K @ R @ K.T
+
+
+def _ekf_observe_prior(ekf, name):
+    """A covariance-form update of ``ekf`` (OracleEKF) with the prior of ``name`` as an independent
+    observation (z = prior mean, H = I on its block, R = prior covariance): a robot that joins late
+    brings its prior into the team."""
+    spec = ekf.raw["variables"][name]
+    d = ekf.dim[name]
+    s = ekf.s(name)
+    m = np.asarray(spec["prior"]["mean"], dtype=float)
+    z = m if m.ndim else m * np.ones(d)
+    R = _cov(spec["prior"]["cov"], d)
+    H = np.zeros((d, ekf.x.size))
+    H[:, s] = np.eye(d)
+    S = H @ ekf.P @ H.T + R
+    K = np.linalg.solve(S, H @ ekf.P).T
+    ekf.x = ekf.x + K @ (z - H @ ekf.x)
+    I_KH = np.eye(ekf.x.size) - K @ H
+    ekf.P = I_KH @ ekf.P @ I_KH.T + K @ R @ K.T
+
+
+OracleEKF.observe_prior = _ekf_observe_prior

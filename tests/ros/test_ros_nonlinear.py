@@ -107,21 +107,29 @@ def _oracle(sc, data):
     raw = sc.raw
     recs = {r: {e.step: e for e in data.estimates[r]} for r in sc.robots}
     meas = {r: {m.key: m for m in data.measurements[r]} for r in sc.robots}
-    first = min(min(v) for v in recs.values())
-    assert all(min(recs[r]) == first for r in sc.robots), {r: min(recs[r]) for r in sc.robots}
+    starts = {r: min(recs[r]) for r in sc.robots}   # a robot that joined late (a loaded machine) brings its prior
+    first = min(starts.values())
     last = min(max(v) for v in recs.values())
     ekf = OracleEKF(raw)
     out = {}
     for k in range(first + 1, last + 1):
         controls = {}
         for r in sc.robots:
-            for name, u, M, _ in recs[r][k].controls:
-                controls[name] = (u, M)
+            if k in recs[r] and k > starts[r]:
+                for name, u, M, _ in recs[r][k].controls:
+                    controls.setdefault(name, (u, M))
+        for name in ekf.names:   # not yet predicted by any robot (a late robot's pose): no motion known
+            if ekf.kind[name] == "unicycle" and name not in controls:
+                controls[name] = (np.zeros(2), np.diag([1.0, 1.0]))   # the intake's gap fallback
         ekf.predict(controls)
+        for r in sc.robots:
+            if k == starts[r] and k > first:
+                for name in raw["robots"][r]["variables"]:
+                    ekf.observe_prior(name)
         zs = []
         for r in sc.robots:
             sensors = raw["robots"][r]["sensors"]
-            for key in recs[r][k].measurements:
+            for key in (recs[r][k].measurements if k in recs[r] else ()):
                 m = meas[r][key]
                 if m.sensor == "range_bearing_landmarks":
                     lm = next(s for s in sensors if s["type"] == m.sensor)["landmarks"][m.landmark]
