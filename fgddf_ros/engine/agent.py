@@ -31,7 +31,7 @@ from .fusion import FusionMessage, make_rule
 from .gaussian import schur_marginal, trailing_marginal
 from .information_filter import InformationFilter
 from .errors import NotPositiveDefiniteError
-from .linalg import asymmetry, chol_solve, cholesky, eye, is_symmetric
+from .linalg import SYMMETRY_RTOL, asymmetry, chol_solve, cholesky, eye
 from .trust import TRUST_FAILURES, LinkTrust, OwnDataMonitor
 from .variables import Scope, Variable
 
@@ -208,14 +208,13 @@ class Link:
         """A common part ``(zeta, Lambda)`` of the last step predicted to this one.
 
         Same models and controls as the agent's own prediction (the common variables' dynamics do
-        not depend on local variables; ``conditional`` leaves the common marginal unchanged).
+        not depend on local variables; ``conditional`` leaves the common marginal unchanged). The
+        arrays are new (:meth:`.InformationFilter.predicted`): the caller may keep them.
         """
-        f = self.predictor
-        f.set_information(common[0], common[1])
-        f.predict(self.controls)
+        z, L = self.predictor.predicted(common[0], common[1], self.controls)   # new arrays, owned by the caller
         if self.deflation != 1.0:
-            return self.deflation * f.zeta, self.deflation * f.Lambda
-        return f.zeta, f.Lambda
+            return self.deflation * z, self.deflation * L
+        return z, L
 
     def intersect(self, marg_z, marg_L, z_in, L_in, method):
         """Factor ``(dz, dL, omega)`` of a received marginal by an :class:`.fusion.Intersection`.
@@ -486,7 +485,9 @@ class Agent:
             f.rewind(z, L, rec.step)
             f.linearization_point = rec.point
             lam = self._commit_prediction(rec.controls)
-            z, L = f.zeta.copy(), f.Lambda.copy()
+            # zeta is a new array of this prediction, no longer the filter's after the rewind; Lambda is
+            # copied: the scheme's lazy lambda (ConditionalInflation) still reads the committed one
+            z, L = f.zeta, f.Lambda.copy()
         finally:
             f.rewind(saved[0], saved[1], saved[2])
             f.linearization_point = saved[3]
@@ -838,7 +839,8 @@ class Agent:
             mz, mL = np.abs(z).max(), np.abs(L).max()   # NaN and inf propagate into these maxima
             if not math.isfinite(mz + mL):
                 self._reject(s, "non_finite", what + "NaN or infinite values")
-            if not is_symmetric(L):
+            # linalg.is_symmetric(L), with its max |L| already at hand: max |L - L^T| <= rtol max(1, max |L|)
+            if not np.abs(L - L.T).max() <= SYMMETRY_RTOL * max(1.0, mL):
                 self._reject(s, "not_symmetric", what + "max |L - L^T| = %.3g" % asymmetry(L))
             g = self.gates.information_max
             if mz > g or mL > g:
@@ -959,6 +961,8 @@ class Agent:
         if self.rule.needs_own_marginal or gate is not None:
             if link.pristine:
                 _, mz, mL = link.marginal
+            elif gate is None and self.rule.own_marginal_on_demand:
+                mz = mL = None   # a Schur complement saved unless the rule asks for it (below)
             else:
                 mz, mL = schur_marginal(Z, Lam, b, link.rest, link.label_rest)
         else:
@@ -967,7 +971,11 @@ class Agent:
         if gate is not None:   # (before pending replays are done: a gross-error gate)
             chi = self._check_consistency(msg.sender, link, mz, mL, z_in, L_in, gate)
         try:
-            dz, dL, info = self.rule.fuse(link, mz, mL, z_in, L_in, msg)
+            out = self.rule.fuse(link, mz, mL, z_in, L_in, msg)
+            if out is None:   # the rule needs the own marginal after all: the same Schur complement
+                mz, mL = schur_marginal(Z, Lam, b, link.rest, link.label_rest)
+                out = self.rule.fuse(link, mz, mL, z_in, L_in, msg)
+            dz, dL, info = out
             if info.get("mode") == "ci" and self._record is not None and self._record.pending:
                 # an intersection with the own marginal: do the pending replays first
                 self.settle()

@@ -85,8 +85,9 @@ class ConservativeLayout:
             own = [v for v in scope if v in set(c) and v in shared]
             if own:
                 per_link.append((scope.indices(own), np.setdiff1d(self.D, scope.indices(own)), int(m_l)))
-        # with the index grids of the hot path: (D_l, O, m_l, D_l x D_l, D_l x O, O x O)
-        self.cross = [(d, o, m_l, np.ix_(d, d), np.ix_(d, o), np.ix_(o, o))
+        # with the index grids of the hot path: (D_l, O, m_l, D_l x D_l, D_l x O, O x O); a grid of two
+        # contiguous blocks is a pair of slices (a view, where np.ix_ copies: the same entries)
+        self.cross = [(d, o, m_l, _grid(d, d), _grid(d, o), _grid(o, o))
                       for d, o, m_l in per_link if len(o)] if len(per_link) > 1 else []
         # groups for the uniform (paper) scheme: merge overlapping common sets, rest local
         groups = []
@@ -103,6 +104,20 @@ class ConservativeLayout:
         if local:
             blocks.append(scope.indices(local))
         self.groups = blocks
+
+
+def _grid(rows, cols):
+    """Index of the block ``rows x cols`` (index arrays): ``(slice, slice)`` when both are contiguous
+    and ascending, else ``np.ix_(rows, cols)``. Both select the same entries; basic slicing saves the
+    fancy-indexing copy per read and the scatter per ``+=`` in the hot path."""
+    def block(ix):
+        if len(ix) and np.array_equal(ix, np.arange(ix[0], ix[0] + len(ix))):
+            return slice(int(ix[0]), int(ix[0]) + len(ix))
+        return None
+    r, c = block(rows), block(cols)
+    if r is not None and c is not None:
+        return r, c
+    return np.ix_(rows, cols)
 
 
 _gesv = lapack.dgesv

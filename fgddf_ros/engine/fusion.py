@@ -374,6 +374,9 @@ class FusionRule:
     communicates = True
     #: whether :meth:`fuse` needs the receiver's own common marginal
     needs_own_marginal = False
+    #: whether :meth:`fuse` may be given ``marg_z = marg_L = None`` when the marginal is not at hand:
+    #: it then returns None if it needs it after all, and is called again with it
+    own_marginal_on_demand = False
 
     def outgoing(self, link, marg_z, marg_L):
         """Payload ``(zeta, Lambda)`` to send on ``link`` given the own common marginal."""
@@ -404,6 +407,7 @@ class HsCf(FusionRule):
     name = "hs_cf"
     uses_channel_filter = True
     needs_own_marginal = True
+    own_marginal_on_demand = True   # only the intersection fallback reads it
 
     def __init__(self, fallback="ici"):
         if fallback not in INTERSECTIONS:
@@ -426,6 +430,8 @@ class HsCf(FusionRule):
         if common is not None:
             cz, cL = link.predict_common(common)
             return z_in - cz, L_in - cL, {"mode": "cf", "channel": (cz, cL)}
+        if marg_z is None:   # the intersection needs the own marginal (own_marginal_on_demand)
+            return None
         dz, dL, w = link.intersect(marg_z, marg_L, z_in, L_in, self.fallback)
         return dz, dL, {"mode": "ci", "omega": w, "reason": reason}
 
@@ -451,14 +457,14 @@ class HsCf(FusionRule):
         clean = m_mine is c
         if clean and not link.can_replay:
             return None
-        try:   # f of each (copies: the predictor's arrays are reused)
+        try:   # f of each (new arrays: link.predict_common keeps none of them)
             if clean:    # U = M^j
-                f_peer = tuple(x.copy() for x in link.predict_common(m_peer))
-                channel = tuple(x.copy() for x in link.predict_common(c))
+                f_peer = link.predict_common(m_peer)
+                channel = link.predict_common(c)
             else:
                 m_lo, m_hi = (m_mine, m_peer) if link.owner < link.neighbour else (m_peer, m_mine)
                 u = ((m_lo[0] + m_hi[0]) - c[0], (m_lo[1] + m_hi[1]) - c[1])   # M^i + M^j - C
-                f_lo, f_hi, f_u = (tuple(x.copy() for x in link.predict_common(g)) for g in (m_lo, m_hi, u))
+                f_lo, f_hi, f_u = (link.predict_common(g) for g in (m_lo, m_hi, u))
                 channel = ((f_lo[0] + f_hi[0]) - f_u[0], (f_lo[1] + f_hi[1]) - f_u[1])
                 f_peer = f_hi if link.owner < link.neighbour else f_lo
         except NotPositiveDefiniteError:

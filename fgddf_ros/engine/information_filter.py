@@ -65,8 +65,15 @@ class Control:
 
 
 def _control(u, dim, label, v):
-    """A control input checked for shape and finiteness (fast path for float arrays)."""
-    if u.__class__ is np.ndarray and u.shape == (dim,) and u.dtype.kind == "f" and math.isfinite(u.sum()):
+    """A control input checked for shape and finiteness (fast path for float arrays).
+
+    The fast path returns ``u`` when its sum is finite. :math:`u^Tu` (one BLAS ``ddot``, about half
+    the cost of ``u.sum()`` on these short vectors) is tried first: it is finite only if every entry
+    is, and then the sum is finite too (a sum that overflows has an entry above ``max/n``, whose
+    square overflows), so the verdict is the same; ``u.sum()`` decides only when the square overflows.
+    """
+    if u.__class__ is np.ndarray and u.shape == (dim,) and u.dtype.kind == "f" and (
+            math.isfinite(u.dot(u)) or math.isfinite(u.sum())):
         return u
     return as_vector(u, dim, "%s: control of %s" % (label, v.name))
 
@@ -352,6 +359,22 @@ class InformationFilter:
         """Commit a prediction given directly in information form (conservative schemes)."""
         self.set_information(zeta, Lam)
         self.step += 1
+
+    def predicted(self, zeta, Lam, controls=None):
+        """``(zeta, Lambda)`` of the joint ``(zeta, Lam)`` predicted one step, in new arrays.
+
+        The arithmetic of :meth:`set_information` followed by :meth:`predict`: the same
+        :meth:`propagate`, then :math:`\\Lambda=\\Sigma^{-1}` by Cholesky and :math:`\\zeta=\\Lambda\\mu` as in
+        :meth:`commit`, so the result is the same to the bit. Nothing is committed (the filter keeps
+        ``(zeta, Lam)`` and its step): for a filter used only to predict, the channel filter of a
+        link (:meth:`~.agent.Link.predict_common`), without the commit's bookkeeping and without
+        the copies its callers needed when the result was the filter's own arrays.
+        """
+        self.set_information(zeta, Lam)
+        p = self.propagate(controls)
+        c = cholesky(p.cov, "predicted covariance", owner=self.label)
+        L, _ = potrs(c, self._eye, lower=1)
+        return L.dot(p.mean), L
 
     def predict(self, controls=None):
         """Predict one step and marginalize the past state (no conservative filtering)."""
