@@ -90,10 +90,13 @@ _MEASURE, _FUSION = "measure", "fusion"
 
 def _add_block(z, L, b, dz, dL):
     """``z[b] += dz``, ``L[b, b] += dL`` in place (``b`` a slice or an index array)."""
-    if b.__class__ is slice:
-        L[b, b] += dL
-    else:
-        L[np.ix_(b, b)] += dL
+    if b.__class__ is slice:   # on views: the same sums, without writing the views back onto themselves
+        v = L[b, b]
+        v += dL
+        v = z[b]
+        v += dz
+        return
+    L[np.ix_(b, b)] += dL
     z[b] += dz
 
 

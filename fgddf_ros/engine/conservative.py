@@ -221,12 +221,12 @@ class ConditionalInflation(ConservativeScheme):
         F = prediction.F
         S_dd = sub(S0, D, D)
         c_dd = cholesky(S_dd, "covariance of the shared dynamic variables")
-        Kt, _ = potrs(c_dd, S0[D] if D.__class__ is slice else S0.take(D, 0), lower=1)  # S_dd^-1 S_d*
+        Kt, _ = potrs(c_dd, S0[D] if D.__class__ is slice else S0.take(D, 0), 1)  # S_dd^-1 S_d*
         c_p = cholesky(sub(prediction.cov, D, D),   # F_D S_DD F_D^T + Q_D
                        "predicted covariance of the shared dynamic variables")
         F_d = sub(F, D, D)
         X = F_d.dot(S_dd)
-        Y, _ = potrs(c_p, X, lower=1)
+        Y, _ = potrs(c_p, X, 1)
         Pm = (m - 1) * (S_dd - X.T.dot(Y))     # (m - 1) P_e, P_e the backward residual covariance
         W = F.dot(Kt.T)                       # rows N: F_N K, the load of e on N_{k+1}
         W[D] = 0.0                          # (F is block diagonal: D rows carry no inflation)
@@ -235,7 +235,7 @@ class ConditionalInflation(ConservativeScheme):
         for term in layout.cross:
             cov[term[5]] += self._cross_term(S0, F, prediction.cov, term)
         c = cholesky(cov, "inflated predicted covariance")
-        Lam, _ = potrs(c, eye(cov.shape[0]), lower=1)
+        Lam, _ = potrs(c, eye(cov.shape[0]), 1)
         # lambda is a diagnostic: computed on first read (Agent.lam), not in the hot path.
         # (ndarray.dot is used in this hot path: ~2x less call overhead than @ on small matrices)
         if layout.cross:

@@ -68,7 +68,7 @@ def schur_marginal(zeta, Lam, keep, drop, what="marginal"):
     rhs = np.empty((c.shape[0], nk + 1))
     rhs[:, :nk] = L_kd.T
     rhs[:, nk] = zeta[drop]
-    X, _ = potrs(c, rhs, lower=1)
+    X, _ = potrs(c, rhs, 1)
     P = L_kd.dot(X)                     # [Lambda_KD Lambda_DD^-1 Lambda_DK, Lambda_KD Lambda_DD^-1 zeta_D]
     L_bar = L_kk - P[:, :nk]
     z_bar = z_k - P[:, nk]
@@ -87,7 +87,7 @@ def trailing_marginal(zeta, chol, start):
     with zeros above the diagonal (:meth:`~.graph.InformationFilter.cholesky`).
     """
     Lkk = chol[start:, start:]
-    y, _ = trtrs(chol, zeta, lower=1)
+    y, _ = trtrs(chol, zeta, 1)
     return Lkk.dot(y[start:]), Lkk.dot(Lkk.T)
 
 

@@ -211,7 +211,7 @@ class InformationFilter:
     def moments(self):
         """``(mean, cov)`` of the joint (cached until the state changes)."""
         if self._moments is None:
-            cov, _ = potrs(self.cholesky(), self._eye, lower=1)
+            cov, _ = potrs(self.cholesky(), self._eye, 1)
             self._moments = (cov.dot(self.zeta), cov)
         return self._moments
 
@@ -302,7 +302,9 @@ class InformationFilter:
             mean = F.dot(mu)
         else:
             F = self._F_lin.copy() if self._nonlinear else self._F_lin
-            mean = self._F_lin.dot(mu)
+            # F_lin = I (the linear models are random walks; a nonlinear block is overwritten below):
+            # I mu is mu exactly, without the matrix product
+            mean = mu.copy() if self._F_identity else self._F_lin.dot(mu)
             pt = self._point_near(mu)
             for v, s, m in self._nonlinear:
                 u = controls.get(v) if controls else None
@@ -347,7 +349,7 @@ class InformationFilter:
     def commit(self, prediction):
         """Commit a (possibly modified) prediction: :math:`\\Lambda=\\Sigma^{-1}`, :math:`\\zeta=\\Lambda\\mu`."""
         c = cholesky(prediction.cov, "predicted covariance", owner=self.label)
-        Lam, _ = potrs(c, self._eye, lower=1)
+        Lam, _ = potrs(c, self._eye, 1)
         self.zeta = Lam.dot(prediction.mean)
         self.Lambda = Lam
         self._moments = (prediction.mean, prediction.cov)
@@ -365,16 +367,38 @@ class InformationFilter:
 
         The arithmetic of :meth:`set_information` followed by :meth:`predict`: the same
         :meth:`propagate`, then :math:`\\Lambda=\\Sigma^{-1}` by Cholesky and :math:`\\zeta=\\Lambda\\mu` as in
-        :meth:`commit`, so the result is the same to the bit. Nothing is committed (the filter keeps
-        ``(zeta, Lam)`` and its step): for a filter used only to predict, the channel filter of a
-        link (:meth:`~.agent.Link.predict_common`), without the commit's bookkeeping and without
-        the copies its callers needed when the result was the filter's own arrays.
+        :meth:`commit`, so the result is the same to the bit. Nothing is committed (the filter's
+        step does not change, and its state is not to be read after this call): for a filter used
+        only to predict, the channel filter of a link (:meth:`~.agent.Link.predict_common`), without
+        the commit's bookkeeping and without the copies its callers needed when the result was the
+        filter's own arrays.
         """
-        self.set_information(zeta, Lam)
-        p = self.propagate(controls)
-        c = cholesky(p.cov, "predicted covariance", owner=self.label)
-        L, _ = potrs(c, self._eye, lower=1)
-        return L.dot(p.mean), L
+        if not self._nonlinear:
+            # propagate's linear branches inlined (the common variables of a link are targets): the
+            # same calls on the same arrays, without the filter's state, its caches and the Prediction
+            c = cholesky(Lam, "information", clean=1, owner=self.label)
+            cov, _ = potrs(c, self._eye, 1)
+            mu = cov.dot(zeta)
+            noise = []
+            if self._F_identity:   # random walk / static: F = I
+                mean = mu          # (a new array: propagate's copy of it is not needed)
+                self._add_controls(mean, controls, noise)
+                pcov = cov + self._Q
+            else:
+                F = self._F_lin
+                mean = F.dot(mu)
+                self._add_controls(mean, controls, noise)
+                pcov = F.dot(cov).dot(F.T)
+                pcov += self._Q
+            for s, N in noise:
+                pcov[s, s] += N
+        else:
+            self.set_information(zeta, Lam)
+            p = self.propagate(controls)
+            mean, pcov = p.mean, p.cov
+        c = cholesky(pcov, "predicted covariance", owner=self.label)
+        L, _ = potrs(c, self._eye, 1)
+        return L.dot(mean), L
 
     def predict(self, controls=None):
         """Predict one step and marginalize the past state (no conservative filtering)."""
@@ -523,7 +547,7 @@ class InformationFilter:
                 if it + 1 >= iters:
                     break
                 c = cholesky(L_it, "information after the measurement update", owner=self.label)
-                new_mu, _ = potrs(c, Z_it, lower=1)
+                new_mu, _ = potrs(c, Z_it, 1)
                 if np.abs(new_mu - mu).max() < tol:
                     break
                 mu = new_mu

@@ -25,7 +25,8 @@ except ImportError:  # pragma: no cover - a scipy without it: eigh is called
 #: whether ``scipy.linalg.eigh`` takes ``subset_by_index`` (scipy >= 1.5)
 _EIGH_SUBSET = "subset_by_index" in inspect.signature(scipy.linalg.eigh).parameters
 
-#: raw LAPACK routines for the hot path (lower triangle; callers check ``info``)
+#: raw LAPACK routines for the hot path (lower triangle; callers check ``info``). The engine calls
+#: them positionally, ``potrs(c, b, 1)``: keyword parsing costs f2py ~0.3 us per call (same routine)
 potrf = lapack.dpotrf
 potrs = lapack.dpotrs
 trtrs = lapack.dtrtrs
@@ -184,7 +185,7 @@ def chol_solve(c, B):
     """Solve :math:`A X = B` given the lower Cholesky factor ``c`` of ``A``."""
     if c.shape[0] == 0:
         return np.zeros_like(B)
-    x, info = potrs(c, B, lower=1)
+    x, info = potrs(c, B, 1)
     if info != 0:  # pragma: no cover - only on malformed arguments
         raise ValueError("dpotrs failed with info=%d" % info)
     return x
