@@ -85,8 +85,9 @@ class ConservativeLayout:
             own = [v for v in scope if v in set(c) and v in shared]
             if own:
                 per_link.append((scope.indices(own), np.setdiff1d(self.D, scope.indices(own)), int(m_l)))
-        # with the index grids of the hot path: (D_l, O, m_l, D_l x D_l, D_l x O, O x O)
-        self.cross = [(d, o, m_l, np.ix_(d, d), np.ix_(d, o), np.ix_(o, o))
+        # with the index grids of the hot path: (D_l, O, m_l, D_l x D_l, D_l x O, O x O); a grid of two
+        # contiguous blocks is a pair of slices (a view, where np.ix_ copies: the same entries)
+        self.cross = [(d, o, m_l, _grid(d, d), _grid(d, o), _grid(o, o))
                       for d, o, m_l in per_link if len(o)] if len(per_link) > 1 else []
         # groups for the uniform (paper) scheme: merge overlapping common sets, rest local
         groups = []
@@ -103,6 +104,20 @@ class ConservativeLayout:
         if local:
             blocks.append(scope.indices(local))
         self.groups = blocks
+
+
+def _grid(rows, cols):
+    """Index of the block ``rows x cols`` (index arrays): ``(slice, slice)`` when both are contiguous
+    and ascending, else ``np.ix_(rows, cols)``. Both select the same entries; basic slicing saves the
+    fancy-indexing copy per read and the scatter per ``+=`` in the hot path."""
+    def block(ix):
+        if len(ix) and np.array_equal(ix, np.arange(ix[0], ix[0] + len(ix))):
+            return slice(int(ix[0]), int(ix[0]) + len(ix))
+        return None
+    r, c = block(rows), block(cols)
+    if r is not None and c is not None:
+        return r, c
+    return np.ix_(rows, cols)
 
 
 _gesv = lapack.dgesv
@@ -206,12 +221,12 @@ class ConditionalInflation(ConservativeScheme):
         F = prediction.F
         S_dd = sub(S0, D, D)
         c_dd = cholesky(S_dd, "covariance of the shared dynamic variables")
-        Kt, _ = potrs(c_dd, S0[D] if D.__class__ is slice else S0.take(D, 0), lower=1)  # S_dd^-1 S_d*
+        Kt, _ = potrs(c_dd, S0[D] if D.__class__ is slice else S0.take(D, 0), 1)  # S_dd^-1 S_d*
         c_p = cholesky(sub(prediction.cov, D, D),   # F_D S_DD F_D^T + Q_D
                        "predicted covariance of the shared dynamic variables")
         F_d = sub(F, D, D)
         X = F_d.dot(S_dd)
-        Y, _ = potrs(c_p, X, lower=1)
+        Y, _ = potrs(c_p, X, 1)
         Pm = (m - 1) * (S_dd - X.T.dot(Y))     # (m - 1) P_e, P_e the backward residual covariance
         W = F.dot(Kt.T)                       # rows N: F_N K, the load of e on N_{k+1}
         W[D] = 0.0                          # (F is block diagonal: D rows carry no inflation)
@@ -220,7 +235,7 @@ class ConditionalInflation(ConservativeScheme):
         for term in layout.cross:
             cov[term[5]] += self._cross_term(S0, F, prediction.cov, term)
         c = cholesky(cov, "inflated predicted covariance")
-        Lam, _ = potrs(c, eye(cov.shape[0]), lower=1)
+        Lam, _ = potrs(c, eye(cov.shape[0]), 1)
         # lambda is a diagnostic: computed on first read (Agent.lam), not in the hot path.
         # (ndarray.dot is used in this hot path: ~2x less call overhead than @ on small matrices)
         if layout.cross:
