@@ -498,18 +498,27 @@ class FusionNode:
             self.pub_est.publish(convert.estimate_to_msg(rec, self.frame))
         if not records:
             return
+        # the views (a target's pose with covariance, the 2-sigma ellipses) are for RViz and the
+        # team view only: drawn when someone listens (nothing an evaluation or a replay reads)
+        ellipses = self.pub_ell.get_num_connections() > 0
+        shown = [(i, v) for i, v in enumerate(self.rt.scope) if v.kind.value == "target"
+                 and (ellipses or self.pub_targets[v].get_num_connections() > 0)]
+        if not shown:
+            return
         rec = records[-1]
         markers = MarkerArray()
-        for i, v in enumerate(self.rt.scope):
-            if v.kind.value != "target":
-                continue
+        for i, v in shown:
             s = rec.block(v.name)
             pos = list(self.sc.specs[v].position)
             mu = rec.mean[s][pos]
             P = rec.cov[s, s][np.ix_(pos, pos)]
             self.pub_targets[v].publish(convert.pose_with_covariance(rec.stamp, self.frame, mu, P))
-            markers.markers.append(self._ellipse(i, v.name, rec.stamp, mu, P))
-        self.pub_ell.publish(markers)
+            if ellipses:
+                markers.markers.append(self._ellipse(i, v.name, rec.stamp, mu, P))
+        if ellipses:
+            self.pub_ell.publish(markers)
+
+    _CIRCLE = np.vstack([np.cos(np.linspace(0.0, 2 * np.pi, 33)), np.sin(np.linspace(0.0, 2 * np.pi, 33))])
 
     def _ellipse(self, i, name, stamp, mu, P):
         m = Marker()
@@ -524,9 +533,8 @@ class FusionNode:
         m.color.a = 0.9
         w, V = np.linalg.eigh(P)
         A = V * (2.0 * np.sqrt(np.maximum(w, 0.0)))   # only for drawing: 2-sigma semi-axes
-        for a in np.linspace(0.0, 2 * np.pi, 33):
-            q = mu + A @ np.array([np.cos(a), np.sin(a)])
-            m.points.append(Point(float(q[0]), float(q[1]), 0.0))
+        q = mu[:, None] + A @ self._CIRCLE
+        m.points = [Point(x, y, 0.0) for x, y in zip(q[0].tolist(), q[1].tolist())]
         m.text = name
         return m
 

@@ -103,6 +103,54 @@ def test_robot_launch_topics_params_and_types(ros_master, rospy_node):
         assert launch.stop() is not None
 
 
+def test_views_are_built_for_a_subscriber_and_match_the_estimate(ros_master, rospy_node):
+    """``targets/<T>`` and ``ellipses`` are built only while subscribed (docs/ros.md): a listener gets
+    them, each the fused estimate's block of that target at the same stamp, and every ellipse point
+    on the 2-sigma contour of that block (the oracle: (q - mu)^T P^-1 (q - mu) = 4)."""
+    from fgddf_ros.msg import Estimate
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from visualization_msgs.msg import MarkerArray
+    env, d = ros_master
+    got = {"est": [], "pose": [], "ell": []}
+    subs = [rospy_node.Subscriber("/robot1/estimate", Estimate, got["est"].append),
+            rospy_node.Subscriber("/robot1/targets/T1", PoseWithCovarianceStamped, got["pose"].append),
+            rospy_node.Subscriber("/robot1/ellipses", MarkerArray, got["ell"].append)]
+    launch = processes.roslaunch(os.path.join(LAUNCH, "robot.launch"),
+                                 {"robot": "robot1", "config": HW, "start_time": "%.3f" % start_time_in(2.0)},
+                                 env, os.path.join(d, "robot1_views.log"))
+    try:
+        wait_until(lambda: len(got["pose"]) >= 5 and len(got["ell"]) >= 5 and len(got["est"]) >= 5, 40,
+                   "robot1's estimate and views")
+    finally:
+        for sub in subs:
+            sub.unregister()
+        assert launch.stop() is not None
+    sc = load_scenario(HW)
+    pos = list(sc.specs[sc.variable("T1")].position)   # T1's (x, y) within its block
+    est = {m.header.stamp.to_nsec(): m for m in got["est"]}
+    checked = 0
+    for pose, ell in zip(got["pose"], got["ell"]):
+        e = est.get(pose.header.stamp.to_nsec())
+        if e is None:
+            continue
+        names = list(e.variables)
+        off = sum(e.dims[:names.index("T1")])
+        n = int(sum(e.dims))
+        mean = np.array(e.mean)
+        cov = np.array(e.covariance).reshape(n, n)
+        idx = [off + i for i in pos]
+        mu, P = mean[idx], cov[np.ix_(idx, idx)]
+        assert [pose.pose.pose.position.x, pose.pose.pose.position.y] == pytest.approx(mu, abs=1e-9)
+        C = np.array(pose.pose.covariance).reshape(6, 6)
+        np.testing.assert_allclose(C[:2, :2], P, rtol=1e-9, atol=1e-12)
+        marker = [m for m in ell.markers if m.text == "T1"]
+        assert len(marker) == 1 and ell.markers[0].header.stamp == pose.header.stamp
+        q = np.array([[p.x, p.y] for p in marker[0].points]) - mu
+        np.testing.assert_allclose(np.einsum("ij,jk,ik->i", q, np.linalg.inv(P), q), 4.0, rtol=1e-6)
+        checked += 1
+    assert checked >= 3
+
+
 @pytest.mark.parametrize("case, args, param", [
     ("missing_robot", {"_scenario": HW}, "robot"),
     ("unknown_robot", {"_scenario": HW, "_robot": "robot7"}, "robot"),
