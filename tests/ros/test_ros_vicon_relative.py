@@ -84,8 +84,13 @@ def run(ros_master, rospy_node, tmp_path_factory):
     own_pub = rospy.Publisher("%s/jackal1/pose" % PREFIX, PoseStamped, queue_size=10)
     t1_pub = rospy.Publisher("%s/target1/pose" % PREFIX, PoseStamped, queue_size=10)
     master = rosgraph.Master("/fgddf_tests")
+    # the session's master keeps the private parameters of earlier tests' /robot1/vicon (a launch with
+    # another ~topic_prefix, test_ros_trust's): this node starts from its command line and the scenario
+    if master.hasParam("/robot1/vicon"):
+        master.deleteParam("/robot1/vicon")
     vicon = processes.Managed([os.path.join(NODES, "vicon_measurement_node"), "__ns:=/robot1", "__name:=vicon",
                                "_scenario:=%s" % cfg, "_robot:=robot1", "_seed:=%d" % SEED,
+                               "_topic_prefix:=%s" % PREFIX,
                                "_sensor_min_period:=0.0", "_diagnostics_period:=0.3"], env,
                               os.path.join(d, "vicon.log"))
     sim = None
