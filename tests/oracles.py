@@ -199,6 +199,15 @@ def _wrap(a):
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def wrapped(a):
+    """(-pi, pi] by repeated 2 pi steps (a scalar; independent of the engine's fmod/mod)."""
+    while a > math.pi:
+        a -= 2 * math.pi
+    while a <= -math.pi:
+        a += 2 * math.pi
+    return a
+
+
 class OracleEKF:
     """Covariance-form iterated EKF over every variable of a nonlinear scenario (written from the
     scenario's raw YAML): unicycle poses [x, y, theta] driven by given controls [v, omega] with their

@@ -21,6 +21,7 @@ import yaml
 from fgddf_ros.ros import processes
 
 from conftest import CONFIG, ROOT, require_ros, wait_until
+from oracles import wrapped
 
 require_ros()
 
@@ -31,14 +32,6 @@ DT = 0.1
 LANDMARK_RANGE = 9.0
 PREFIX = "/vrpn_client_node"
 GARBAGE = "garbage"   # frame_id of the poses the test injects
-
-
-def wrapped(a):
-    while a > math.pi:
-        a -= 2 * math.pi
-    while a <= -math.pi:
-        a += 2 * math.pi
-    return a
 
 
 def noise(R, model_index, sec, nsec):

@@ -20,18 +20,10 @@ from fgddf_ros.sim.recording import simulate
 from fgddf_ros.sim.relative import measure, true_range, within_range, yaw_of_quaternion
 
 from conftest import CONFIG
+from oracles import wrapped
 
 JACKAL = os.path.join(CONFIG, "jackal_3r4t_nonlinear.yaml")
 R = np.diag([0.09, 0.0012])
-
-
-def wrapped(a):
-    """(-pi, pi] by repeated 2 pi steps (independent of the engine's fmod/mod)."""
-    while a > math.pi:
-        a -= 2 * math.pi
-    while a <= -math.pi:
-        a += 2 * math.pi
-    return a
 
 
 @pytest.fixture
