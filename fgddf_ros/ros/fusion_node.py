@@ -393,28 +393,27 @@ class FusionNode:
         self.wake.set()
 
     # -- callbacks ---------------------------------------------------------------------------
-    def on_measurement(self, m):
-        rec = convert.measurement_from_msg(m, self.robot)
+    def _offer(self, offer, rec, kind, describe):
+        """Hand input ``rec`` to the runtime's ``offer`` (measurements, control samples) under the
+        lock; a queued one wakes the loop (the step's inputs may be complete: it checks), a
+        rejected one is logged, throttled per reason, as ``describe()``."""
         now = self.now()
         with self.lock:
-            status = self.rt.on_measurement(rec, now=now if now > 0 else None)
+            status = offer(rec, now=now if now > 0 else None)
         if status == "queued":
-            self.wake.set()   # the step's measurements may be complete: the loop checks
-        if status.startswith("rejected"):
-            self.throttle.log("measurement " + status.split(":")[1].strip(),
-                              "%s: measurement %s/%d %s (counted)" % (self.robot, m.source, m.seq, status))
+            self.wake.set()
+        elif status.startswith("rejected"):
+            self.throttle.log("%s %s" % (kind, status.split(":")[1].strip()),
+                              "%s: %s %s (counted)" % (self.robot, describe(), status))
+
+    def on_measurement(self, m):
+        self._offer(self.rt.on_measurement, convert.measurement_from_msg(m, self.robot), "measurement",
+                    lambda: "measurement %s/%d" % (m.source, m.seq))
 
     def on_control(self, m, decode):
         """A control sample (odometry, a command, a target's twist), decoded by ``decode``."""
         rec = decode(m)
-        now = self.now()
-        with self.lock:
-            status = self.rt.on_control(rec, now=now if now > 0 else None)
-        if status == "queued":
-            self.wake.set()   # the step's inputs may be complete: the loop checks
-        elif status.startswith("rejected"):
-            self.throttle.log("control " + status.split(":")[1].strip(),
-                              "%s: control sample of %s %s (counted)" % (self.robot, rec.variable, status))
+        self._offer(self.rt.on_control, rec, "control", lambda: "control sample of %s" % rec.variable)
 
     def on_peer_settings(self, m, nb):
         """A neighbour's latched settings: compare what the whole team must share
