@@ -85,9 +85,7 @@ def centralized_on_bag(bag, sc):
     t0 = next((st.start_time for r in robots for st in bag.runs(r)), 0.0)   # the team's step grid
     names, dims = tuple(v.name for v in c.scope), tuple(v.dim for v in c.scope)
 
-    dyn = {v: sc.specs[v].dynamics for v in c.scope}
-    gap = ControlIntake(c.scope, dyn, StepClock(t0, sc.dt, 0.0, 0.0), sc.integrity.stamp_future,
-                        velocity=[v for v in c.scope if sc.specs[v].dynamics_type == "controlled_position"])
+    gap = ControlIntake.for_scenario(sc, c.scope, StepClock(t0, sc.dt, 0.0, 0.0))
 
     def controls(k):
         """The team's controls of the prediction to step ``k`` (None: no controlled variable)."""

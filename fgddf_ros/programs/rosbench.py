@@ -216,14 +216,15 @@ def nonlinear_bench(config, rules, out, seeds=(0, 1, 2), mc_runs=20, duration=No
             data = read_bag(bag)
             cmp = compare_to_centralized(data, sc, truth=from_bag_data(data))
             checks = check_replay(data, sc)
+            pct = sampler.percent()
             for r in sc.robots:
                 own, base = cmp.get(r, {}).get("target_squared_errors", (0.0, 0.0))
                 sq[r][0] += own
                 sq[r][1] += base
                 replay[r] = max(replay[r], checks[r].scaled if r in checks else float("inf"))
                 wd[r] = max(wd[r], cmp.get(r, {}).get("worst_direction_max") or 0.0)
-                if r in sampler.percent():
-                    cpu[r].append(sampler.percent()[r])
+                if r in pct:
+                    cpu[r].append(pct[r])
         rr = {}
         for robot in sc.robots:
             ros = float(np.sqrt(sq[robot][0] / sq[robot][1])) if sq[robot][1] > 0 else None

@@ -112,6 +112,7 @@ class ViconNode:
         self.subs = []
         rb = sc.robots[robot]
         self.model_index = {m: j for j, m in enumerate(rb.models)}   # noise stream of each model
+        self.chol = {m: np.linalg.cholesky(m.R) for m in rb.models}   # L, L L^T = R, once per model
         self.half_dt = 0.5 * sc.dt
         self.robot_pose = None   # (stamp s, [x, y, yaw]) of the robot's own body, the newest
         self.pending = {}        # target model -> (stamp s, stamp, [x, y], sensor) waiting for the robot pose
@@ -210,7 +211,7 @@ class ViconNode:
         """:math:`v = L e`, :math:`LL^T = R`, :math:`e \\sim N(0, I)` drawn from (seed, robot, model, stamp)."""
         rng = np.random.default_rng([self.seed, self.robot_index, self.model_index[model],
                                      int(stamp.secs), int(stamp.nsecs)])
-        return np.linalg.cholesky(model.R) @ rng.standard_normal(model.dim)
+        return self.chol[model] @ rng.standard_normal(model.dim)
 
     def _reject(self, reason, what="motion-capture pose"):
         """Count a rejected pose under ``reason`` (``rejected/<reason>``) and log it, throttled."""

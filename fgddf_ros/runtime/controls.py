@@ -146,6 +146,13 @@ class ControlIntake:
         self.newest = {}               # variable name -> newest stamp queued
         self.start_step = 0
 
+    @classmethod
+    def for_scenario(cls, scenario, scope, clock):
+        """The intake of the variables ``scope`` of ``scenario``: their dynamics, the scenario's
+        ``integrity.stamp_future``, its ``controlled_position`` targets in the velocity form."""
+        return cls(scope, {v: scenario.specs[v].dynamics for v in scope}, clock, scenario.integrity.stamp_future,
+                   velocity=[v for v in scope if scenario.specs[v].dynamics_type == "controlled_position"])
+
     def sample(self, rec):
         """``(variable, value, cov)`` of a record, checked for content and converted to the
         dynamics' control (raises :class:`ControlRejected`)."""

@@ -271,8 +271,9 @@ class RobotHealth:
         if n > 0:   # predicted on the zero-velocity fallback: the odometry (or a target's twist) stalled or was lost
             out.append((None, "%d steps predicted with a control on the gap fallback (%d controls)"
                         % (n, increase("control_gap_controls", ctl.get("gap", 0)))))
-        n = increase("control_rejected", sum(v for k, v in ctl.items() if k.startswith("rejected:")))
+        rejected = {k.split(":", 1)[1]: v for k, v in ctl.items() if k.startswith("rejected:")}
+        n = increase("control_rejected", sum(rejected.values()))
         if n > 0:
             out.append((None, "%d control samples rejected (%s)" % (n, ", ".join(
-                "%s %d" % (k.split(":", 1)[1], v) for k, v in sorted(ctl.items()) if k.startswith("rejected:")))))
+                "%s %d" % kv for kv in sorted(rejected.items())))))
         return out

@@ -87,11 +87,7 @@ class RobotRuntime:
         self.counters = Counters(self.agent.links)
         self.intake = MeasurementIntake(scenario, robot, self.clock, self.counters)
         self.intake.start_step = self.agent.step
-        scope = self.agent.scope
-        self.controls = ControlIntake(scope, {v: scenario.specs[v].dynamics for v in scope}, self.clock,
-                                      scenario.integrity.stamp_future,
-                                      velocity=[v for v in scope if scenario.specs[v].dynamics_type
-                                                == "controlled_position"])
+        self.controls = ControlIntake.for_scenario(scenario, self.agent.scope, self.clock)
         self.controls.start_step = self.agent.step
         self.protocol = MessageProtocol(self.agent, self.clock, self.counters, settings.success_prob,
                                         drop_generators(scenario, robot, self.agent.links, settings.seed), max_buffer,

@@ -184,8 +184,7 @@ def test_out_of_range_measurements_are_dropped_and_every_other_draw_is_unchanged
 
 def test_without_max_range_every_model_is_measured_every_step(tmp_path):
     """(15 m covers the arena; the blind zone, min_range, is taken out here)"""
-    with open(JACKAL) as f:
-        raw = yaml.safe_load(f)
+    raw = _raw()
     for rb in raw["robots"].values():
         for s in rb["sensors"]:
             s.pop("min_range", None)
@@ -220,17 +219,8 @@ def test_the_team_subscribes_to_every_target_body_and_its_own_bodies():
 def test_a_blind_zone_drops_the_near_points_offline_and_is_checked_at_load(tmp_path):
     """min_range: a target nearer than it is not measured by the simulator (every other draw unchanged);
     min_range must be non-negative and below max_range (errors name the key path)."""
-    import math as _m
-    import os as _os
-    import yaml as _yaml
-    from fgddf_ros.scenario.loader import ScenarioError, load_scenario
-    from fgddf_ros.sim.recording import simulate
-    from conftest import CONFIG as _CONFIG
-    with open(_os.path.join(_CONFIG, "jackal_3r4t_nonlinear.yaml")) as f:
-        raw = _yaml.safe_load(f)
-
     def scenario(value, name):
-        r = _yaml.safe_load(_yaml.safe_dump(raw))
+        r = _raw()
         for rb in r["robots"].values():
             for s in rb["sensors"]:
                 if s["type"] == "range_bearing_target":
@@ -238,7 +228,7 @@ def test_a_blind_zone_drops_the_near_points_offline_and_is_checked_at_load(tmp_p
                     if value is not None:
                         s["min_range"] = value
         p = tmp_path / name
-        p.write_text(_yaml.safe_dump(r))
+        p.write_text(yaml.safe_dump(r))
         return load_scenario(str(p))
 
     open_sc, blind = scenario(None, "open.yaml"), scenario(3.0, "blind.yaml")
@@ -253,7 +243,7 @@ def test_a_blind_zone_drops_the_near_points_offline_and_is_checked_at_load(tmp_p
                     continue
                 pose = a.truth[m.model.pose][k + 1]
                 t = a.truth[m.model.target][k + 1][list(m.model.target_xy)]
-                near = _m.hypot(t[0] - pose[0], t[1] - pose[1]) < 3.0
+                near = math.hypot(t[0] - pose[0], t[1] - pose[1]) < 3.0
                 assert (m.model.name not in got) == near
                 if near:
                     dropped += 1
