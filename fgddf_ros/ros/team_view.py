@@ -39,6 +39,11 @@ OUTCOME_COLORS = {"fused": (0.1, 0.8, 0.1), "dropped": (1.0, 0.6, 0.0), "rejecte
                   "none": (0.6, 0.6, 0.6)}
 
 
+#: genpy.dynamic.generate_dynamic writes and imports a temporary module: one call at a time in the
+#: process (concurrent calls from two subscriber threads left a generated class without its helpers)
+_GENERATE = threading.Lock()
+
+
 def robot_color(sc, robot):
     """The colour of ``robot`` (its index in the scenario's robot order)."""
     return COLORS[list(sc.robots).index(robot) % len(COLORS)]
@@ -84,10 +89,11 @@ class TeamView:
         h = raw._connection_header
         if h.get("type") != "fgddf_ros/Estimate":   # a foreign publisher on the topic: not decoded at all
             raise ValueError("type %r" % (h.get("type"),))
-        cls = self.types.get(h["md5sum"])
-        if cls is None:
-            classes = genpy.dynamic.generate_dynamic(h["type"], h["message_definition"])
-            cls = self.types[h["md5sum"]] = classes[h["type"]]
+        with _GENERATE:   # one subscriber thread per robot; generate_dynamic is not thread-safe
+            cls = self.types.get(h["md5sum"])
+            if cls is None:
+                classes = genpy.dynamic.generate_dynamic(h["type"], h["message_definition"])
+                cls = self.types[h["md5sum"]] = classes[h["type"]]
         return cls().deserialize(raw._buff)
 
     def _estimate(self, raw):
