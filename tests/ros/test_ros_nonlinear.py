@@ -187,7 +187,9 @@ def test_each_robot_is_within_the_centralized_filter_as_the_same_team_offline(ja
             # (the conditional scheme, the union rule): measured 1.0066003 against 1.0065647 offline in
             # a run whose robot2 took robot3's step-1 message first
             assert d["worst_direction_max"] <= offline[r]["worst_direction_max"] * (1 + 1e-3), (r, d, offline[r])
-        # loose: the extended filters' own over-confidence (measured 1.008-1.09 at most, medians <= 1.0015)
+        # The worst step is the extended filters' own over-confidence, a property of the inputs, not of
+        # the ROS layer: it is checked above against the same team offline, never against a fixed
+        # number (measured 1.008-1.09 in most runs, 1.1924 both over ROS and offline in a CI run whose
+        # measurements fell into other steps). The typical step is within 1 % (medians <= 1.0020).
         assert d["worst_direction_median"] <= 1.01, (r, d)
-        assert d["worst_direction_max"] <= 1.15, (r, d)
         assert d["target_rmse_to_centralized"] <= 1.2, (r, d)
