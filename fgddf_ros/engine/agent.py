@@ -165,6 +165,7 @@ class Link:
         self.pristine = False     # nothing fused into the agent yet in this step
         self.outbox_counted = False
         self.confirmed = False
+        self.delivered_now = False   # the outgoing message of the step was confirmed delivered
         self.received_step = None
         self._open_step()
         self.sent = 0
@@ -444,7 +445,7 @@ class Agent:
             # the common marginal after the step's fusions, for the next exchange's union rule: needed
             # only when this end fused the peer and another link too (channel.union_parts)
             after = None
-            if not clean and self.rule.uses_channel_filter and not link.static and link.mode in (FUSED_CF, FUSED_CI):
+            if self.rule.uses_channel_filter and not link.static and self._needs_after(link, clean):
                 after = schur_marginal(self.filter.zeta, self.filter.Lambda, link.block, link.rest, link.label_rest)
             link.close_step(self.step, clean=clean, after=after)
         self._fused_now = set()
@@ -459,9 +460,27 @@ class Agent:
             link.deflation = float(lam) if self.scheme.deflates_channel_filters else 1.0
             link.outbox = None
             link.outbox_counted = False
-            link.confirmed = False
+            link.confirmed = link.delivered_now = False
         self._lam = lam
         self.phase = _MEASURE
+
+    def _needs_after(self, link, clean):
+        """Whether the peer may need this end's common marginal after the step being closed
+        (``Header.prev_after``): for the union rule when this end fused the peer and another link
+        (:func:`.channel.union_parts`); with ``resend`` (:class:`.fusion.HsCf`), also when this end
+        fused the peer's message by the channel filter (the peer may have missed this end's message,
+        and cannot tell what this end holds) or fused another link but not the peer's message
+        (:func:`.channel.resent_union_parts`), unless the step's ack said the peer needs none."""
+        mode = link.mode
+        if mode in (FUSED_CF, FUSED_CI) and not clean:
+            return True
+        if not getattr(self.rule, "resend", False):
+            return False
+        # an ack tells what the peer holds: a marginal it cannot use is not sent (the estimates do
+        # not depend on it: the union rule reads it only where the peer missed or the ack is lost)
+        if mode == NOT_FUSED:   # needed if the peer fused this end's message
+            return not clean and link.outbox is not None and not (link.confirmed and not link.delivered_now)
+        return mode == FUSED_CF and not link.delivered_now   # needed if the peer missed it
 
     def _commit_prediction(self, controls):
         """Predict one step with the conservative scheme and commit it; returns lambda."""
@@ -748,6 +767,7 @@ class Agent:
         link.confirmed = True
         if delivered:
             link.delivered += 1
+            link.delivered_now = True
 
     def acknowledge(self, neighbour, step, seq, delivered):
         """Confirm the outgoing message to ``neighbour`` identified by ``(step, seq)`` (an ack).

@@ -206,4 +206,44 @@ def union_parts(mine, header, me, peer, combine, peer_after, common=None):
     if not (mine.mode == header.prev_mode and mine.mode in (FUSED_CF, FUSED_CI)):
         return None
     c = common if common is not None else _exchanged(mine, me, peer, combine)
-    return c, (mine.after if mine.after is not None else c), peer_after
+    return c, (c if mine.clean or mine.after is None else mine.after), peer_after
+
+
+def resent_union_parts(mine, header, peer_after):
+    """The parts of the union rule for a link whose previous exchange reached one end only, the
+    delivered message fused by the channel filter (``cf``), when the message now received carries
+    the sender's common marginal after that step (``Header.prev_after``: resent, since the sender
+    cannot know whether its own message arrived).
+
+    Returns ``(C, M_mine, M_peer)`` like :func:`union_parts`, or ``None`` when the case does not
+    apply (both ends fused, or neither, or one by an intersection) or a part is missing.
+
+    :math:`C` is the marginal that reached the fusing end: this end's sent :math:`m^i` if the peer
+    fused it, the peer's :math:`m^j` if this end fused it. Each end's marginal after the step holds
+    :math:`C`. The fusing end's adds its own information, :math:`M = m^i + m^j - c` when it fused
+    nothing else. The other end's adds what its other links brought, nothing when it is clean
+    (``M_mine`` is then ``C`` itself). The union is :math:`U = M^i + M^j - C`, as in
+    :func:`union_parts` (docs/conservative.md, "Resending the marginal after a one-sided
+    exchange"). Where the end that missed the message is clean, :func:`common_information` already
+    finds the common part at the fusing end (:math:`m^j`): only the clean end uses this rule then.
+    Call it only where :func:`common_information` found no restart.
+    """
+    if mine is None or peer_after is None:
+        return None
+    a, b = mine.mode, header.prev_mode
+    if a == NOT_FUSED and b == FUSED_CF and mine.own is not None:   # only my message arrived
+        c = mine.own
+        if mine.clean:
+            return c, c, peer_after
+        return (c, mine.after, peer_after) if mine.after is not None else None
+    if a == FUSED_CF and b == NOT_FUSED and not header.prev_clean and mine.own is not None:
+        # only its message arrived, and the peer fused another link in that step
+        if mine.clean:   # M^i = m^i + m^j - c, as the channel filter fused it
+            c = mine.channel
+            m_mine = (mine.own[0] + mine.peer[0]) - c[0], (mine.own[1] + mine.peer[1]) - c[1]
+        elif mine.after is not None:
+            m_mine = mine.after
+        else:
+            return None
+        return mine.peer, m_mine, peer_after
+    return None

@@ -25,7 +25,7 @@ block replaces the common marginal by the fused one and keeps the conditional
 """
 import numpy as np
 
-from .channel import Header, common_information, union_parts
+from .channel import Header, common_information, resent_union_parts, union_parts
 from .errors import InputError, NotPositiveDefiniteError
 from .linalg import generalized_eigh
 
@@ -402,6 +402,12 @@ class HsCf(FusionRule):
         The intersection (:data:`INTERSECTIONS`): inverse covariance intersection (default; tighter
         and, in the loss sweeps, never less conservative, docs/tighter_ci.md) or covariance
         intersection (the paper's).
+    resend : bool
+        After an exchange that reached one end only, the messages carry their sender's common
+        marginal after that step, and both ends fuse by the union rule
+        (:func:`.channel.resent_union_parts`; docs/conservative.md, "Resending the marginal after a
+        one-sided exchange"). More accurate under loss, but more over-confident where it was already
+        (after long gaps on ``sim_5r6t``), so off by default.
     """
 
     name = "hs_cf"
@@ -409,10 +415,13 @@ class HsCf(FusionRule):
     needs_own_marginal = True
     own_marginal_on_demand = True   # only the intersection fallback reads it
 
-    def __init__(self, fallback="ici"):
+    def __init__(self, fallback="ici", resend=False):
         if fallback not in INTERSECTIONS:
             raise InputError("hs_cf: unknown fallback %r (known: %s)" % (fallback, ", ".join(sorted(INTERSECTIONS))))
+        if not isinstance(resend, bool):
+            raise InputError("hs_cf: resend must be true or false, got %r" % (resend,))
         self.fallback = INTERSECTIONS[fallback]
+        self.resend = resend
 
     def outgoing(self, link, marg_z, marg_L):
         return marg_z, marg_L
@@ -422,11 +431,16 @@ class HsCf(FusionRule):
         common, reason = common_information(link.previous, header, link.owner, link.neighbour,
                                             link.incarnation, header.incarnation, link.prior,
                                             self.fallback.combine, link.static)
-        if not link.static and link.peer_after is not None and (common is not None or reason == "both_fused_elsewhere"):
-            out = self._union(link, z_in, L_in, union_parts(link.previous, header, link.owner, link.neighbour,
-                                                              self.fallback.combine, link.peer_after, common))
-            if out is not None:
-                return out
+        if not link.static and link.peer_after is not None:
+            if not header.prev_clean and (common is not None or reason == "both_fused_elsewhere"):
+                out = self._union(link, z_in, L_in, union_parts(link.previous, header, link.owner, link.neighbour,
+                                                                  self.fallback.combine, link.peer_after, common))
+                if out is not None:
+                    return out
+            if self.resend and reason in ("not_exchanged", "both_fused_elsewhere"):
+                out = self._union(link, z_in, L_in, resent_union_parts(link.previous, header, link.peer_after))
+                if out is not None:
+                    return out
         if common is not None:
             cz, cL = link.predict_common(common)
             return z_in - cz, L_in - cL, {"mode": "cf", "channel": (cz, cL)}

@@ -81,6 +81,9 @@ class NodeSettings:
     cf_fallback : str
         HS-CF's intersection on a link whose common part is unknown
         (:data:`~fgddf_ros.engine.fusion.INTERSECTIONS`; the scenario's ``fusion.cf_fallback``).
+    cf_resend : bool
+        Whether HS-CF's messages resend the sender's marginal after a one-sided exchange (the
+        scenario's ``fusion.cf_resend``; older bags: false, as those nodes did).
     ci_criterion : str or None
         The CI-type rules' criterion (:data:`~fgddf_ros.engine.fusion.CI_CRITERIA`; the
         scenario's ``fusion.ci_criterion``); None: not recorded (older bags), the scenario's.
@@ -128,6 +131,7 @@ class NodeSettings:
     cf_fallback: str
     success_prob: float
     ci_criterion: Optional[str] = None
+    cf_resend: bool = False
     seed: int = _parameter(0)
     start_time: float = _parameter(0.0)
     latency: Optional[float] = _parameter(None)
@@ -153,6 +157,7 @@ class NodeSettings:
         put("rule", _choice("rule", self.rule, RULES))
         put("conservative", _choice("conservative", self.conservative, SCHEMES))
         put("cf_fallback", _choice("cf_fallback", self.cf_fallback, INTERSECTIONS))
+        put("cf_resend", _boolean("cf_resend", self.cf_resend))
         if self.ci_criterion is not None:
             put("ci_criterion", _choice("ci_criterion", self.ci_criterion, CI_CRITERIA))
         value = _number("success_prob", self.success_prob)
@@ -181,7 +186,7 @@ class NodeSettings:
         """The settings of ``robot`` in ``scenario``, with ``values`` for the fields given.
 
         ``robot``, ``scenario_name``, ``dt`` and ``neighbours`` come from the scenario; ``rule``,
-        ``conservative``, ``cf_fallback``, ``ci_criterion`` and ``success_prob`` default to the
+        ``conservative``, ``cf_fallback``, ``cf_resend``, ``ci_criterion`` and ``success_prob`` default to the
         scenario's, every other field to its own default. A value of None is the default.
 
         Raises
@@ -201,6 +206,7 @@ class NodeSettings:
         given = {k: v for k, v in values.items() if v is not None}
         fusion = scenario.fusion
         resolved = {"rule": fusion.rule, "conservative": fusion.conservative, "cf_fallback": fusion.cf_fallback,
+                    "cf_resend": fusion.cf_resend,
                     "ci_criterion": fusion.ci_criterion, "success_prob": scenario.network.success_prob}
         resolved.update(given)
         return cls(robot=robot, scenario_name=scenario.name, dt=scenario.dt,
@@ -253,7 +259,7 @@ def field_default(name):
 PARAMETERS = ("rule", "conservative", "success_prob") + tuple(
     f.name for f in fields(NodeSettings) if f.metadata.get("parameter"))
 #: the fields :meth:`NodeSettings.for_robot` takes (the others come from the scenario)
-GIVEN = ("rule", "conservative", "cf_fallback", "ci_criterion", "success_prob") + tuple(
+GIVEN = ("rule", "conservative", "cf_fallback", "cf_resend", "ci_criterion", "success_prob") + tuple(
     f.name for f in fields(NodeSettings) if "parameter" in f.metadata)
 #: the fields a settings message must hold (every node published them)
 REQUIRED = ("robot", "scenario_name", "dt", "neighbours", "rule", "conservative", "success_prob", "seed",

@@ -46,7 +46,7 @@ class RobotRuntime:
         Future messages kept per link.
     **values
         Fields of :class:`~.node_settings.NodeSettings` (only without ``settings``). Those the
-        runtime uses: ``rule``, ``conservative``, ``cf_fallback``, ``ci_criterion`` (the agent);
+        runtime uses: ``rule``, ``conservative``, ``cf_fallback``, ``cf_resend``, ``ci_criterion`` (the agent);
         ``success_prob``, ``seed`` (the per-link drop draws); ``start_time``, ``latency``,
         ``late_margin`` (the step clock, see the module docstring); ``sensor_min_period``: 0
         processes every step at its time; above 0, :meth:`tick` processes the next step as soon
@@ -81,6 +81,7 @@ class RobotRuntime:
         self.robot = robot
         self.agent = scenario.make_agent(robot, rule=settings.rule, conservative=settings.conservative,
                                          ci_criterion=settings.ci_criterion, cf_fallback=settings.cf_fallback,
+                                         cf_resend=settings.cf_resend,
                                          incarnation=settings.incarnation, start_step=settings.start_step)
         self.clock = StepClock(settings.start_time, scenario.dt, settings.latency, settings.late_margin)
         self.early_steps = 0                   # steps processed before their time (ready)

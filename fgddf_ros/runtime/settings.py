@@ -56,7 +56,7 @@ def fusion_digest(sc, rule, conservative):
             {"model": type(m).__name__, "variables": [x.name for x in m.variables], "R": _array(m.R),
              "landmark": _array(getattr(m, "landmark", None))} for m in robot.models])
     entries["fusion"] = _hash({"rule": rule, "conservative": conservative, "cf_fallback": sc.fusion.cf_fallback,
-                               "ci_criterion": sc.ci_criterion})
+                               "cf_resend": sc.fusion.cf_resend, "ci_criterion": sc.ci_criterion})
     return _hash(entries), entries
 
 

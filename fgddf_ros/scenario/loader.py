@@ -157,7 +157,7 @@ class Scenario:
                            for v in variables])
 
     def make_agent(self, robot, rule=None, conservative=None, ci_criterion=None, cf_fallback=None, consistency=True,
-                   incarnation=0, start_step=0, trust=True):
+                   incarnation=0, start_step=0, trust=True, cf_resend=None):
         """The :class:`~fgddf_ros.engine.Agent` of ``robot`` with this scenario's settings.
 
         ``consistency``: True for the scenario's track-to-track message gate
@@ -165,6 +165,7 @@ class Scenario:
         ``trust``: True for the trust checks the fusion nodes run (information ceiling, window
         test, quarantine, lock-in recovery: :mod:`fgddf_ros.engine.trust`, from ``integrity:``),
         None or False for none. ``incarnation``, ``start_step``: see :class:`~fgddf_ros.engine.Agent`.
+        ``cf_fallback``, ``cf_resend``: HS-CF's options (default: the scenario's ``fusion:``).
         """
         if robot not in self.robots:
             raise ScenarioError("robots", "unknown robot %r (known: %s)" % (robot, ", ".join(self.robots)))
@@ -175,7 +176,8 @@ class Scenario:
         if rule in ("hs_ci", "hs_ici"):
             opts = {"criterion": ci_criterion or self.ci_criterion}
         else:
-            opts = {"fallback": cf_fallback or self.fusion.cf_fallback} if rule == "hs_cf" else {}
+            opts = {"fallback": cf_fallback or self.fusion.cf_fallback,
+                    "resend": self.fusion.cf_resend if cf_resend is None else bool(cf_resend)} if rule == "hs_cf" else {}
         return Agent(robot, self.prior(r.variables), {v: self.specs[v].dynamics for v in r.variables},
                      self.neighbours(robot), rule=rule, conservative=conservative or self.conservative,
                      holders=self.holders, rule_options=opts, filter_options=self.filter_options,
@@ -512,7 +514,8 @@ def _fusion(root):
     out = FusionSettings(rule=n.string("rule", default=d.rule, choices=RULES),
                          conservative=n.string("conservative", default=d.conservative, choices=SCHEMES),
                          ci_criterion=n.string("ci_criterion", default=d.ci_criterion, choices=CI_CRITERIA),
-                         cf_fallback=n.string("cf_fallback", default=d.cf_fallback, choices=INTERSECTIONS))
+                         cf_fallback=n.string("cf_fallback", default=d.cf_fallback, choices=INTERSECTIONS),
+                         cf_resend=n.boolean("cf_resend", default=d.cf_resend))
     n.done()
     return out
 

@@ -115,7 +115,8 @@ class _RunMember(AgentMember):
 
 
 def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None, ci_criterion=None,
-             robots=None, nis=None, consistency=None, ack_loss=0.0, linearize="mean", trust=None, forge=None):
+             robots=None, nis=None, consistency=None, ack_loss=0.0, linearize="mean", trust=None, forge=None,
+             delivery=None, cf_resend=None):
     """Run every robot of ``sc`` with ``rule`` on recording ``rec``.
 
     The team is stepped by the one team driver (:class:`~fgddf_ros.runtime.team.TeamDriver`) over
@@ -133,13 +134,16 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
     ``trust``: True for the fusion nodes' trust checks (:mod:`fgddf_ros.engine.trust`; default off,
     as the gates). ``forge``: optional ``callable(k, agents)`` returning messages delivered before
     the team's own in step ``k`` (an attacker holding the team key; the trust tests).
+    ``delivery``: a delivery policy in place of the seeded draw (an object with ``arrives(msg, k)``
+    and ``ack_arrives(msg, k)``, as :class:`~fgddf_ros.runtime.delivery.SeededDelivery`: a scripted
+    drop pattern). ``cf_resend``: HS-CF's ``resend`` (default: the scenario's ``fusion.cf_resend``).
     """
     rule = rule or sc.rule
     p = sc.success_prob if success_prob is None else float(success_prob)
     seed = rec.seed if seed is None else seed
     names = list(robots or sc.robots)
     agents = {r: sc.make_agent(r, rule=rule, conservative=conservative, ci_criterion=ci_criterion,
-                               consistency=consistency, trust=trust)
+                               consistency=consistency, trust=trust, cf_resend=cf_resend)
               for r in names}
     steps = rec.steps
     res = RunResult(rule)
@@ -158,7 +162,7 @@ def run_team(sc, rec, rule=None, success_prob=None, seed=None, conservative=None
             except MessageError:
                 pass   # counted by the recipient
 
-    driver = TeamDriver(members, SeededDelivery(sc, names, p, seed, ack_loss), steps,
+    driver = TeamDriver(members, delivery or SeededDelivery(sc, names, p, seed, ack_loss), steps,
                         before_delivery=forged if forge is not None else None)
     driver.run()
     res.step_time, res.delivery = driver.step_time, driver.delivered
