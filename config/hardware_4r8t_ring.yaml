@@ -84,9 +84,10 @@ network:
 # none; ci_criterion logdet (default) | trace.
 # cf_fallback ici (default) | ci: how hs_cf fuses a link whose common part is unknown
 # (a lost message, a restart): inverse covariance intersection or covariance intersection.
-# cf_resend false (default) | true: after an exchange that reached one end only, hs_cf's
-# messages carry the sender's marginal after that step and both ends fuse by the union rule
-# (more accurate under loss, more over-confident after long gaps; docs/conservative.md).
+# cf_resend fusing_end (default) | both_ends | none: after an exchange that reached one end
+# only, hs_cf's messages carry the sender's marginal after that step and the union rule fuses:
+# at the end that fused, when the end that missed fused another link (fusing_end), or at both
+# ends (more accurate under loss, more over-confident after long gaps; docs/conservative.md).
 fusion:
   rule: hs_ci
   conservative: conditional

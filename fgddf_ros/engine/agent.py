@@ -468,19 +468,22 @@ class Agent:
         """Whether the peer may need this end's common marginal after the step being closed
         (``Header.prev_after``): for the union rule when this end fused the peer and another link
         (:func:`.channel.union_parts`); with ``resend`` (:class:`.fusion.HsCf`), also when this end
-        fused the peer's message by the channel filter (the peer may have missed this end's message,
-        and cannot tell what this end holds) or fused another link but not the peer's message
-        (:func:`.channel.resent_union_parts`), unless the step's ack said the peer needs none."""
+        fused another link but not the peer's message, and (``both_ends``) when it fused the peer's
+        message by the channel filter (the peer may have missed this end's message, and cannot tell
+        what this end holds) (:func:`.channel.resent_union_parts`), unless the step's ack said the
+        peer needs none."""
         mode = link.mode
         if mode in (FUSED_CF, FUSED_CI) and not clean:
             return True
-        if not getattr(self.rule, "resend", False):
+        resend = getattr(self.rule, "resend", "none")
+        if resend == "none":
             return False
         # an ack tells what the peer holds: a marginal it cannot use is not sent (the estimates do
         # not depend on it: the union rule reads it only where the peer missed or the ack is lost)
         if mode == NOT_FUSED:   # needed if the peer fused this end's message
             return not clean and link.outbox is not None and not (link.confirmed and not link.delivered_now)
-        return mode == FUSED_CF and not link.delivered_now   # needed if the peer missed it
+        # (both_ends) needed if the peer missed it
+        return resend == "both_ends" and mode == FUSED_CF and not link.delivered_now
 
     def _commit_prediction(self, controls):
         """Predict one step with the conservative scheme and commit it; returns lambda."""

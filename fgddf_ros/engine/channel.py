@@ -209,7 +209,7 @@ def union_parts(mine, header, me, peer, combine, peer_after, common=None):
     return c, (c if mine.clean or mine.after is None else mine.after), peer_after
 
 
-def resent_union_parts(mine, header, peer_after):
+def resent_union_parts(mine, header, peer_after, missed_end=True):
     """The parts of the union rule for a link whose previous exchange reached one end only, the
     delivered message fused by the channel filter (``cf``), when the message now received carries
     the sender's common marginal after that step (``Header.prev_after``: resent, since the sender
@@ -226,12 +226,14 @@ def resent_union_parts(mine, header, peer_after):
     :func:`union_parts` (docs/conservative.md, "Resending the marginal after a one-sided
     exchange"). Where the end that missed the message is clean, :func:`common_information` already
     finds the common part at the fusing end (:math:`m^j`): only the clean end uses this rule then.
-    Call it only where :func:`common_information` found no restart.
+    ``missed_end``: also at the end that missed the message (``resend: both_ends``); otherwise only
+    at the end that fused (``fusing_end``). Call it only where :func:`common_information` found no
+    restart.
     """
     if mine is None or peer_after is None:
         return None
     a, b = mine.mode, header.prev_mode
-    if a == NOT_FUSED and b == FUSED_CF and mine.own is not None:   # only my message arrived
+    if a == NOT_FUSED and b == FUSED_CF and mine.own is not None and missed_end:   # only my message arrived
         c = mine.own
         if mine.clean:
             return c, c, peer_after

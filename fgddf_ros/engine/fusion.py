@@ -387,6 +387,11 @@ class FusionRule:
         raise NotImplementedError
 
 
+#: values of :class:`HsCf`'s ``resend`` (``fusion.cf_resend``): where the union rule of a one-sided
+#: exchange applies (not ``off``: YAML reads it as false)
+RESEND = ("fusing_end", "both_ends", "none")
+
+
 class HsCf(FusionRule):
     """Heterogeneous-state channel filter (HS-CF), reconciled at both ends of each link.
 
@@ -402,12 +407,14 @@ class HsCf(FusionRule):
         The intersection (:data:`INTERSECTIONS`): inverse covariance intersection (default; tighter
         and, in the loss sweeps, never less conservative, docs/tighter_ci.md) or covariance
         intersection (the paper's).
-    resend : bool
+    resend : {"fusing_end", "both_ends", "none"}
         After an exchange that reached one end only, the messages carry their sender's common
-        marginal after that step, and both ends fuse by the union rule
+        marginal after that step where the peer may need it, and the union rule fuses
         (:func:`.channel.resent_union_parts`; docs/conservative.md, "Resending the marginal after a
-        one-sided exchange"). More accurate under loss, but more over-confident where it was already
-        (after long gaps on ``sim_5r6t``), so off by default.
+        one-sided exchange"): ``fusing_end`` (default) at the end that fused, when the end that
+        missed the message fused another link; ``both_ends`` also at the end that missed (more
+        accurate under loss, but more over-confident where it was already, after long gaps on
+        ``sim_5r6t``); ``none`` never (older bags).
     """
 
     name = "hs_cf"
@@ -415,11 +422,11 @@ class HsCf(FusionRule):
     needs_own_marginal = True
     own_marginal_on_demand = True   # only the intersection fallback reads it
 
-    def __init__(self, fallback="ici", resend=False):
+    def __init__(self, fallback="ici", resend="fusing_end"):
         if fallback not in INTERSECTIONS:
             raise InputError("hs_cf: unknown fallback %r (known: %s)" % (fallback, ", ".join(sorted(INTERSECTIONS))))
-        if not isinstance(resend, bool):
-            raise InputError("hs_cf: resend must be true or false, got %r" % (resend,))
+        if resend not in RESEND:
+            raise InputError("hs_cf: unknown resend %r (known: %s)" % (resend, ", ".join(RESEND)))
         self.fallback = INTERSECTIONS[fallback]
         self.resend = resend
 
@@ -437,8 +444,9 @@ class HsCf(FusionRule):
                                                                   self.fallback.combine, link.peer_after, common))
                 if out is not None:
                     return out
-            if self.resend and reason in ("not_exchanged", "both_fused_elsewhere"):
-                out = self._union(link, z_in, L_in, resent_union_parts(link.previous, header, link.peer_after))
+            if self.resend != "none" and reason in ("not_exchanged", "both_fused_elsewhere"):
+                out = self._union(link, z_in, L_in, resent_union_parts(link.previous, header, link.peer_after,
+                                                                       self.resend == "both_ends"))
                 if out is not None:
                     return out
         if common is not None:

@@ -18,7 +18,7 @@ from typing import Optional, Tuple
 
 from ..engine.conservative import SCHEMES
 from ..engine.errors import InputError
-from ..engine.fusion import CI_CRITERIA, INTERSECTIONS, RULES
+from ..engine.fusion import CI_CRITERIA, INTERSECTIONS, RESEND, RULES
 from ..scenario.spec import ProbabilityError, probability
 from ..scenario.yaml_nodes import range_problem
 
@@ -34,6 +34,7 @@ MAX_CLOCK_OFFSET = 10.0
 #: missing keys get the field's default)
 OLD_BAG_VALUES = {
     "cf_fallback": "ci",        # nodes before the setting (fusion.cf_fallback) fell back to CI
+    "cf_resend": "none",        # nodes before the setting (fusion.cf_resend) resent nothing
     "ci_criterion": None,       # not recorded: the scenario's
     "sensor_min_period": 0.0,   # nodes before the setting processed every step at its time
 }
@@ -81,9 +82,10 @@ class NodeSettings:
     cf_fallback : str
         HS-CF's intersection on a link whose common part is unknown
         (:data:`~fgddf_ros.engine.fusion.INTERSECTIONS`; the scenario's ``fusion.cf_fallback``).
-    cf_resend : bool
-        Whether HS-CF's messages resend the sender's marginal after a one-sided exchange (the
-        scenario's ``fusion.cf_resend``; older bags: false, as those nodes did).
+    cf_resend : str
+        Where HS-CF fuses a one-sided exchange by the union rule with a resent marginal
+        (:data:`~fgddf_ros.engine.fusion.RESEND`; the scenario's ``fusion.cf_resend``; older bags:
+        ``none``, as those nodes did).
     ci_criterion : str or None
         The CI-type rules' criterion (:data:`~fgddf_ros.engine.fusion.CI_CRITERIA`; the
         scenario's ``fusion.ci_criterion``); None: not recorded (older bags), the scenario's.
@@ -131,7 +133,7 @@ class NodeSettings:
     cf_fallback: str
     success_prob: float
     ci_criterion: Optional[str] = None
-    cf_resend: bool = False
+    cf_resend: str = "fusing_end"
     seed: int = _parameter(0)
     start_time: float = _parameter(0.0)
     latency: Optional[float] = _parameter(None)
@@ -157,7 +159,7 @@ class NodeSettings:
         put("rule", _choice("rule", self.rule, RULES))
         put("conservative", _choice("conservative", self.conservative, SCHEMES))
         put("cf_fallback", _choice("cf_fallback", self.cf_fallback, INTERSECTIONS))
-        put("cf_resend", _boolean("cf_resend", self.cf_resend))
+        put("cf_resend", _choice("cf_resend", self.cf_resend, RESEND))
         if self.ci_criterion is not None:
             put("ci_criterion", _choice("ci_criterion", self.ci_criterion, CI_CRITERIA))
         value = _number("success_prob", self.success_prob)

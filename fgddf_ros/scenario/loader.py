@@ -15,7 +15,7 @@ import yaml
 from ..engine import (Agent, Bicycle, Unicycle, InfoGaussian, Kind, LinearMeasurement, MessageGates, RangeBearing, Static,
                      Variable, centralized, constant_velocity, controlled_position, product_of)
 from ..engine.conservative import SCHEMES
-from ..engine.fusion import CI_CRITERIA, INTERSECTIONS, RULES
+from ..engine.fusion import CI_CRITERIA, INTERSECTIONS, RESEND, RULES
 from .ceiling import information_ceilings, trust_settings
 from .spec import (DYNAMICS_TYPES, SENSOR_TYPES, FilterSettings, FusionSettings, IntegritySettings,
                    MeasurementOutliers, MocapOutliers, NetworkSettings, ProbabilityError, RobotMotion, ScenarioHead,
@@ -177,7 +177,7 @@ class Scenario:
             opts = {"criterion": ci_criterion or self.ci_criterion}
         else:
             opts = {"fallback": cf_fallback or self.fusion.cf_fallback,
-                    "resend": self.fusion.cf_resend if cf_resend is None else bool(cf_resend)} if rule == "hs_cf" else {}
+                    "resend": cf_resend or self.fusion.cf_resend} if rule == "hs_cf" else {}
         return Agent(robot, self.prior(r.variables), {v: self.specs[v].dynamics for v in r.variables},
                      self.neighbours(robot), rule=rule, conservative=conservative or self.conservative,
                      holders=self.holders, rule_options=opts, filter_options=self.filter_options,
@@ -515,7 +515,7 @@ def _fusion(root):
                          conservative=n.string("conservative", default=d.conservative, choices=SCHEMES),
                          ci_criterion=n.string("ci_criterion", default=d.ci_criterion, choices=CI_CRITERIA),
                          cf_fallback=n.string("cf_fallback", default=d.cf_fallback, choices=INTERSECTIONS),
-                         cf_resend=n.boolean("cf_resend", default=d.cf_resend))
+                         cf_resend=n.string("cf_resend", default=d.cf_resend, choices=RESEND))
     n.done()
     return out
 

@@ -125,13 +125,14 @@ class NetworkSettings:
 class FusionSettings:
     """``fusion:``: rule, conservative-filtering scheme, the CI-type rules' criterion and HS-CF's
     fallback on a link whose common part is unknown (``ici`` or ``ci``) and when its messages
-    resend the sender's marginal after a one-sided exchange (``cf_resend``, default false)."""
+    resend the sender's marginal after a one-sided exchange (``cf_resend``: ``fusing_end``,
+    ``both_ends`` or ``none``)."""
 
     rule: str = "hs_cf"
     conservative: str = "conditional"
     ci_criterion: str = "logdet"
     cf_fallback: str = "ici"
-    cf_resend: bool = False
+    cf_resend: str = "fusing_end"
 
 
 @dataclass(frozen=True)

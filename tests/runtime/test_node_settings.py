@@ -66,7 +66,7 @@ def test_the_record_is_frozen(sc):
     ("latency", 0.2, "<= 0.1"), ("latency", -0.01, ">= 0"), ("late_margin", 0.11, "<= 0.1"),
     ("sensor_min_period", 0.5, "<= 0.1"), ("clock_offset", 11.0, "<= 10"), ("clock_offset", -11.0, ">= -10"),
     ("start_time", -1.0, ">= 0"), ("seed", -1, ">= 0"), ("seed", 1.5, "integer"), ("seed", True, "integer"),
-    ("rule", "hs_xx", "unknown"), ("conservative", "some", "unknown"), ("cf_fallback", "mean", "unknown"), ("cf_resend", "some", "true or false"),
+    ("rule", "hs_xx", "unknown"), ("conservative", "some", "unknown"), ("cf_fallback", "mean", "unknown"), ("cf_resend", "some", "unknown"),
     ("ci_criterion", "det", "unknown"), ("check_publisher", "false", "true or false"),
     ("publisher_pattern", "/{name}/fusion", "pattern"), ("publisher_pattern", "", "non-empty"),
     ("team_key", 1, "true or false"), ("start_step", -2, ">= 0"), ("incarnation", 0.5, "integer"),
@@ -105,7 +105,7 @@ def test_round_trip_through_the_published_yaml(sc):
 def test_the_published_keys_are_those_the_old_readers_know(sc):
     d = NodeSettings.for_robot(sc, "robot1").to_dict()
     # the keys the node published before the record (less the message's extras: scenario, md5s, digest),
-    # and cf_resend since (issue 29; older bags read as false)
+    # and cf_resend since (issue 29; older bags read as "none")
     assert set(d) == {"robot", "scenario_name", "rule", "conservative", "cf_fallback", "cf_resend", "ci_criterion",
                       "success_prob", "seed", "start_time", "dt", "start_step", "incarnation", "clock_offset",
                       "latency", "late_margin", "sensor_min_period", "neighbours", "check_publisher",
@@ -127,7 +127,7 @@ def test_an_old_bags_settings_get_what_those_nodes_did(sc):
     new = NodeSettings.for_robot(sc, "robot1", success_prob=0.5, seed=1, start_time=100.0).to_dict()
     old = NodeSettings.from_message({k: new[k] for k in FIRST_KEYS})
     assert old.cf_fallback == "ci"             # HS-CF fell back to CI before the setting existed
-    assert old.cf_resend is False              # and resent no marginal after a one-sided exchange
+    assert old.cf_resend == "none"             # and resent no marginal after a one-sided exchange
     assert old.ci_criterion is None            # not recorded: the scenario's
     assert old.sensor_min_period == 0.0        # every step processed at its time
     assert (old.start_step, old.incarnation) == (0, 0)
@@ -138,7 +138,7 @@ def test_an_old_bags_settings_get_what_those_nodes_did(sc):
     older = NodeSettings.from_message({k: new[k] for k in FIRST_KEYS if k not in ("latency", "late_margin")})
     assert older.latency == pytest.approx(0.3 * sc.dt) and older.late_margin == 0.0
     assert set(OLD_BAG_VALUES) | set(FIRST_KEYS) | {"start_step", "incarnation", "clock_offset", "check_publisher",
-                                                    "publisher_pattern", "team_key", "cf_resend"} == set(new)
+                                                    "publisher_pattern", "team_key"} == set(new)
 
 
 @pytest.mark.parametrize("key", REQUIRED)
