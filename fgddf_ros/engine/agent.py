@@ -475,7 +475,7 @@ class Agent:
         mode = link.mode
         if mode in (FUSED_CF, FUSED_CI) and not clean:
             return True
-        resend = getattr(self.rule, "resend", "none")
+        resend = self.rule.resend
         if resend == "none":
             return False
         # an ack tells what the peer holds: a marginal it cannot use is not sent (the estimates do

@@ -240,11 +240,11 @@ def resent_union_parts(mine, header, peer_after, missed_end=True):
         return (c, mine.after, peer_after) if mine.after is not None else None
     if a == FUSED_CF and b == NOT_FUSED and not header.prev_clean and mine.own is not None:
         # only its message arrived, and the peer fused another link in that step
-        if mine.clean:   # M^i = m^i + m^j - c, as the channel filter fused it
+        if mine.after is not None:   # what this end sent the peer (both_ends): the same bits at both ends
+            m_mine = mine.after
+        elif mine.clean:   # M^i = m^i + m^j - c, as the channel filter fused it
             c = mine.channel
             m_mine = (mine.own[0] + mine.peer[0]) - c[0], (mine.own[1] + mine.peer[1]) - c[1]
-        elif mine.after is not None:
-            m_mine = mine.after
         else:
             return None
         return mine.peer, m_mine, peer_after

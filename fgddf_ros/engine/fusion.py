@@ -374,6 +374,9 @@ class FusionRule:
     communicates = True
     #: whether :meth:`fuse` needs the receiver's own common marginal
     needs_own_marginal = False
+    #: where a one-sided exchange is fused by the union rule with a resent marginal (:data:`RESEND`;
+    #: only :class:`HsCf` resends)
+    resend = "none"
     #: whether :meth:`fuse` may be given ``marg_z = marg_L = None`` when the marginal is not at hand:
     #: it then returns None if it needs it after all, and is called again with it
     own_marginal_on_demand = False
